@@ -1,0 +1,80 @@
+"""The result schema: the one thing `spo_des.analysis` imports from the simulator.
+
+A run folder holds ``episodes.parquet`` (one row per episode) and ``ticks.parquet``
+(one row per control tick of every episode), both written with these exact column
+types so that the same scenario and seed give byte-identical files.
+"""
+
+from __future__ import annotations
+
+import pyarrow as pa
+
+#: Columns that identify an episode; (point, strategy, replicate) is its key.
+KEY_FIELDS: list[pa.Field] = [
+    pa.field("scenario", pa.string()),
+    pa.field("point", pa.int32()),
+    pa.field("point_label", pa.string()),
+    pa.field("strategy", pa.string()),
+    pa.field("strategy_kind", pa.string()),
+    pa.field("replicate", pa.int32()),
+]
+
+EPISODE_SCHEMA = pa.schema(
+    [
+        *KEY_FIELDS,
+        pa.field("task", pa.string()),
+        pa.field("success", pa.bool_()),
+        pa.field("subgoals_done", pa.int32()),
+        pa.field("subgoals_total", pa.int32()),
+        pa.field("end_reason", pa.string()),  # success | max_steps | time_limit
+        pa.field("ticks", pa.int64()),
+        pa.field("sim_time_s", pa.float64()),
+        pa.field("exec_steps", pa.int64()),
+        pa.field("idle_s", pa.float64()),
+        pa.field("hits", pa.int64()),
+        pa.field("misses", pa.int64()),
+        pa.field("empty_requests", pa.int64()),
+        pa.field("hit_rate", pa.float64()),
+        pa.field("requests", pa.int64()),
+        pa.field("mean_K", pa.float64()),
+        pa.field("pred_generated", pa.int64()),
+        pa.field("pred_executed", pa.int64()),
+        pa.field("pred_discarded", pa.int64()),
+        pa.field("e_max", pa.float64()),
+        pa.field("e_p95", pa.float64()),
+        pa.field("staleness_p50_ms", pa.float64()),
+        pa.field("staleness_p99_ms", pa.float64()),
+        pa.field("bytes_up", pa.int64()),
+        pa.field("bytes_down", pa.int64()),
+        pa.field("cloud_busy_s", pa.float64()),
+        pa.field("outage_s", pa.float64()),
+        pa.field("epsilon_base", pa.float64()),
+    ]
+)
+
+TICK_SCHEMA = pa.schema(
+    [
+        pa.field("point", pa.int32()),
+        pa.field("strategy", pa.string()),
+        pa.field("replicate", pa.int32()),
+        pa.field("tick", pa.int32()),
+        pa.field("t_s", pa.float64()),
+        pa.field("executed", pa.bool_()),  # a policy action ran this tick (else SafeStop hold)
+        pa.field("cache_depth", pa.int32()),  # entries left in the edge cache after this tick
+        pa.field("horizon_k", pa.int32()),  # the horizon the strategy asks for now
+        pa.field("e_t", pa.float64()),  # tracking error of the action checked this tick, NaN if none
+        pa.field("miss", pa.bool_()),  # e_t > epsilon_base
+        pa.field("miss_component", pa.string()),  # state component with the largest share of e_t on a miss
+        pa.field("request_sent", pa.bool_()),
+        pa.field("replies_delivered", pa.int32()),
+        pa.field("outage", pa.bool_()),
+        pa.field("staleness_ms", pa.float64()),  # age of the observation the executed action came from
+        pa.field("subgoals_done", pa.int32()),
+    ]
+)
+
+FAILURE_SCHEMA = pa.schema(
+    [*KEY_FIELDS, pa.field("error", pa.string()), pa.field("traceback", pa.string())]
+)
+
+EPISODE_KEY = ["point", "strategy", "replicate"]
