@@ -1,0 +1,26 @@
+"""Builds the cloud's policy and world model from a scenario's ``model:`` section."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from spo_des.models.protocols import Policy, WorldModel
+
+
+def make_models(scenario: Any, task: Any) -> tuple[Policy, WorldModel]:
+    """``oracle``: the task's expert and a cloud-side PyBullet replica with nominal dynamics."""
+    kind = scenario.model.kind
+    if kind == "oracle":
+        from spo_des.models.oracle import ExpertPolicy, OracleWorldModel
+
+        control = scenario.control
+        return ExpertPolicy(task), OracleWorldModel(
+            task,
+            control_dt_s=1.0 / control.rate_hz,
+            physics_substeps=control.physics_substeps,
+        )
+    if kind == "learned":
+        from spo_des.models.learned import load_learned  # type: ignore[import-not-found]
+
+        return load_learned(scenario.model.checkpoint, task)  # type: ignore[no-any-return]
+    raise ValueError(f"unknown model kind {kind!r}")

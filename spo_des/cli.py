@@ -1,0 +1,153 @@
+"""The ``spo-des`` command line: run, validate, list, report."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from spo_des.scenario.errors import ScenarioError
+
+EXIT_BAD_INPUT = 2
+EXIT_FAILURES = 1
+SCENARIO_DIR = Path("scenarios")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="spo-des", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress details")
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a scenario and write its results folder")
+    run.add_argument("scenario", type=Path)
+    run.add_argument("--set", dest="overrides", action="append", default=[],
+                     metavar="PATH=VALUE", help="override a field (repeatable)")
+    run.add_argument("--replicates", type=int, help="shorthand for --set replicates=N")
+    run.add_argument("--jobs", type=int, help="worker processes (default: the core count)")
+    run.add_argument("--out", type=Path, help="results folder (exactly this path)")
+    run.add_argument("--resume", action="store_true",
+                     help="continue the run in --out (or the latest run of this scenario)")
+    run.add_argument("--no-report", action="store_true", help="skip the summary")
+    validate = sub.add_parser("validate", help="check scenario files without running them")
+    validate.add_argument("scenarios", type=Path, nargs="+")
+    validate.add_argument("--set", dest="overrides", action="append", default=[])
+    sub.add_parser("list", help="list tasks, strategies and scenario files")
+    report = sub.add_parser("report", help="write RESULTS_DIR/report/ from a results folder")
+    report.add_argument("results", type=Path)
+    report.add_argument("--baseline", action="append", help="baseline strategy (repeatable)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        if args.command == "run":
+            return _run(args)
+        if args.command == "validate":
+            return _validate(args)
+        if args.command == "list":
+            return _list()
+        if args.command == "report":
+            return _report(args)
+    except ScenarioError as error:
+        print(f"spo-des: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return EXIT_BAD_INPUT
+
+
+def _run(args: argparse.Namespace) -> int:
+    from spo_des.scenario import load_scenario
+    from spo_des.study import default_run_dir, latest_run_dir, run_scenario
+
+    overrides = list(args.overrides)
+    if args.replicates is not None:
+        overrides.append(f"replicates={args.replicates}")
+    scenario = load_scenario(args.scenario, overrides)
+    out = args.out
+    if out is None and args.resume:
+        out = latest_run_dir(scenario)
+        if out is None:
+            print(f"spo-des: error: no earlier run of {scenario.name} to resume", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    out = out or default_run_dir(scenario)
+    if (out / "manifest.json").exists() and not args.resume:
+        print(f"spo-des: error: {out} already holds a run; use --resume or another --out",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    bar = _progress_bar(scenario.name)
+    summary = run_scenario(scenario, out, overrides=overrides, jobs=args.jobs,
+                           progress=bar.update, report=not args.no_report)
+    bar.close()
+    print(f"results: {summary.folder}")
+    if not args.no_report:
+        print(f"summary: {summary.folder / 'report' / 'summary.md'}")
+    if summary.failures:
+        print(f"{len(summary.failures)} episode(s) failed (see failures.parquet):", file=sys.stderr)
+        for name, last_line in summary.failures:
+            print(f"  {name}: {last_line}", file=sys.stderr)
+        return EXIT_FAILURES
+    return 0
+
+
+class _Bar:
+    """A tqdm bar over episodes, fed (done, failed, total)."""
+
+    def __init__(self, name: str) -> None:
+        from tqdm import tqdm
+
+        self._bar = tqdm(total=0, desc=name, unit="episode", file=sys.stderr, dynamic_ncols=True)
+
+    def update(self, done: int, failed: int, total: int) -> None:
+        self._bar.total = total
+        self._bar.n = done
+        self._bar.set_postfix(failed=failed, refresh=False)
+        self._bar.refresh()
+
+    def close(self) -> None:
+        self._bar.close()
+
+
+def _progress_bar(name: str) -> _Bar:
+    return _Bar(name)
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from spo_des.scenario import load_scenario
+
+    for path in args.scenarios:
+        scenario = load_scenario(path, args.overrides)
+        points = len(scenario.points())
+        episodes = points * len(scenario.strategies) * scenario.replicates
+        print(f"{path}: ok ({scenario.task}, {len(scenario.strategies)} strategies, "
+              f"{points} point(s), {episodes} episodes)")
+    return 0
+
+
+def _list() -> int:
+    from spo_des.robot import TASKS
+    from spo_des.strategies import STRATEGIES
+
+    print("tasks:      " + ", ".join(sorted(TASKS)))
+    print("strategies: " + ", ".join(STRATEGIES))
+    files = sorted(SCENARIO_DIR.glob("*.yaml"))
+    print("scenarios:  " + (", ".join(p.stem for p in files) if files else f"(none in {SCENARIO_DIR}/)"))
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from spo_des.analysis import write_report
+
+    if not (args.results / "episodes.parquet").exists():
+        print(f"spo-des: error: {args.results} is not a results folder (no episodes.parquet)",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    path = write_report(args.results, baselines=args.baseline)
+    print(f"report: {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,100 @@
+"""Episode metrics (DESIGN §5) from the edge's tallies and the chunks' own counts."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from spo_des.cache import EdgeCache
+from spo_des.messages import Chunk
+from spo_des.strategies.base import Counters
+
+
+@dataclass
+class Accounting:
+    """Where every predicted step went: each is executed or discarded for one cause."""
+
+    generated_chunks: list[Chunk] = field(default_factory=list)
+    bytes_down: int = 0
+    lost: int = 0
+    left_at_end: int = 0
+
+    def close(self, cache: EdgeCache, counters: Counters) -> None:
+        """At the episode's end: what is still cached or in flight is discarded."""
+        self.left_at_end = cache.flush()
+        for chunk in self.generated_chunks:
+            unused = chunk.unused()
+            if unused:
+                chunk.discarded += unused
+                self.left_at_end += unused
+
+    @property
+    def generated(self) -> int:
+        return sum(chunk.horizon for chunk in self.generated_chunks)
+
+    @property
+    def executed(self) -> int:
+        return sum(chunk.executed for chunk in self.generated_chunks)
+
+
+def _percentile(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q)) if values else math.nan
+
+
+def episode_row(
+    *,
+    scenario: Any,
+    key: Any,
+    task: Any,
+    edge: Any,
+    counters: Counters,
+    accounting: Accounting,
+    cloud: Any,
+    outage_us: int,
+    rate_hz: float,
+    epsilon: float,
+) -> dict[str, Any]:
+    """One row of ``episodes.parquet`` (column order and types: results.EPISODE_SCHEMA)."""
+    dt_s = 1.0 / rate_hz
+    ticks = edge.ticks
+    checked = counters.hits + counters.misses + counters.empty_requests
+    discarded = counters.flushed + counters.stale + accounting.lost + accounting.left_at_end
+    staleness = edge.staleness_ms
+    return {
+        "scenario": scenario.name,
+        "point": key.point,
+        "point_label": key.point_label,
+        "strategy": key.strategy,
+        "strategy_kind": key.kind,
+        "replicate": key.replicate,
+        "task": task.name,
+        "success": bool(edge.success),
+        "subgoals_done": int(edge.subgoals_done),
+        "subgoals_total": int(task.n_subgoals),
+        "end_reason": edge.end_reason,
+        "ticks": ticks,
+        "sim_time_s": ticks * dt_s,
+        "exec_steps": edge.exec_steps,
+        "idle_s": (ticks - edge.exec_steps) * dt_s,
+        "hits": counters.hits,
+        "misses": counters.misses,
+        "empty_requests": counters.empty_requests,
+        "hit_rate": counters.hits / checked if checked else math.nan,
+        "requests": counters.requests,
+        "mean_K": float(np.mean(counters.horizons)) if counters.horizons else math.nan,
+        "pred_generated": accounting.generated,
+        "pred_executed": accounting.executed,
+        "pred_discarded": discarded,
+        "e_max": max(counters.errors) if counters.errors else math.nan,
+        "e_p95": _percentile(counters.errors, 95),
+        "staleness_p50_ms": _percentile(staleness, 50),
+        "staleness_p99_ms": _percentile(staleness, 99),
+        "bytes_up": edge.bytes_up,
+        "bytes_down": accounting.bytes_down,
+        "cloud_busy_s": cloud.busy_us / 1e6,
+        "outage_s": outage_us / 1e6,
+        "epsilon_base": float(epsilon),
+    }

@@ -1,0 +1,34 @@
+"""Orchestration strategies, by kind name."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from spo_des.strategies.base import Counters, Decision, EdgeView, Strategy
+from spo_des.strategies.blocking import Blocking
+from spo_des.strategies.cached import (
+    FixedTenStepCache,
+    OpenLoopChunk,
+    SpeculativePolicyOrchestration,
+    TopOneSpeculativeCache,
+)
+
+STRATEGIES: dict[str, type[Strategy]] = {
+    cls.kind: cls
+    for cls in (
+        Blocking,
+        TopOneSpeculativeCache,
+        FixedTenStepCache,
+        SpeculativePolicyOrchestration,
+        OpenLoopChunk,
+    )
+}
+
+
+def make_strategy(kind: str, params: Mapping[str, Any], view: EdgeView) -> Strategy:
+    """The strategy of ``kind`` with its scenario parameters."""
+    return STRATEGIES[kind](params, view)
+
+
+__all__ = ["STRATEGIES", "Counters", "Decision", "EdgeView", "Strategy", "make_strategy"]

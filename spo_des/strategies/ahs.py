@@ -1,0 +1,33 @@
+"""Adaptive Horizon Scaling: additive increase, multiplicative decrease (DESIGN §3)."""
+
+from __future__ import annotations
+
+import math
+
+
+class AdaptiveHorizon:
+    """K starts at ``k_min``; each later request grows it by β or, after a miss, divides it.
+
+    After a miss with error ``e_miss``: ``ρ = e_miss / ε_base``, ``K ← max(K_min, ⌊K/ρ⌋)``;
+    otherwise ``K ← min(K_max, K + β)``.
+    """
+
+    def __init__(self, *, k_min: int, k_max: int, beta: int, epsilon_base: float) -> None:
+        if not 1 <= k_min <= k_max:
+            raise ValueError(f"need 1 ≤ k_min ≤ k_max, got {k_min}, {k_max}")
+        self.k_min, self.k_max, self.beta = k_min, k_max, beta
+        self.epsilon_base = epsilon_base
+        self.k = k_min
+        self._first = True
+
+    def next(self, miss_error: float | None) -> int:
+        """Horizon for a new request; ``miss_error`` is the error of the miss before it."""
+        if self._first:
+            self._first = False
+            return self.k
+        if miss_error is None:
+            self.k = min(self.k_max, self.k + self.beta)
+        else:
+            rho = miss_error / self.epsilon_base
+            self.k = max(self.k_min, math.floor(self.k / rho))
+        return self.k

@@ -1,0 +1,126 @@
+"""``run_scenario``: a scenario file in, a complete results folder out."""
+
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from spo_des.run_folder import RunFolder
+from spo_des.runner import EpisodeJob, Progress, RunSummary, plan_jobs, run_jobs
+from spo_des.storage import atomic_write_json, atomic_write_text
+
+
+def default_run_dir(scenario: Any, root: Path = Path("results")) -> Path:
+    """``results/<scenario>/<run-id>``; the run id is the (host) start time, never used in the simulation."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return root / scenario.name / stamp
+
+
+def latest_run_dir(scenario: Any, root: Path = Path("results")) -> Path | None:
+    runs = sorted(p for p in (root / scenario.name).glob("*") if p.is_dir())
+    return runs[-1] if runs else None
+
+
+class Calibrator:
+    """ε-tube weights per distinct (task, control, calibration settings), computed once."""
+
+    def __init__(self) -> None:
+        self._cache: dict[tuple[Any, ...], np.ndarray] = {}
+
+    def __call__(self, scenario: Any) -> np.ndarray:
+        from spo_des.models.calibration import calibrate
+
+        control, cal = scenario.control, scenario.edge.calibration
+        key = (scenario.task, control.rate_hz, control.physics_substeps,
+               cal.episodes, cal.seed, cal.variance_floor, _checkpoint(scenario))
+        if key not in self._cache:
+            self._cache[key] = calibrate(
+                scenario.task,
+                control_dt_s=1.0 / control.rate_hz,
+                physics_substeps=control.physics_substeps,
+                episodes=cal.episodes,
+                seed=cal.seed,
+                variance_floor=cal.variance_floor,
+            ).weights
+        return self._cache[key]
+
+
+def _checkpoint(scenario: Any) -> str:
+    return str(getattr(scenario.model, "checkpoint", "") or "")
+
+
+def _versions() -> dict[str, str]:
+    import importlib.metadata as md
+
+    versions = {"python": platform.python_version()}
+    for name in ("spo-des", "simpy", "pybullet", "numpy", "scipy", "pyarrow", "pandas"):
+        try:
+            versions[name] = md.version(name)
+        except md.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def manifest(scenario: Any, jobs: list[EpisodeJob], overrides: Sequence[str]) -> dict[str, Any]:
+    points = {job.key.point: job.key.point_label for job in jobs}
+    return {
+        "scenario": scenario.name,
+        "source": scenario.source,
+        "run_id": "",
+        "seed": scenario.seed,
+        "replicates": scenario.replicates,
+        "overrides": list(overrides),
+        "points": [
+            {"index": p.index, "label": p.label, "values": p.values} for p in scenario.points()
+        ] if points else [],
+        "strategies": [
+            {"label": s.label, "kind": s.kind, "params": dict(s.params)}
+            for s in scenario.strategies
+        ],
+        "expected_episodes": [
+            {"point": j.key.point, "strategy": j.key.strategy, "replicate": j.key.replicate}
+            for j in jobs
+        ],
+        "versions": _versions(),
+    }
+
+
+def run_scenario(
+    scenario: Any,
+    out_dir: Path,
+    *,
+    overrides: Sequence[str] = (),
+    jobs: int | None = None,
+    progress: Progress | None = None,
+    report: bool = True,
+) -> RunSummary:
+    """Run (or resume, when ``out_dir`` holds committed episodes) and write the summary."""
+    started = time.time()  # host clock for the manifest's timings only
+    folder = RunFolder(out_dir)
+    folder.scenario_name = scenario.name
+    atomic_write_text(out_dir / "scenario.yaml",
+                      yaml.safe_dump(scenario.resolved, sort_keys=False, allow_unicode=True))
+    atomic_write_text(out_dir / "overrides.txt", "".join(f"{o}\n" for o in overrides))
+    planned = plan_jobs(scenario, Calibrator())
+    info = manifest(scenario, planned, overrides)
+    info["run_id"] = out_dir.name
+    atomic_write_json(out_dir / "manifest.json", info)
+    workers = jobs if jobs is not None else (os.cpu_count() or 1)
+    summary = run_jobs(folder, planned, workers=workers, progress=progress)
+    info["timings"] = {"wall_s": round(time.time() - started, 3), "workers": workers,
+                       "ran": summary.ran, "skipped": summary.skipped,
+                       "failed": len(summary.failures)}
+    atomic_write_json(out_dir / "manifest.json", info)
+    if report:
+        from spo_des.analysis import write_summary
+
+        write_summary(out_dir)
+    return summary
