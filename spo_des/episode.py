@@ -43,6 +43,7 @@ class EpisodeKey:
 class EpisodeResult:
     row: dict[str, Any]
     ticks: pa.Table
+    physics_steps: int = 0  # stepSimulation calls, edge world and cloud replica together
 
 
 def run_episode(scenario: Any, key: EpisodeKey, weights: FloatArray) -> EpisodeResult:
@@ -60,8 +61,10 @@ def run_episode(scenario: Any, key: EpisodeKey, weights: FloatArray) -> EpisodeR
     policy, world_model = make_models(scenario, task)
     try:
         world.reset(streams["task_init"])
-        return _simulate(scenario, key, weights, streams, task, world, policy, world_model,
-                         lambda s: hold_action(task, s))
+        result = _simulate(scenario, key, weights, streams, task, world, policy, world_model,
+                           lambda s: hold_action(task, s))
+        result.physics_steps = world.physics_steps + _physics_steps(world_model)
+        return result
     finally:
         world.close()
         for model in (policy, world_model):
@@ -152,6 +155,11 @@ def _simulate(scenario, key, weights, streams, task, world, policy, world_model,
     )
     table = trace.to_table(point=key.point, strategy=key.strategy, replicate=key.replicate)
     return EpisodeResult(row, table)
+
+
+def _physics_steps(model: Any) -> int:
+    replica = getattr(model, "world", None)
+    return int(getattr(replica, "physics_steps", 0))
 
 
 def _strategy_params(scenario: Any, key: EpisodeKey) -> dict[str, Any]:

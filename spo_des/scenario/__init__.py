@@ -1,1 +1,58 @@
-"""Scenario files: loading, validation, overrides."""
+"""Scenario files: loading, validation, overrides, sweeps (see docs/scenarios.md)."""
+
+from spo_des.scenario.errors import OVERRIDE_SOURCE, ScenarioError
+from spo_des.scenario.events import (
+    CloudSpeedEvent,
+    Event,
+    LinkBandwidthEvent,
+    LinkDelayEvent,
+    OutageEvent,
+    PushEvent,
+)
+from spo_des.scenario.fields import FieldError, Fields
+from spo_des.scenario.resolve import dump_scenario
+from spo_des.scenario.scenario import Scenario, load_scenario, parse_scenario
+from spo_des.scenario.sections import (
+    CalibrationConfig,
+    CloudConfig,
+    ControlConfig,
+    DriftConfig,
+    EdgeConfig,
+    ModelConfig,
+    PushesConfig,
+    ReportConfig,
+    SensorNoiseConfig,
+)
+from spo_des.scenario.strategies import STRATEGY_PARAMS, StrategySpec
+from spo_des.scenario.sweep import Sweep, SweepAxis, SweepPoint
+
+__all__ = [
+    "OVERRIDE_SOURCE",
+    "STRATEGY_PARAMS",
+    "CalibrationConfig",
+    "CloudConfig",
+    "CloudSpeedEvent",
+    "ControlConfig",
+    "DriftConfig",
+    "EdgeConfig",
+    "Event",
+    "FieldError",
+    "Fields",
+    "LinkBandwidthEvent",
+    "LinkDelayEvent",
+    "ModelConfig",
+    "OutageEvent",
+    "PushEvent",
+    "PushesConfig",
+    "ReportConfig",
+    "Scenario",
+    "ScenarioError",
+    "SensorNoiseConfig",
+    "StrategySpec",
+    "Sweep",
+    "SweepAxis",
+    "SweepPoint",
+    "dump_scenario",
+    "load_scenario",
+    "parse_scenario",
+]

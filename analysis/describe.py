@@ -1,0 +1,168 @@
+"""The scenario of a run, in plain words, for the top of the report.
+
+The resolved scenario.yaml is read as a plain mapping; any field may be absent (an
+older run, a hand-written folder) and is then shown as "—" rather than guessed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+DASH = "—"
+
+
+def pick(doc: object, path: str) -> Any:
+    """The value at a dotted path of nested mappings, or None when any part is absent."""
+    node = doc
+    for part in path.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def show(value: object, unit: str = "") -> str:
+    """A scalar as text with its unit; absent values as a dash."""
+    if value is None or value == "":
+        return DASH
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, dict):
+        return "(" + ", ".join(f"{k} {show(v)}" for k, v in value.items()) + ")"
+    text = " ".join(str(value).split())  # folded YAML text keeps newlines
+    return f"{text} {unit}" if unit else text
+
+
+def _delay(link: object) -> str:
+    dist = pick(link, "delay.distribution")
+    mean = show(pick(link, "delay.mean_ms"), "ms")
+    jitter = show(pick(link, "delay.jitter_ms"), "ms")
+    text = f"delay {mean} ± {jitter} jitter"
+    corr = pick(link, "delay.correlation")
+    if corr:
+        text += f" (correlation {show(corr)})"
+    if dist:
+        text += f", {dist} distribution"
+    if pick(link, "delay.samples_file"):
+        text += f" from samples {pick(link, 'delay.samples_file')}"
+    return text
+
+
+def _loss(link: object) -> str:
+    model = pick(link, "loss.model")
+    p = pick(link, "loss.p")
+    if model is None and p is None:
+        return f"loss {DASH}"
+    if model == "none":
+        return "no loss"
+    if model in ("gilbert_elliott", "gilbert-elliott", "ge"):
+        parts = ", ".join(
+            f"{k}={show(pick(link, 'loss.' + k))}" for k in ("p", "r", "one_minus_h", "one_minus_k")
+        )
+        return f"Gilbert–Elliott loss ({parts})"
+    rate = f"{100 * float(p):g}%" if isinstance(p, (int, float)) else DASH
+    return f"{show(model) if model else 'random'} loss {rate}"
+
+
+def describe_link(name: str, link: object) -> str:
+    """One line for one direction of the network."""
+    if not isinstance(link, dict):
+        return f"{name}: {DASH}"
+    transport = show(pick(link, "transport"))
+    rto = pick(link, "rto_ms")
+    transport += f" (RTO {show(rto, 'ms')})" if rto is not None else ""
+    bandwidth = show(pick(link, "bandwidth_mbps"), "Mbit/s")
+    trace = pick(link, "trace_file")
+    extra = f", delay trace {trace}" if trace else ""
+    return (
+        f"{name}: {_delay(link)}; {_loss(link)}; bandwidth {bandwidth}; "
+        f"transport {transport}; ordering {show(pick(link, 'ordering'))}{extra}"
+    )
+
+
+def describe_outages(outages: object) -> str:
+    """Outage (handover) process in one line."""
+    mode = pick(outages, "mode")
+    sources = pick(outages, "sources")
+    if not sources:
+        return f"outages: none (mode {show(mode)})" if mode else f"outages: {DASH}"
+    parts = []
+    for source in sources:
+        parts.append(show(source)[1:-1] if isinstance(source, dict) else show(source))
+    return f"outages ({show(mode)} packets during an outage): " + "; ".join(parts)
+
+
+def describe_strategies(strategies: object) -> list[str]:
+    """One line per strategy label: its kind and parameters."""
+    if not isinstance(strategies, dict) or not strategies:
+        return [f"strategies: {DASH}"]
+    lines = []
+    for label, spec in strategies.items():
+        spec = spec if isinstance(spec, dict) else {}
+        params = ", ".join(f"{k}={show(v)}" for k, v in spec.items() if k != "strategy")
+        lines.append(
+            f"`{label}`: {show(spec.get('strategy'))}" + (f" ({params})" if params else "")
+        )
+    return lines
+
+
+def _epsilon(scenario: dict[str, Any], used: Sequence[float]) -> str:
+    """ε_base as configured, or the calibrated value(s) the episodes report."""
+    configured = pick(scenario, "edge.epsilon_base")
+    if configured is not None:
+        return show(configured)
+    values = sorted({round(float(v), 6) for v in used if v == v})
+    if not values:
+        return DASH
+    return "calibrated: " + ", ".join(f"{v:g}" for v in values)
+
+
+def _drift(drift: object) -> str:
+    """Execution drift (noise, model mismatch, pushes), every field as given."""
+    if not isinstance(drift, dict) or not drift:
+        return f"Drift: {DASH}"
+    return "Drift: " + "; ".join(f"{k} {show(v)}" for k, v in drift.items())
+
+
+def describe_scenario(
+    scenario: dict[str, Any], manifest: dict[str, Any], epsilon_used: Sequence[float] = ()
+) -> list[str]:
+    """Bullet lines that say what was simulated, in the order a reader asks."""
+    rate = pick(scenario, "control.rate_hz")
+    lines = [
+        f"Scenario: {show(scenario.get('name') or manifest.get('scenario'))} — "
+        f"{show(scenario.get('description'))}",
+        f"Task: {show(scenario.get('task'))}",
+        f"Control: {show(rate, 'Hz')}, {show(pick(scenario, 'control.physics_substeps'))} "
+        f"physics substeps per tick, at most {show(pick(scenario, 'control.max_steps'))} "
+        f"executed steps or {show(pick(scenario, 'control.time_limit_s'), 's')} simulated",
+        "Network " + describe_link("uplink", pick(scenario, "network.uplink")),
+        "Network " + describe_link("downlink", pick(scenario, "network.downlink")),
+        "Network " + describe_outages(scenario.get("outages")),
+        f"Cloud: {show(pick(scenario, 'cloud.servers'))} server(s), inference "
+        f"{show(pick(scenario, 'cloud.base_ms'), 'ms')} + "
+        f"{show(pick(scenario, 'cloud.per_step_ms'), 'ms')} per predicted step "
+        f"(spread {show(pick(scenario, 'cloud.spread'))})",
+        f"Model: {show(pick(scenario, 'model.kind'))}"
+        + (
+            f", checkpoint {pick(scenario, 'model.checkpoint')}"
+            if pick(scenario, "model.checkpoint")
+            else ""
+        ),
+        f"Edge: ε_base {_epsilon(scenario, epsilon_used)}, verify alignment "
+        f"{show(pick(scenario, 'edge.verify_alignment'))}, SafeStop "
+        f"{show(pick(scenario, 'edge.safe_stop'))}",
+        *("Strategy " + line for line in describe_strategies(scenario.get("strategies"))),
+        f"Seed {show(scenario.get('seed', manifest.get('seed')))}, "
+        f"{show(scenario.get('replicates', manifest.get('replicates')))} replicate(s) "
+        "per strategy and sweep point",
+    ]
+    lines.append(_drift(scenario.get("drift")))
+    events = scenario.get("events")
+    lines.append(f"Scripted events: {len(events) if isinstance(events, list) else DASH}")
+    sweep = scenario.get("sweep")
+    if isinstance(sweep, dict) and sweep:
+        grid = "; ".join(f"{k} ∈ {v}" for k, v in sweep.items())
+        lines.append(f"Sweep: {grid}")
+    return lines

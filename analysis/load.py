@@ -1,0 +1,129 @@
+"""Reading a run folder into pandas, and checking it is complete.
+
+The analysis reads result files only: the resolved scenario, the manifest and the
+parquet tables whose columns `spo_des.results` defines. A table that is absent
+(no ticks recorded, nothing failed) loads as an empty frame with the right columns,
+so every later step can assume the columns exist.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import yaml
+
+from spo_des.results import EPISODE_KEY, EPISODE_SCHEMA, FAILURE_SCHEMA, TICK_SCHEMA
+
+
+@dataclass(frozen=True)
+class Results:
+    """Everything a run folder holds, as frames and plain dicts."""
+
+    run_dir: Path
+    episodes: pd.DataFrame
+    ticks: pd.DataFrame
+    failures: pd.DataFrame
+    scenario: dict[str, Any]
+    manifest: dict[str, Any]
+    missing: pd.DataFrame = field(repr=False)
+
+    @property
+    def strategies(self) -> list[str]:
+        """Strategy labels in the order the manifest lists them."""
+        return ordered_strategies(self.manifest, self.episodes)
+
+    @property
+    def points(self) -> list[int]:
+        """Sweep point indices in manifest order."""
+        listed = [int(p["index"]) for p in self.manifest.get("points", []) if "index" in p]
+        seen = sorted(set(self.episodes["point"].astype(int)) - set(listed))
+        return listed + seen if listed else seen or [0]
+
+    def point_label(self, point: int) -> str:
+        """Human label of a sweep point ('rtt_ms=100'), or the index when unnamed."""
+        for entry in self.manifest.get("points", []):
+            if int(entry.get("index", -1)) == point and entry.get("label"):
+                return str(entry["label"])
+        rows = self.episodes.loc[self.episodes["point"] == point, "point_label"]
+        return str(rows.iloc[0]) if len(rows) and rows.iloc[0] else f"point {point}"
+
+
+def ordered_strategies(manifest: dict[str, Any], episodes: pd.DataFrame) -> list[str]:
+    """Manifest order first, then any label seen only in the episodes (sorted)."""
+    listed = [str(s["label"]) for s in manifest.get("strategies", []) if "label" in s]
+    extra = sorted(set(episodes["strategy"].astype(str)) - set(listed))
+    return listed + extra
+
+
+def _read_table(path: Path, schema: pa.Schema) -> pd.DataFrame:
+    """A parquet file as a frame, or an empty frame of the schema when absent."""
+    table = pq.read_table(path) if path.exists() else schema.empty_table()
+    return table.to_pandas()
+
+
+def _read_yaml(path: Path) -> dict[str, Any]:
+    if not path.exists():
+        return {}
+    data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    return data if isinstance(data, dict) else {}
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    if not path.exists():
+        return {}
+    data = json.loads(path.read_text(encoding="utf-8"))
+    return data if isinstance(data, dict) else {}
+
+
+def find_missing(
+    manifest: dict[str, Any], episodes: pd.DataFrame, failures: pd.DataFrame
+) -> pd.DataFrame:
+    """Expected episodes that have no row in episodes.parquet, with the reason.
+
+    The reason is the recorded error when failures.parquet holds the episode, else
+    'not written' (an interrupted run). A failure recorded for an episode that was
+    later written (a resumed run) does not count as missing.
+    """
+    expected = pd.DataFrame(manifest.get("expected_episodes", []), columns=EPISODE_KEY)
+    columns = [*EPISODE_KEY, "reason"]
+    if failures.empty and expected.empty:
+        return pd.DataFrame(columns=columns)
+    fail = failures[[*EPISODE_KEY, "error"]].rename(columns={"error": "reason"})
+    wanted = pd.concat([expected, fail[EPISODE_KEY]]).astype(
+        {"point": "int64", "strategy": "str", "replicate": "int64"}
+    )
+    wanted = wanted.drop_duplicates()
+    have = episodes[EPISODE_KEY].astype({"point": "int64", "replicate": "int64"})
+    merged = wanted.merge(have, on=EPISODE_KEY, how="left", indicator=True)
+    absent = merged.loc[merged["_merge"] == "left_only", EPISODE_KEY]
+    fail = fail.astype({"point": "int64", "replicate": "int64"}).drop_duplicates(EPISODE_KEY)
+    absent = absent.merge(fail, on=EPISODE_KEY, how="left")
+    absent["reason"] = absent["reason"].fillna("not written").astype(str)
+    return absent.sort_values(EPISODE_KEY, kind="stable").reset_index(drop=True)[columns]
+
+
+def load(run_dir: Path | str) -> Results:
+    """Load ``results/<scenario>/<run-id>/`` into a :class:`Results`."""
+    root = Path(run_dir)
+    if not (root / "episodes.parquet").exists() and not (root / "manifest.json").exists():
+        raise FileNotFoundError(f"{root}: no episodes.parquet or manifest.json; not a run folder")
+    episodes = _read_table(root / "episodes.parquet", EPISODE_SCHEMA)
+    ticks = _read_table(root / "ticks.parquet", TICK_SCHEMA)
+    failures = _read_table(root / "failures.parquet", FAILURE_SCHEMA)
+    manifest = _read_json(root / "manifest.json")
+    episodes = episodes.sort_values(EPISODE_KEY, kind="stable").reset_index(drop=True)
+    return Results(
+        run_dir=root,
+        episodes=episodes,
+        ticks=ticks,
+        failures=failures,
+        scenario=_read_yaml(root / "scenario.yaml"),
+        manifest=manifest,
+        missing=find_missing(manifest, episodes, failures),
+    )

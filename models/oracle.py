@@ -1,0 +1,64 @@
+"""The oracle models: the task's expert as the policy, a PyBullet replica as the world model.
+
+The replica is a second ``World`` with its own DIRECT client, living on the cloud side.
+It is only as right as its ``Dynamics``: with the edge's own friction and mass it
+reproduces the edge's next state (up to the solver's warm start), with other values
+it predicts a slightly different world, which is how edge drift reaches the tube.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from spo_des.models.protocols import FloatArray
+
+from spo_des.robot import NO_MISMATCH, Dynamics, Task, World
+
+
+class ExpertPolicy:
+    """``Policy`` that answers with the task's scripted expert."""
+
+    def __init__(self, task: Task) -> None:
+        self.task = task
+
+    def act(self, states: FloatArray) -> FloatArray:
+        """``states[N, d_s]`` → ``actions[N, d_a]``."""
+        return self.task.expert(np.atleast_2d(states))
+
+    def close(self) -> None:
+        """Release the expert's kinematics client."""
+        self.task.close()
+
+
+class OracleWorldModel:
+    """``WorldModel`` that sets a cloud-side replica to each state and steps it one tick."""
+
+    def __init__(
+        self,
+        task: Task,
+        *,
+        control_dt_s: float,
+        physics_substeps: int,
+        dynamics: Dynamics = NO_MISMATCH,
+    ) -> None:
+        self.world = World(
+            task,
+            control_dt_s=control_dt_s,
+            physics_substeps=physics_substeps,
+            dynamics=dynamics,
+        )
+
+    def step(self, states: FloatArray, actions: FloatArray) -> FloatArray:
+        """``states[N, d_s]``, ``actions[N, d_a]`` → ``next_states[N, d_s]``; rows independent."""
+        states = np.atleast_2d(states)
+        actions = np.atleast_2d(actions)
+        out = np.empty_like(states)
+        for i in range(states.shape[0]):
+            self.world.set_state(states[i])
+            self.world.apply(actions[i])
+            self.world.step()
+            out[i] = self.world.state()
+        return out
+
+    def close(self) -> None:
+        """Disconnect the replica."""
+        self.world.close()

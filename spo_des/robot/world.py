@@ -1,0 +1,259 @@
+"""The PyBullet world: a Franka Panda on a plane plus one task's objects.
+
+One DIRECT client per ``World`` (never GUI, never the default client), so that the
+edge robot and the cloud's replica never share physics. ``step`` is the only place
+where physics is stepped; the low-level servo (joint velocity motors, finger position
+motors) is a PyBullet motor, so it is solved in every substep of every step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as pb
+import pybullet_data
+
+from spo_des.models.protocols import FloatArray
+from spo_des.robot import panda
+from spo_des.robot.geometry import IDENTITY
+from spo_des.robot.task import N_ARM_JOINTS, Task
+
+GRAVITY_M_S2 = 9.81
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """Edge-vs-cloud mismatch, applied to the task objects (lateral friction, mass)."""
+
+    friction_scale: float = 1.0
+    mass_scale: float = 1.0
+
+
+#: The edge's own dynamics: what a replica uses unless told of a mismatch.
+NO_MISMATCH = Dynamics()
+
+
+def hold_action(task: Task, state: FloatArray) -> FloatArray:
+    """The ``zero_velocity`` SafeStop: arm still, gripper keeps its commanded state."""
+    gripper = state[task.components()["gripper_cmd"]]
+    return np.concatenate([np.zeros(N_ARM_JOINTS), gripper])
+
+
+def _signed(quat: Sequence[float], reference: Sequence[float]) -> Sequence[float]:
+    """``geometry.canonical`` for one quaternion, in plain Python: state() runs every tick."""
+    dot = sum(a * b for a, b in zip(quat, reference, strict=True))
+    return quat if dot >= 0.0 else [-v for v in quat]
+
+
+class World:
+    """A simulated robot cell; the state vector is everything that determines its future.
+
+    The finger coupling that the URDF declares as a mimic joint (ignored by PyBullet)
+    is realised by giving both fingers the same position target and force limit rather
+    than a gear constraint: the constraint would add solver state that the state vector
+    cannot carry, while identical targets squeeze a block from both sides with equal
+    force and leave each finger fully described by its own position and velocity.
+    """
+
+    def __init__(
+        self,
+        task: Task,
+        *,
+        control_dt_s: float,
+        physics_substeps: int,
+        dynamics: Dynamics = NO_MISMATCH,
+    ) -> None:
+        self.task = task
+        self.d_s = task.d_s
+        self.d_a = task.d_a
+        self.physics_substeps = physics_substeps
+        self.physics_steps = 0
+        self.dynamics = dynamics
+        self.client = pb.connect(pb.DIRECT)
+        cid = self.client
+        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=cid)
+        pb.setGravity(0.0, 0.0, -GRAVITY_M_S2, physicsClientId=cid)
+        pb.setTimeStep(control_dt_s / physics_substeps, physicsClientId=cid)
+        pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=cid)
+        self.plane = pb.loadURDF("plane.urdf", physicsClientId=cid)
+        self.robot = pb.loadURDF("franka_panda/panda.urdf", useFixedBase=True, physicsClientId=cid)
+        self._couple_fingers()
+        self.objects: dict[str, int] = {}
+        self.gripper_cmd = panda.GRIPPER_OPEN
+        task.build_scene(self)
+        self._comp = task.components()
+        self._movable = tuple(o.name for o in task.objects if o.movable)
+        self._names = tuple(o.name for o in task.objects)
+        self._set_robot(np.asarray(panda.HOME_Q), np.zeros(N_ARM_JOINTS), panda.GRIPPER_OPEN)
+        # Every reset and set_state starts from this snapshot, so no contact cache or
+        # solver warm start survives from an earlier episode or an earlier query.
+        self._clean = pb.saveState(physicsClientId=cid)
+
+    def _couple_fingers(self) -> None:
+        """Gear the two fingers together (ratio −1 in PyBullet's sign convention)."""
+        gear = pb.createConstraint(
+            self.robot,
+            panda.FINGER_JOINTS[0],
+            self.robot,
+            panda.FINGER_JOINTS[1],
+            jointType=pb.JOINT_GEAR,
+            jointAxis=[1, 0, 0],
+            parentFramePosition=[0, 0, 0],
+            childFramePosition=[0, 0, 0],
+            physicsClientId=self.client,
+        )
+        pb.changeConstraint(
+            gear,
+            gearRatio=-1,
+            erp=0.1,
+            maxForce=panda.FINGER_COUPLING_FORCE_N,
+            physicsClientId=self.client,
+        )
+
+    def add_object(self, name: str, body: int) -> None:
+        """Register a task body under ``name`` and apply the dynamics mismatch to it."""
+        info = pb.getDynamicsInfo(body, -1, physicsClientId=self.client)
+        mass, friction = info[0], info[1]
+        pb.changeDynamics(
+            body,
+            -1,
+            mass=mass * self.dynamics.mass_scale,
+            lateralFriction=friction * self.dynamics.friction_scale,
+            linearDamping=0.0,  # no air drag: a free body keeps impulse/mass exactly
+            physicsClientId=self.client,
+        )
+        self.objects[name] = body
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Home the arm, open the gripper and let the task place its objects from ``rng``."""
+        pb.restoreState(self._clean, physicsClientId=self.client)
+        self._set_robot(np.asarray(panda.HOME_Q), np.zeros(N_ARM_JOINTS), panda.GRIPPER_OPEN)
+        self.task.init_episode(self, rng)
+
+    def place(self, name: str, pose: Sequence[float]) -> None:
+        """Put object ``name`` at ``pose`` (x, y, z, qx, qy, qz, qw), at rest."""
+        body = self.objects[name]
+        cid = self.client
+        pb.resetBasePositionAndOrientation(body, pose[:3], pose[3:7], physicsClientId=cid)
+        pb.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=cid)
+
+    def state(self) -> FloatArray:
+        """The true state vector (float64, ``d_s``), in the task's layout."""
+        cid = self.client
+        joints = pb.getJointStates(self.robot, panda.ALL_JOINTS, physicsClientId=cid)
+        link = pb.getLinkState(
+            self.robot, panda.EE_LINK, computeForwardKinematics=1, physicsClientId=cid
+        )
+        q = [j[0] for j in joints]
+        dq = [j[1] for j in joints]
+        ee_q = _signed(link[5], panda.EE_DOWN_QUAT)
+        parts: list[float] = [*q[:7], *dq[:7], *q[7:], *dq[7:], *link[4], *ee_q, self.gripper_cmd]
+        for name in self._names:
+            body = self.objects[name]
+            pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
+            parts += [*pos, *_signed(orn, IDENTITY)]
+            if name in self._movable:
+                lin, ang = pb.getBaseVelocity(body, physicsClientId=cid)
+                parts += [*lin, *ang]
+        return np.asarray(parts, dtype=np.float64)
+
+    def set_state(self, state: FloatArray) -> None:
+        """Set every body from ``state``; the end-effector pose follows from the joints.
+
+        The motor command becomes the hold action of ``state``, so a ``step`` without
+        an ``apply`` is also a pure function of the state.
+        """
+        c = self._comp
+        cid = self.client
+        pb.restoreState(self._clean, physicsClientId=cid)
+        arm_q, arm_dq = state[c["joint_pos"]], state[c["joint_vel"]]
+        fingers, finger_vel = state[c["fingers"]], state[c["finger_vel"]]
+        q = np.concatenate([arm_q, fingers])
+        dq = np.concatenate([arm_dq, finger_vel])
+        for joint, pos, vel in zip(panda.ALL_JOINTS, q, dq, strict=True):
+            pb.resetJointState(self.robot, joint, pos, vel, physicsClientId=cid)
+        for name in self._names:
+            body = self.objects[name]
+            pose = state[c[f"{name}.pose"]]
+            pb.resetBasePositionAndOrientation(body, pose[:3], pose[3:], physicsClientId=cid)
+            if name in self._movable:
+                vel = state[c[f"{name}.vel"]]
+                pb.resetBaseVelocity(body, vel[:3], vel[3:], physicsClientId=cid)
+        self.apply(hold_action(self.task, state))
+
+    def apply(self, action: FloatArray) -> None:
+        """Command the servo for the next ``step``: arm joint velocities, gripper open/close."""
+        cid = self.client
+        velocities = np.clip(action[:N_ARM_JOINTS], -panda.ARM_VEL_LIMIT, panda.ARM_VEL_LIMIT)
+        pb.setJointMotorControlArray(
+            self.robot,
+            panda.ARM_JOINTS,
+            pb.VELOCITY_CONTROL,
+            targetVelocities=velocities,
+            forces=panda.ARM_FORCE_LIMIT,
+            physicsClientId=cid,
+        )
+        self.gripper_cmd = panda.GRIPPER_OPEN if action[N_ARM_JOINTS] > 0 else panda.GRIPPER_CLOSED
+        target = panda.FINGER_OPEN_M if self.gripper_cmd > 0 else panda.FINGER_CLOSED_M
+        for joint in panda.FINGER_JOINTS:
+            pb.setJointMotorControl2(
+                self.robot,
+                joint,
+                pb.POSITION_CONTROL,
+                targetPosition=target,
+                force=panda.GRIP_FORCE_N,
+                maxVelocity=panda.FINGER_VEL_LIMIT,
+                physicsClientId=cid,
+            )
+
+    def _set_robot(self, q: FloatArray, dq: FloatArray, gripper_cmd: float) -> None:
+        """Arm at ``q``/``dq``, fingers at the gripper command's target, servo holding."""
+        finger = panda.FINGER_OPEN_M if gripper_cmd > 0 else panda.FINGER_CLOSED_M
+        for joint, pos, vel in zip(panda.ARM_JOINTS, q, dq, strict=True):
+            pb.resetJointState(self.robot, joint, pos, vel, physicsClientId=self.client)
+        for joint in panda.FINGER_JOINTS:
+            pb.resetJointState(self.robot, joint, finger, 0.0, physicsClientId=self.client)
+        self.apply(np.concatenate([np.zeros(N_ARM_JOINTS), [gripper_cmd]]))
+
+    def step(self) -> None:
+        """Advance one control tick: exactly ``physics_substeps`` stepSimulation calls."""
+        for _ in range(self.physics_substeps):
+            pb.stepSimulation(physicsClientId=self.client)
+        self.physics_steps += self.physics_substeps
+
+    def push(self, target: str, impulse_ns: Sequence[float]) -> None:
+        """Instantaneous impulse (N·s): the target's velocity changes by impulse/mass.
+
+        ``'arm'`` pushes the end-effector, taken as a body of ``panda.EE_MASS_KG``; its
+        velocity change is mapped onto the joints through the Jacobian pseudo-inverse
+        (the servo then fights it back, as a real arm's controller would).
+        """
+        impulse = np.asarray(impulse_ns, dtype=np.float64)
+        cid = self.client
+        if target == "arm":
+            joints = pb.getJointStates(self.robot, panda.ALL_JOINTS, physicsClientId=cid)
+            q = np.array([j[0] for j in joints])
+            dq = np.array([j[1] for j in joints])
+            jac = panda.jacobian(cid, self.robot, q)[:3]
+            dq[:N_ARM_JOINTS] += np.linalg.pinv(jac) @ (impulse / panda.EE_MASS_KG)
+            for joint, pos, vel in zip(panda.ALL_JOINTS, q, dq, strict=True):
+                pb.resetJointState(self.robot, joint, pos, vel, physicsClientId=cid)
+            return
+        if target not in self._movable:
+            raise ValueError(f"push target {target!r}: expected 'arm' or one of {self._movable}")
+        body = self.objects[target]
+        mass = pb.getDynamicsInfo(body, -1, physicsClientId=cid)[0]
+        lin, ang = pb.getBaseVelocity(body, physicsClientId=cid)
+        pb.resetBaseVelocity(body, np.asarray(lin) + impulse / mass, ang, physicsClientId=cid)
+
+    def evaluate(self) -> tuple[bool, int]:
+        """(success, sub-goals done) on the true state."""
+        return self.task.evaluate(self.state())
+
+    def close(self) -> None:
+        """Disconnect the PyBullet client (idempotent)."""
+        if self.client >= 0:
+            pb.disconnect(physicsClientId=self.client)
+            self.client = -1

@@ -1,0 +1,192 @@
+"""A scenario: one experiment, read from a YAML file and validated before any work starts.
+
+``load_scenario`` reads the file (keeping each field's line), applies ``--set``
+overrides to the raw document, and hands it to ``parse_scenario``, which validates
+every section and every sweep point. Any problem is one :class:`ScenarioError`
+naming the file, the line and the dotted path of the offending field.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from spo_des.scenario import resolve
+from spo_des.scenario.document import TOP, read_document
+from spo_des.scenario.errors import Origins, ScenarioError
+from spo_des.scenario.events import Event, parse_events
+from spo_des.scenario.fields import FieldError, Fields, describe
+from spo_des.scenario.overrides import apply_overrides
+from spo_des.scenario.sections import (
+    CloudConfig,
+    ControlConfig,
+    DriftConfig,
+    EdgeConfig,
+    ModelConfig,
+    ReportConfig,
+    parse_cloud,
+    parse_control,
+    parse_drift,
+    parse_edge,
+    parse_model,
+    parse_report,
+)
+from spo_des.scenario.strategies import StrategySpec, parse_strategies
+from spo_des.scenario.sweep import Sweep, SweepPoint, blame, expand, parse_sweep
+
+if TYPE_CHECKING:
+    # Imported for real inside _build: the network parsers import spo_des.scenario.fields,
+    # and so this package, first.
+    from spo_des.network.config import NetworkConfig, OutagesConfig
+
+TOP_LEVEL_FIELDS = (
+    "name", "description", "task", "control", "network", "outages", "events", "cloud",
+    "model", "edge", "drift", "strategies", "seed", "replicates", "report", "sweep",
+)  # fmt: skip
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")  # it names the results folder
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything one experiment needs, defaults filled in.
+
+    Two scenarios are equal when they describe the same experiment: where they were
+    read from (``source``, ``base_dir``) and their serialised forms do not count.
+    """
+
+    name: str
+    description: str
+    source: str = field(compare=False)
+    base_dir: Path = field(compare=False)
+    task: str
+    control: ControlConfig
+    network: NetworkConfig
+    outages: OutagesConfig
+    events: tuple[Event, ...]
+    cloud: CloudConfig
+    model: ModelConfig
+    edge: EdgeConfig
+    drift: DriftConfig
+    strategies: tuple[StrategySpec, ...]
+    seed: int
+    replicates: int
+    report: ReportConfig
+    sweep: Sweep
+    resolved: dict[str, Any] = field(compare=False, repr=False)
+    #: The validated document before defaults (with any overrides); sweeps start from it.
+    document: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    def points(self) -> list[SweepPoint]:
+        """The sweep's points in product order; a scenario without a sweep is one point."""
+        if not self.sweep.axes:
+            return [SweepPoint(0, "", {}, self)]
+        base = {key: value for key, value in self.document.items() if key != "sweep"}
+        points = []
+        for index, label, values, document in expand(self.sweep, base):
+            try:
+                scenario = _validate(document, self.source, self.base_dir, Origins(self.source))
+            except ScenarioError as error:
+                raise blame(self.sweep, error, index, label) from None
+            points.append(SweepPoint(index, label, values, scenario))
+        return points
+
+    def strategy(self, label: str) -> StrategySpec:
+        """The strategy with this label (KeyError if there is none)."""
+        for spec in self.strategies:
+            if spec.label == label:
+                return spec
+        raise KeyError(label)
+
+
+def load_scenario(path: Path, overrides: Sequence[str] = ()) -> Scenario:
+    """Read, override and validate a scenario file (every sweep point included)."""
+    path = Path(path)
+    source = str(path)
+    document, lines = read_document(path, source)
+    origins = Origins(source, lines)
+    if document is None:
+        document = {}
+    if not isinstance(document, dict):
+        raise ScenarioError(
+            source, TOP, lines.get(TOP), f"expected a mapping, got {describe(document)}"
+        )
+    apply_overrides(document, overrides, origins)
+    scenario = _validate(document, source, path.resolve().parent, origins)
+    scenario.points()
+    return scenario
+
+
+def parse_scenario(document: Mapping[str, Any], *, source: str, base_dir: Path) -> Scenario:
+    """Validate a scenario document already in memory (errors carry no line numbers)."""
+    scenario = _validate(copy.deepcopy(dict(document)), source, Path(base_dir), Origins(source))
+    scenario.points()
+    return scenario
+
+
+def _validate(document: dict[str, Any], source: str, base_dir: Path, origins: Origins) -> Scenario:
+    try:
+        return _build(document, source, base_dir, origins)
+    except FieldError as error:
+        raise origins.error(error) from None
+
+
+def task_registry() -> Mapping[str, type]:
+    """The known tasks, imported only when a scenario is validated (PyBullet is heavy)."""
+    from spo_des.robot import TASKS
+
+    return TASKS
+
+
+def _parse_task(fields: Fields) -> tuple[str, tuple[str, ...]]:
+    """The task's name and the targets a push may hit: the arm and the task's movable objects."""
+    tasks = task_registry()
+    task = fields.string("task", choices=tuple(tasks))
+    objects = getattr(tasks[task], "objects", ())
+    return task, ("arm", *(obj.name for obj in objects if obj.movable))
+
+
+def _check_top_level(fields: Fields) -> None:
+    """Unknown top-level keys first: a misspelt `task` should not read as a missing one."""
+    for key in fields.raw:
+        if key not in TOP_LEVEL_FIELDS:
+            raise FieldError(key, f"unknown field (known fields: {', '.join(TOP_LEVEL_FIELDS)})")
+
+
+def _header(fields: Fields, source: str) -> tuple[str, str]:
+    name = fields.string("name", Path(source).stem)
+    if fields.has("name") and not _NAME.match(name):
+        raise FieldError("name", "expected letters, digits, '_', '-' or '.' (it names a folder)")
+    return name, fields.string("description", "")
+
+
+def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origins) -> Scenario:
+    from spo_des.network.config import parse_network, parse_outages
+
+    top = Fields(document, "")
+    _check_top_level(top)
+    name, description = _header(top, source)
+    task, push_targets = _parse_task(top)
+    control = parse_control(top.mapping("control"))
+    network = parse_network(top.mapping("network"), base_dir=base_dir)
+    outages = parse_outages(top.mapping("outages"), base_dir=base_dir)
+    events = parse_events(top, push_targets)
+    cloud = parse_cloud(top.mapping("cloud"))
+    model = parse_model(top.mapping("model"), base_dir)
+    edge = parse_edge(top.mapping("edge"))
+    drift = parse_drift(top.mapping("drift"), push_targets)
+    strategies = parse_strategies(top)
+    seed = top.integer("seed", 0, min=0)
+    replicates = top.integer("replicates", 10, min=1)
+    report = parse_report(top.mapping("report"), tuple(spec.label for spec in strategies))
+    sweep = parse_sweep(top.mapping("sweep"), origins)
+    top.finish()
+    scenario = Scenario(
+        name, description, source, base_dir, task, control, network, outages, events, cloud,
+        model, edge, drift, strategies, seed, replicates, report, sweep, {}, document,
+    )  # fmt: skip
+    return dataclasses.replace(scenario, resolved=resolve.resolved_document(scenario))

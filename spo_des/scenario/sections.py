@@ -1,0 +1,221 @@
+"""The smaller sections of a scenario: control loop, cloud, model, edge, drift, report.
+
+Defaults live here, in the dataclass fields, and nowhere else: a scenario file holds
+only what differs, and the resolved document written beside the results is these
+dataclasses with every field filled in. Field names are the file's keys.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from spo_des.scenario.fields import FieldError, Fields, check_string, join
+from spo_des.units import s_to_us
+
+MODEL_KINDS = ("oracle", "learned")
+VERIFY_ALIGNMENTS = ("pre", "post")
+SAFE_STOPS = ("zero_velocity",)
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """The edge control loop (DESIGN §2) and the episode caps (DESIGN §5)."""
+
+    rate_hz: float = 50.0
+    physics_substeps: int = 5
+    max_steps: int = 600
+    time_limit_s: float = 120.0
+
+    @property
+    def tick_us(self) -> int:
+        """Δt in simulated microseconds."""
+        return s_to_us(1.0 / self.rate_hz)
+
+
+@dataclass(frozen=True)
+class CloudConfig:
+    """Inference cost model: service = (base_ms + per_step_ms·K)·LogNormal(0, spread)."""
+
+    servers: int = 1
+    base_ms: float = 10.0
+    per_step_ms: float = 2.0
+    spread: float = 0.0
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Policy and world model on the cloud: the oracle, or a learned checkpoint."""
+
+    kind: str = "oracle"
+    checkpoint: str | None = None  # absolute, resolved against the scenario's folder
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """Offline episodes that estimate the ε-tube weights W (DESIGN §3)."""
+
+    episodes: int = 4
+    seed: int = 1234
+    variance_floor: float | None = None  # None → the task's own floor
+
+
+@dataclass(frozen=True)
+class EdgeConfig:
+    epsilon_base: float | None = None  # None → the task's default
+    verify_alignment: str = "pre"
+    safe_stop: str = "zero_velocity"
+    request_timeout_ms: float = 1000.0
+    calibration: CalibrationConfig = CalibrationConfig()
+
+
+@dataclass(frozen=True)
+class SensorNoiseConfig:
+    """Standard deviations of Gaussian noise on what the edge observes."""
+
+    joint_pos_rad: float = 0.0
+    joint_vel_rad_s: float = 0.0
+    object_pos_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class PushesConfig:
+    """Random pushes: Poisson arrivals, fixed magnitude, random horizontal direction."""
+
+    rate_hz: float = 0.0
+    impulse_ns: float = 0.0
+    targets: tuple[str, ...] = ("arm",)
+
+
+@dataclass(frozen=True)
+class DriftConfig:
+    """How the edge's world departs from the cloud's model of it (DESIGN §4)."""
+
+    actuation_noise_rad_s: float = 0.0
+    sensor_noise: SensorNoiseConfig = SensorNoiseConfig()
+    friction_scale: float = 1.0
+    mass_scale: float = 1.0
+    pushes: PushesConfig = field(default_factory=PushesConfig)
+
+
+@dataclass(frozen=True)
+class ReportConfig:
+    baselines: tuple[str, ...] = ("blocking", "nftc")
+
+
+def parse_control(fields: Fields) -> ControlConfig:
+    config = ControlConfig(
+        rate_hz=fields.number("rate_hz", 50.0, min=0, min_exclusive=True),
+        physics_substeps=fields.integer("physics_substeps", 5, min=1),
+        max_steps=fields.integer("max_steps", 600, min=1),
+        time_limit_s=fields.number("time_limit_s", 120.0, min=0, min_exclusive=True),
+    )
+    fields.finish()
+    return config
+
+
+def parse_cloud(fields: Fields) -> CloudConfig:
+    config = CloudConfig(
+        servers=fields.integer("servers", 1, min=1),
+        base_ms=fields.number("base_ms", 10.0, min=0),
+        per_step_ms=fields.number("per_step_ms", 2.0, min=0),
+        spread=fields.number("spread", 0.0, min=0),
+    )
+    fields.finish()
+    return config
+
+
+def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
+    """The checkpoint must exist only when it is used (``kind: learned``)."""
+    kind = fields.string("kind", "oracle", choices=MODEL_KINDS)
+    written = (
+        fields.string("checkpoint") if kind == "learned" else fields.optional_string("checkpoint")
+    )
+    checkpoint: str | None = None
+    if written is not None:
+        path = Path(written).expanduser()
+        path = path if path.is_absolute() else base_dir / path
+        if kind == "learned" and not path.exists():
+            raise FieldError(fields.child("checkpoint"), f"no such file: {path}")
+        checkpoint = str(path)
+    fields.finish()
+    return ModelConfig(kind, checkpoint)
+
+
+def _parse_calibration(fields: Fields) -> CalibrationConfig:
+    config = CalibrationConfig(
+        episodes=fields.integer("episodes", 4, min=1),
+        seed=fields.integer("seed", 1234, min=0),
+        variance_floor=fields.optional_number("variance_floor", min=0),
+    )
+    fields.finish()
+    return config
+
+
+def parse_edge(fields: Fields) -> EdgeConfig:
+    epsilon = fields.optional_number("epsilon_base", min=0)
+    if epsilon == 0:
+        raise FieldError(fields.child("epsilon_base"), "expected a number > 0, got 0")
+    config = EdgeConfig(
+        epsilon_base=epsilon,
+        verify_alignment=fields.string("verify_alignment", "pre", choices=VERIFY_ALIGNMENTS),
+        safe_stop=fields.string("safe_stop", "zero_velocity", choices=SAFE_STOPS),
+        request_timeout_ms=fields.number("request_timeout_ms", 1000.0, min=0, min_exclusive=True),
+        calibration=_parse_calibration(fields.mapping("calibration")),
+    )
+    fields.finish()
+    return config
+
+
+def _parse_sensor_noise(fields: Fields) -> SensorNoiseConfig:
+    config = SensorNoiseConfig(
+        joint_pos_rad=fields.number("joint_pos_rad", 0.0, min=0),
+        joint_vel_rad_s=fields.number("joint_vel_rad_s", 0.0, min=0),
+        object_pos_m=fields.number("object_pos_m", 0.0, min=0),
+    )
+    fields.finish()
+    return config
+
+
+def _parse_pushes(fields: Fields, push_targets: tuple[str, ...]) -> PushesConfig:
+    raw = fields.sequence("targets", ["arm"])
+    path = fields.child("targets")
+    if not raw:
+        raise FieldError(path, "expected at least one target")
+    targets = tuple(
+        check_string(item, join(path, i), choices=push_targets) for i, item in enumerate(raw)
+    )
+    config = PushesConfig(
+        rate_hz=fields.number("rate_hz", 0.0, min=0),
+        impulse_ns=fields.number("impulse_ns", 0.0, min=0),
+        targets=targets,
+    )
+    fields.finish()
+    return config
+
+
+def parse_drift(fields: Fields, push_targets: tuple[str, ...]) -> DriftConfig:
+    config = DriftConfig(
+        actuation_noise_rad_s=fields.number("actuation_noise_rad_s", 0.0, min=0),
+        sensor_noise=_parse_sensor_noise(fields.mapping("sensor_noise")),
+        friction_scale=fields.number("friction_scale", 1.0, min=0, min_exclusive=True),
+        mass_scale=fields.number("mass_scale", 1.0, min=0, min_exclusive=True),
+        pushes=_parse_pushes(fields.mapping("pushes"), push_targets),
+    )
+    fields.finish()
+    return config
+
+
+def parse_report(fields: Fields, labels: tuple[str, ...]) -> ReportConfig:
+    """Baselines written in the file must be strategy labels; the default keeps those present."""
+    if not fields.has("baselines") or fields.raw["baselines"] is None:
+        fields.value("baselines", None)
+        fields.finish()
+        return ReportConfig(tuple(b for b in ReportConfig.baselines if b in labels))
+    raw = fields.sequence("baselines")
+    path = fields.child("baselines")
+    baselines = tuple(
+        check_string(item, join(path, i), choices=labels) for i, item in enumerate(raw)
+    )
+    fields.finish()
+    return ReportConfig(baselines)

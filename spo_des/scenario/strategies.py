@@ -1,0 +1,104 @@
+"""The strategies a scenario compares: the one list of kinds and their parameters.
+
+A new strategy kind is one entry in :data:`STRATEGY_PARAMS`: a function that reads
+that kind's parameters (with their defaults) from a :class:`Fields` and returns them
+as a plain dict. A label names one configured strategy in results and reports; it is
+also the kind unless the entry says ``strategy: <kind>`` (``spo_k20: {strategy: spo,
+k_max: 20}``), so one kind can be compared with itself under different parameters.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from spo_des.scenario.fields import FieldError, Fields, check_string
+
+#: Labels end up in file names, table columns and figure legends.
+_LABEL = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")
+
+
+@dataclass(frozen=True)
+class StrategySpec:
+    """One strategy to run: its label, its kind and that kind's parameters (defaults filled)."""
+
+    label: str
+    kind: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+def _no_params(fields: Fields) -> dict[str, Any]:
+    return {}
+
+
+def _fixed_k(fields: Fields) -> dict[str, Any]:
+    return {"k": fields.integer("k", 10, min=1)}
+
+
+def _spo(fields: Fields) -> dict[str, Any]:
+    """SPO's Adaptive Horizon Scaling bounds: K starts at k_min and grows by beta per hit."""
+    k_min = fields.integer("k_min", 2, min=1)
+    k_max = fields.integer("k_max", 10, min=1)
+    if k_max < k_min:
+        # Blame the bound that the file wrote; if both were written, the upper one.
+        name = "k_min" if fields.has("k_min") and not fields.has("k_max") else "k_max"
+        raise FieldError(fields.child(name), f"k_min ({k_min}) must not exceed k_max ({k_max})")
+    return {"k_min": k_min, "k_max": k_max, "beta": fields.integer("beta", 1, min=1)}
+
+
+#: Strategy kind → reader of its parameters. DESIGN §3 describes each kind.
+STRATEGY_PARAMS: dict[str, Callable[[Fields], dict[str, Any]]] = {
+    "blocking": _no_params,
+    "t1sc": _no_params,
+    "nftc": _fixed_k,
+    "spo": _spo,
+    "open_loop_chunk": _fixed_k,
+}
+
+#: What a scenario without a ``strategies:`` section compares: every kind, defaults.
+DEFAULT_STRATEGIES: tuple[str, ...] = tuple(STRATEGY_PARAMS)
+
+
+def parse_strategy(label: str, fields: Fields) -> StrategySpec:
+    """One ``label: {strategy: kind, ...params}`` entry."""
+    if not _LABEL.match(label):
+        raise FieldError(
+            fields.path, "a strategy label is a letter then letters, digits, '_' or '-'"
+        )
+    known = ", ".join(STRATEGY_PARAMS)
+    written = fields.optional_string("strategy")
+    if written is not None:
+        kind = check_string(written, fields.child("strategy"), choices=tuple(STRATEGY_PARAMS))
+    elif label in STRATEGY_PARAMS:
+        kind = label
+    else:
+        raise FieldError(
+            fields.path,
+            f"{label!r} is not a strategy kind ({known}); name the kind with `strategy:`",
+        )
+    params = STRATEGY_PARAMS[kind](fields)
+    fields.finish()
+    return StrategySpec(label, kind, params)
+
+
+def parse_strategies(fields: Fields) -> tuple[StrategySpec, ...]:
+    """The ``strategies:`` section; absent means every kind with its defaults."""
+    if not fields.has("strategies") or fields.raw["strategies"] is None:
+        fields.value("strategies", None)
+        return tuple(
+            StrategySpec(kind, kind, STRATEGY_PARAMS[kind](Fields({}, "")))
+            for kind in DEFAULT_STRATEGIES
+        )
+    section = fields.mapping("strategies")
+    if not section.raw:
+        raise FieldError(section.path, "expected at least one strategy")
+    specs = tuple(parse_strategy(label, section.mapping(label)) for label in section.raw)
+    section.finish()
+    return specs
+
+
+def strategy_document(spec: StrategySpec) -> dict[str, Any]:
+    """The entry that reads back as ``spec`` (the kind always written out)."""
+    return {"strategy": spec.kind, **spec.params}

@@ -1,0 +1,3 @@
+# A scenario with nothing to compare.
+task: stack_blocks
+strategies: {}

@@ -1,0 +1,3 @@
+# Every scenario names its task.
+strategies:
+  blocking: {}

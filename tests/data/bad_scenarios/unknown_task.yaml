@@ -1,0 +1,2 @@
+# The task must be one of spo_des.robot.TASKS.
+task: pick_cherries
