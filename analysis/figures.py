@@ -44,7 +44,7 @@ def metric_figure(
     width = 0.6 / max(len(points), 1)
     markers = "osD^v<>p*h"
     for i, point in enumerate(points):
-        own = rows[rows["point"] == point].set_index("strategy").reindex(strategies)
+        own = rows[rows["point"] == point].set_index("strategy").reindex(list(strategies))
         x = np.arange(len(strategies)) + (i - (len(points) - 1) / 2) * width
         err = _yerr(own)
         ax.errorbar(x, own["mean"], yerr=err, fmt=markers[i % len(markers)], capsize=4,
@@ -58,11 +58,11 @@ def metric_figure(
     return fig
 
 
-def _yerr(own: pd.DataFrame, prefix: str = "") -> np.ndarray:
+def _yerr(own: pd.DataFrame) -> np.ndarray:
     """Asymmetric error bars from interval bounds (zero where undefined)."""
-    mean = own[prefix + "mean"].to_numpy(dtype=float)
-    low = np.nan_to_num(mean - own[prefix + "ci_low"].to_numpy(dtype=float))
-    high = np.nan_to_num(own[prefix + "ci_high"].to_numpy(dtype=float) - mean)
+    mean = own["mean"].to_numpy(dtype=float)
+    low = np.nan_to_num(mean - own["ci_low"].to_numpy(dtype=float))
+    high = np.nan_to_num(own["ci_high"].to_numpy(dtype=float) - mean)
     return np.vstack([np.maximum(low, 0), np.maximum(high, 0)])
 
 
@@ -74,7 +74,7 @@ def tradeoff_figure(
     idle = _estimates(table, "idle_s").query("point == @point").set_index("strategy")
     waste = _estimates(table, "pred_discarded").query("point == @point").set_index("strategy")
     for strategy in strategies:
-        if strategy not in idle.index or not np.isfinite(idle.loc[strategy, "mean"]):
+        if strategy not in idle.index or not np.isfinite(_yerr(idle.loc[[strategy]])).all():
             continue
         xe = _yerr(waste.loc[[strategy]])
         ye = _yerr(idle.loc[[strategy]])

@@ -7,6 +7,7 @@ Markdown and HTML.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -15,6 +16,11 @@ from spo_des.analysis.load import Results
 from spo_des.analysis.tables import METRIC_BY_COLUMN, percent
 
 DASH = "—"
+
+
+def records(frame: pd.DataFrame) -> list[dict[str, Any]]:
+    """Rows as plain dicts (column name → value), the easiest shape to format."""
+    return [{str(k): v for k, v in row.items()} for row in frame.to_dict("records")]
 
 
 def number(value: float) -> str:
@@ -67,22 +73,22 @@ def metric_display(
 ) -> pd.DataFrame:
     """One row per (point, strategy): n, optionally success, then mean [CI] per metric."""
     rows = []
-    indexed = metrics.set_index(["point", "strategy", "metric"])
+    estimates = {(r["point"], r["strategy"], r["metric"]): r for r in records(metrics)}
+    rates = (
+        {(r["point"], r["strategy"]): r for r in records(success)} if success is not None else {}
+    )
     for point in results.points:
         for strategy in results.strategies:
             row = _lead_columns(results, point, strategy)
-            n = int(
-                (
-                    (results.episodes["point"] == point)
-                    & (results.episodes["strategy"] == strategy)
-                ).sum()
-            )
-            row["n"] = str(n)
+            est = estimates[(point, strategy, columns[0])]
+            row["n"] = str(est["n"])
             if success is not None:
-                s = success[(success["point"] == point) & (success["strategy"] == strategy)].iloc[0]
-                row["success"] = rate_with_ci(s.success_rate, s.success_low, s.success_high)
+                s = rates[(point, strategy)]
+                row["success"] = rate_with_ci(
+                    s["success_rate"], s["success_low"], s["success_high"]
+                )
             for column in columns:
-                est = indexed.loc[(point, strategy, column)]
+                est = estimates[(point, strategy, column)]
                 row[_column_title(column)] = with_ci(est["mean"], est["ci_low"], est["ci_high"])
             rows.append(row)
     return pd.DataFrame(rows)
@@ -91,16 +97,16 @@ def metric_display(
 def success_display(results: Results, success: pd.DataFrame) -> pd.DataFrame:
     """Success rate (Wilson) and completed sub-goals (bootstrap) per point and strategy."""
     rows = []
-    for s in success.itertuples(index=False):
-        row = _lead_columns(results, int(s.point), str(s.strategy))
-        row["n"] = str(s.n)
-        row["successes"] = str(s.successes)
+    for s in records(success):
+        row = _lead_columns(results, int(s["point"]), str(s["strategy"]))
+        row["n"] = str(s["n"])
+        row["successes"] = str(s["successes"])
         row["success rate [95% Wilson]"] = rate_with_ci(
-            s.success_rate, s.success_low, s.success_high
+            s["success_rate"], s["success_low"], s["success_high"]
         )
-        total = f"{s.subgoals_total:.0f}" if np.isfinite(s.subgoals_total) else DASH
+        total = f"{s['subgoals_total']:.0f}" if np.isfinite(s["subgoals_total"]) else DASH
         row["sub-goals done [95% CI]"] = (
-            f"{with_ci(s.subgoals_mean, s.subgoals_low, s.subgoals_high)} of {total}"
+            f"{with_ci(s['subgoals_mean'], s['subgoals_low'], s['subgoals_high'])} of {total}"
         )
         rows.append(row)
     return pd.DataFrame(rows)
@@ -115,19 +121,19 @@ def _p(value: float) -> str:
 def paired_display(results: Results, paired: pd.DataFrame) -> pd.DataFrame:
     """The paired table as read: difference, relative change, raw and Holm p-values."""
     rows = []
-    for r in paired.itertuples(index=False):
-        row = {"point": results.point_label(int(r.point))} if len(results.points) > 1 else {}
-        rel = percent(r.rel_change)
-        if np.isfinite(r.rel_low):
-            rel += f" [{percent(r.rel_low)[:-1]}, {percent(r.rel_high)[:-1]}]"
+    for r in records(paired):
+        row = {"point": results.point_label(int(r["point"]))} if len(results.points) > 1 else {}
+        rel = percent(r["rel_change"])
+        if np.isfinite(r["rel_low"]):
+            rel += f" [{percent(r['rel_low'])[:-1]}, {percent(r['rel_high'])[:-1]}]"
         row |= {
-            "comparison": f"`{r.strategy}` vs `{r.baseline}`",
-            "metric": _column_title(str(r.metric)),
-            "pairs": str(r.n_pairs),
-            "median diff [95% CI]": with_ci(r.median_diff, r.diff_low, r.diff_high),
+            "comparison": f"`{r['strategy']}` vs `{r['baseline']}`",
+            "metric": _column_title(str(r["metric"])),
+            "pairs": str(r["n_pairs"]),
+            "median diff [95% CI]": with_ci(r["median_diff"], r["diff_low"], r["diff_high"]),
             "relative change [95% CI]": rel,
-            "p (Wilcoxon)": _p(r.p_value),
-            "p (Holm)": _p(r.p_holm),
+            "p (Wilcoxon)": _p(r["p_value"]),
+            "p (Holm)": _p(r["p_holm"]),
         }
         rows.append(row)
     return pd.DataFrame(rows)

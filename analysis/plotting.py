@@ -30,7 +30,7 @@ def style() -> Iterator[None]:
     import matplotlib as mpl
     import seaborn as sns
 
-    rc = {"figure.dpi": DPI, "savefig.dpi": DPI, "axes.titleweight": "bold", "svg.hashsalt": "spo"}
+    rc: Any = {"figure.dpi": DPI, "savefig.dpi": DPI, "axes.titleweight": "bold"}
     with mpl.rc_context(rc), sns.axes_style("whitegrid"), sns.plotting_context("notebook", 0.85):
         yield
 

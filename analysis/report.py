@@ -139,8 +139,8 @@ def _key_sentences(results: Results, paired: pd.DataFrame) -> list[str]:
     keep = paired[paired["metric"].isin(["sim_time_s", "idle_s", "pred_discarded", "hit_rate"])]
     many = len(results.points) > 1
     return [
-        (f"{results.point_label(int(r.point))}: " if many else "") + str(r.sentence)
-        for r in keep.itertuples(index=False)
+        (f"{results.point_label(int(r['point']))}: " if many else "") + str(r["sentence"])
+        for r in keep.to_dict("records")
     ]
 
 

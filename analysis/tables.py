@@ -7,8 +7,8 @@ seed and the row's key (see :func:`stats.stream_seed`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import NamedTuple
+from collections.abc import Hashable, Mapping, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -130,7 +130,7 @@ def paired_table(
                     rows.append(_paired_row(joined, point, base, strategy, metric, seed))
     table = pd.DataFrame(rows, columns=PAIRED_COLUMNS)
     table["p_holm"] = stats.holm(table["p_value"].to_numpy()) if len(table) else []
-    table["sentence"] = [sentence(row) for row in table.itertuples(index=False)]
+    table["sentence"] = [sentence(row) for row in table.to_dict("records")]
     return table
 
 
@@ -181,13 +181,13 @@ def percent(value: float, signed: bool = True) -> str:
     return text.replace("-", "−")
 
 
-def sentence(row: object) -> str:
+def sentence(row: Mapping[Hashable, Any]) -> str:
     """The comparison said plainly: direction, size, and whether it could be chance."""
-    metric = METRIC_BY_COLUMN[row.metric]
-    strategy, base = row.strategy, row.baseline
-    rel, p = float(row.rel_change), float(row.p_holm)
-    diff = float(row.median_diff)
-    if row.n_pairs == 0:
+    metric = METRIC_BY_COLUMN[str(row["metric"])]
+    strategy, base = row["strategy"], row["baseline"]
+    rel, p = float(row["rel_change"]), float(row["p_holm"])
+    diff = float(row["median_diff"])
+    if row["n_pairs"] == 0:
         return f"No paired episodes of {strategy} and {base}."
     if not np.isfinite(p) or (diff == 0 and (not np.isfinite(rel) or rel == 0)):
         return f"{strategy} and {base} did not differ in {metric.title} on these episodes."

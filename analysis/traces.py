@@ -65,7 +65,7 @@ def tracking_figure(
         ax.set_title(strategy, loc="left", fontsize="medium")
     axes[0].legend(loc="upper right", fontsize="small", ncols=3)
     axes[-1].set_xlabel("simulated time (s)")
-    fig.suptitle("Tracking fidelity: verifier error per tick (one replicate)")
+    fig.suptitle("Tracking fidelity: verifier error per tick (one replicate)", fontweight="bold")
     return fig
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pandas as pd
-
 from spo_des.analysis import load, write_report
+
 from spo_des.scenario import load_scenario
 from spo_des.study import run_scenario
 

@@ -7,12 +7,14 @@ not a stand-in for any simulator component.
 
 from __future__ import annotations
 
+import base64
 import io
 import json
 import re
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
@@ -33,7 +35,7 @@ RTT_MS = [50, 100]
 
 def _ticks(point: int, label: str, replicate: int, rng: np.random.Generator) -> dict:
     """One episode's ticks; ``rng`` is the replicate's stream (shared by strategies)."""
-    kind, idle_fraction, k_fixed = STRATEGIES[label]
+    _, idle_fraction, k_fixed = STRATEGIES[label]
     n = 80 + 10 * point + int(rng.integers(0, 20))
     outage = np.zeros(n, dtype=bool)
     start = int(rng.integers(10, 40))
@@ -76,7 +78,8 @@ def _episode(ticks: dict, point: int, label: str, replicate: int) -> dict:
     return {
         "scenario": "synthetic", "point": point, "point_label": f"network.rtt_ms={RTT_MS[point]}",
         "strategy": label, "strategy_kind": STRATEGIES[label][0], "replicate": replicate,
-        "task": "stack_blocks", "success": bool(replicate % 3 != 2), "subgoals_done": 2 + (replicate % 2),
+        "task": "stack_blocks", "success": bool(replicate % 3 != 2),
+        "subgoals_done": 2 + (replicate % 2),
         "subgoals_total": 3, "end_reason": "success", "ticks": n, "sim_time_s": n * DT_S,
         "exec_steps": int(executed.sum()), "idle_s": float((~executed).sum() * DT_S),
         "hits": hits, "misses": misses, "empty_requests": empty,
@@ -85,7 +88,8 @@ def _episode(ticks: dict, point: int, label: str, replicate: int) -> dict:
         "pred_executed": min(generated, int(executed.sum())),
         "pred_discarded": generated - min(generated, int(executed.sum())),
         "e_max": float(e.max()), "e_p95": float(np.percentile(e, 95)),
-        "staleness_p50_ms": float(np.median(stale)), "staleness_p99_ms": float(np.percentile(stale, 99)),
+        "staleness_p50_ms": float(np.median(stale)),
+        "staleness_p99_ms": float(np.percentile(stale, 99)),
         "bytes_up": 100 * empty, "bytes_down": 160 * generated, "cloud_busy_s": 0.01 * empty,
         "outage_s": float(ticks["outage"].sum() * DT_S), "epsilon_base": 0.6,
     }  # fmt: skip
@@ -111,7 +115,9 @@ def build_run(
     """Write a run folder; ``drop`` keys are left out, ``fail`` keys also get a failure row."""
     run = root / "synthetic" / "run-1"
     run.mkdir(parents=True)
-    episodes, ticks, expected = [], {f.name: [] for f in TICK_SCHEMA}, []
+    episodes: list[dict] = []
+    expected: list[dict] = []
+    ticks: dict[str, list] = {f.name: [] for f in TICK_SCHEMA}
     for point in range(points):
         for replicate in range(replicates):
             for label in STRATEGIES:
@@ -173,8 +179,9 @@ def test_report_writes_every_listed_file(reported: Path) -> None:
     names = set(_folder_bytes(out))
     expected_figures = {"horizon_k", "tracking_error", "idle", "discarded", "tradeoff",
                         "staleness_cdf", "timeline"}  # fmt: skip
-    sweeps = {f"sweep_{m}" for m in ["sim_time_s", "idle_s", "hit_rate", "mean_K",
-              "pred_discarded", "e_max", "staleness_p99_ms", "bytes_down", "success_rate"]}  # fmt: skip
+    swept = ["sim_time_s", "idle_s", "hit_rate", "mean_K", "pred_discarded", "e_max",
+             "staleness_p99_ms", "bytes_down", "success_rate"]  # fmt: skip
+    sweeps = {f"sweep_{m}" for m in swept}
     assert names == {
         "summary.md", "report.md", "report.html",
         *(f"figures/{f}.png" for f in expected_figures | sweeps),
@@ -198,8 +205,6 @@ def test_html_embeds_every_image(reported: Path) -> None:
     assert all(s.startswith("data:image/png;base64,") for s in sources)
     assert not re.search(r"href=|url\(|<link|<script", html)
     first = sources[0].split(",", 1)[1]
-    import base64
-
     with Image.open(io.BytesIO(base64.b64decode(first))) as image:
         assert image.format == "PNG"
 
@@ -221,22 +226,23 @@ def test_report_describes_the_scenario(reported: Path) -> None:
 def test_paired_difference_has_the_right_sign(reported: Path) -> None:
     results = load(reported)
     paired = results.run_dir / "report" / "tables" / "paired.csv"
-    import pandas as pd
-
     table = pd.read_csv(paired)
-    idle = table[table["metric"] == "idle_s"].set_index(["point", "baseline", "strategy"])
+    idle = {
+        (r["point"], r["baseline"], r["strategy"]): r
+        for r in table[table["metric"] == "idle_s"].to_dict("records")
+    }
     eps = results.episodes.set_index(["point", "strategy", "replicate"])["idle_s"]
     for point in (0, 1):
         spo_minus_blocking = eps.loc[point, "spo"] - eps.loc[point, "blocking"]
         assert (spo_minus_blocking < 0).all()  # the fixture idles blocking more, every pair
-        row = idle.loc[(point, "blocking", "spo")]
+        row = idle[(point, "blocking", "spo")]
         assert row["median_diff"] == pytest.approx(float(np.median(spo_minus_blocking)))
         assert row["diff_high"] < 0 and row["rel_change"] < 0
         assert (
             row["sentence"].startswith("spo had ")
             and "lower idle time than blocking (better)" in row["sentence"]
         )
-        assert idle.loc[(point, "blocking", "nftc")]["median_diff"] < 0
+        assert idle[(point, "blocking", "nftc")]["median_diff"] < 0
     assert set(table["baseline"]) == {"blocking", "nftc"}
     pairs = sorted(set(zip(table["baseline"], table["strategy"], strict=True)))
     assert pairs == [("blocking", "nftc"), ("blocking", "spo"), ("nftc", "spo")]
@@ -260,8 +266,8 @@ def test_missing_and_failed_episodes_are_reported(tmp_path: Path) -> None:
     report = (write_report(run) / "report.md").read_text(encoding="utf-8")
     for text in (summary, report):
         assert (
-            "> **Warning.** **2 episode(s) are missing** from episodes.parquet (1 failed with an error, 1 were not written; 9 were expected)."
-            in text
+            "> **Warning.** **2 episode(s) are missing** from episodes.parquet (1 failed with "
+            "an error, 1 were not written; 9 were expected)." in text
         )
         assert "| network.rtt_ms=50 | `spo` | 2 | RuntimeError: IK diverged |" in text
     assert report.index("Warning") < report.index("What was simulated")

@@ -285,3 +285,14 @@ def test_bad_outage_fields_name_their_path(raw: object, path: str) -> None:
     with pytest.raises(FieldError) as error:
         parse_outages(Fields(raw, "outages"), base_dir=DATA)
     assert error.value.path == path
+
+
+def test_a_bad_line_in_a_samples_file_is_reported_on_load(tmp_path: Path) -> None:
+    (tmp_path / "samples.txt").write_text("# ms\n12.0\nabc\n")
+    with pytest.raises(FieldError) as error:
+        parse_network(
+            Fields({"uplink": {"delay": {"samples_file": "samples.txt"}}}, "network"),
+            base_dir=tmp_path,
+        )
+    assert error.value.path == "network.uplink.delay.samples_file"
+    assert "samples.txt:3" in error.value.message

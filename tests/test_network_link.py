@@ -211,3 +211,12 @@ def test_same_seed_same_deliveries() -> None:
     runs = [[link(cfg, seed=s).transmit(t, 500) for t in range(0, 200_000, 500)] for s in (1, 1, 2)]
     assert runs[0] == runs[1]
     assert runs[0] != runs[2]
+
+
+def test_both_links_see_an_outage_added_to_their_shared_schedule() -> None:
+    outages = OutageSchedule()
+    cfg = LinkConfig(delay=CONSTANT_10MS)
+    uplink, downlink = link(cfg, outages=outages), link(cfg, outages=outages, direction="downlink")
+    outages.add(100_000, 50_000)
+    assert uplink.transmit(120_000, 10) == 160_000
+    assert downlink.transmit(130_000, 10) == 150_000

@@ -1,0 +1,28 @@
+"""Small scenario builders shared by the episode-level tests (real components, small sizes)."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spo_des.episode import EpisodeKey, EpisodeResult, run_episode
+from spo_des.scenario import Scenario, parse_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def scenario(document: dict[str, Any]) -> Scenario:
+    return parse_scenario(copy.deepcopy(document), source="<test>", base_dir=ROOT)
+
+
+def run(scn: Scenario, label: str, *, replicate: int = 0, weights: Any = None) -> EpisodeResult:
+    """One episode of strategy ``label``; unit weights unless given."""
+    spec = scn.strategy(label)
+    if weights is None:
+        from spo_des.robot import make_task
+
+        weights = np.ones(make_task(scn.task).d_s)
+    return run_episode(scn, EpisodeKey(0, "", label, spec.kind, replicate), weights)

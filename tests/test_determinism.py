@@ -1,0 +1,47 @@
+"""The same scenario and seed give byte-identical result files, whatever the worker count."""
+
+import pytest
+from helpers import ROOT
+
+from spo_des.scenario import load_scenario
+from spo_des.study import run_scenario
+
+SHORT = ["control.max_steps=40", "replicates=2",
+         "strategies={blocking: {}, nftc: {k: 10}, spo: {}}"]
+
+
+def _run(out, jobs, overrides=SHORT):
+    scn = load_scenario(ROOT / "scenarios" / "handover.yaml", overrides)
+    summary = run_scenario(scn, out, jobs=jobs, report=False)
+    assert summary.failures == []
+    return {name: (out / name).read_bytes() for name in ("episodes.parquet", "ticks.parquet")}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    return _run(tmp_path_factory.mktemp("a"), jobs=1)
+
+
+def test_two_runs_are_byte_identical(reference, tmp_path):
+    assert _run(tmp_path, jobs=1) == reference
+
+
+def test_two_workers_give_the_same_bytes_as_one(reference, tmp_path):
+    assert _run(tmp_path, jobs=2) == reference
+
+
+def test_another_seed_gives_other_results(reference, tmp_path):
+    other = _run(tmp_path, jobs=1, overrides=[*SHORT, "seed=1"])
+    assert other["ticks.parquet"] != reference["ticks.parquet"]
+
+
+def test_resume_skips_committed_episodes_and_gives_the_same_bytes(reference, tmp_path):
+    scn = load_scenario(ROOT / "scenarios" / "handover.yaml", SHORT)
+    first = run_scenario(scn, tmp_path, jobs=1, report=False)
+    # Lose one committed episode, as if the run had been killed before it finished.
+    part = next((tmp_path / "parts").glob("*spo-r001.ticks.parquet"))
+    part.unlink()
+    again = run_scenario(scn, tmp_path, jobs=1, report=False)
+    assert (first.ran, again.ran, again.skipped) == (6, 1, 5)
+    files = {n: (tmp_path / n).read_bytes() for n in ("episodes.parquet", "ticks.parquet")}
+    assert files == reference
