@@ -23,10 +23,16 @@ scenario: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
+# mypy sees models/ and analysis/ where the installed package puts them (spo_des.models,
+# spo_des.analysis) through a tree of symlinks, so every module is checked under its real name.
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/mypy
+	rm -rf build/typecheck && mkdir -p build/typecheck/spo_des
+	for f in spo_des/*; do ln -s ../../../$$f build/typecheck/spo_des/; done
+	ln -s ../../../models build/typecheck/spo_des/models
+	ln -s ../../../analysis build/typecheck/spo_des/analysis
+	cd build/typecheck && ../../$(BIN)/mypy -p spo_des --config-file ../../pyproject.toml
 
 format: $(STAMP)
 	$(BIN)/ruff format .

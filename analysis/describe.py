@@ -125,6 +125,22 @@ def _drift(drift: object) -> str:
     return "Drift: " + "; ".join(f"{k} {show(v)}" for k, v in drift.items())
 
 
+def _compute_lines(scenario: dict[str, Any], epsilon_used: Sequence[float]) -> list[str]:
+    """Cloud, model and edge verifier: who computes what, and how it is checked."""
+    checkpoint = pick(scenario, "model.checkpoint")
+    return [
+        f"Cloud: {show(pick(scenario, 'cloud.servers'))} server(s), inference "
+        f"{show(pick(scenario, 'cloud.base_ms'), 'ms')} + "
+        f"{show(pick(scenario, 'cloud.per_step_ms'), 'ms')} per predicted step "
+        f"(spread {show(pick(scenario, 'cloud.spread'))})",
+        f"Model: {show(pick(scenario, 'model.kind'))}"
+        + (f", checkpoint {checkpoint}" if checkpoint else ""),
+        f"Edge: ε_base {_epsilon(scenario, epsilon_used)}, verify alignment "
+        f"{show(pick(scenario, 'edge.verify_alignment'))}, SafeStop "
+        f"{show(pick(scenario, 'edge.safe_stop'))}",
+    ]
+
+
 def describe_scenario(
     scenario: dict[str, Any], manifest: dict[str, Any], epsilon_used: Sequence[float] = ()
 ) -> list[str]:
@@ -140,19 +156,7 @@ def describe_scenario(
         "Network " + describe_link("uplink", pick(scenario, "network.uplink")),
         "Network " + describe_link("downlink", pick(scenario, "network.downlink")),
         "Network " + describe_outages(scenario.get("outages")),
-        f"Cloud: {show(pick(scenario, 'cloud.servers'))} server(s), inference "
-        f"{show(pick(scenario, 'cloud.base_ms'), 'ms')} + "
-        f"{show(pick(scenario, 'cloud.per_step_ms'), 'ms')} per predicted step "
-        f"(spread {show(pick(scenario, 'cloud.spread'))})",
-        f"Model: {show(pick(scenario, 'model.kind'))}"
-        + (
-            f", checkpoint {pick(scenario, 'model.checkpoint')}"
-            if pick(scenario, "model.checkpoint")
-            else ""
-        ),
-        f"Edge: ε_base {_epsilon(scenario, epsilon_used)}, verify alignment "
-        f"{show(pick(scenario, 'edge.verify_alignment'))}, SafeStop "
-        f"{show(pick(scenario, 'edge.safe_stop'))}",
+        *_compute_lines(scenario, epsilon_used),
         *("Strategy " + line for line in describe_strategies(scenario.get("strategies"))),
         f"Seed {show(scenario.get('seed', manifest.get('seed')))}, "
         f"{show(scenario.get('replicates', manifest.get('replicates')))} replicate(s) "

@@ -76,6 +76,7 @@ def markdown_table(frame: pd.DataFrame) -> str:
     """A pipe table; pipes inside cells are escaped."""
 
     def cell(value: object) -> str:
+        """One cell on one line, with pipes that cannot end the cell."""
         return str(value).replace("|", "\\|").replace("\n", " ")
 
     header = "| " + " | ".join(cell(c) for c in frame.columns) + " |"

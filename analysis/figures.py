@@ -12,6 +12,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
+
 from spo_des.analysis import plotting as pl
 from spo_des.analysis import traces
 from spo_des.analysis.load import Results
@@ -35,7 +36,11 @@ def _estimates(table: pd.DataFrame, column: str) -> pd.DataFrame:
 
 
 def metric_figure(
-    table: pd.DataFrame, column: str, strategies: Sequence[str], labels: dict[int, str]
+    table: pd.DataFrame,
+    column: str,
+    strategies: Sequence[str],
+    labels: dict[int, str],
+    colours: dict[str, Any],
 ) -> Any:
     """Mean and 95% CI of one metric per strategy; one marker series per sweep point."""
     fig, (ax,) = pl.new_figure()
@@ -47,6 +52,11 @@ def metric_figure(
         own = rows[rows["point"] == point].set_index("strategy").reindex(list(strategies))
         x = np.arange(len(strategies)) + (i - (len(points) - 1) / 2) * width
         err = _yerr(own)
+        if len(points) == 1:  # one point: colour by strategy, as in every other figure
+            for j, strategy in enumerate(strategies):
+                ax.errorbar(x[j : j + 1], own["mean"].iloc[j : j + 1], yerr=err[:, j : j + 1],
+                            fmt="o", capsize=4, color=colours[strategy])  # fmt: skip
+            continue
         ax.errorbar(x, own["mean"], yerr=err, fmt=markers[i % len(markers)], capsize=4,
                     label=labels[point], color=f"C{i}")  # fmt: skip
     ax.set_xticks(np.arange(len(strategies)), list(strategies))
@@ -103,27 +113,34 @@ def sweep_axis(results: Results) -> tuple[str, dict[int, float], bool]:
     return "sweep point", {p: float(p) for p in results.points}, False
 
 
-def sweep_figure(
-    table: pd.DataFrame, column: str, results: Results, colours: dict[str, Any]
-) -> Any:
-    """One metric against the swept parameter, a line per strategy with its CI band."""
+SWEPT = [*(m.column for m in METRICS), "success_rate"]
+
+
+def sweep_figure(table: pd.DataFrame, results: Results, colours: dict[str, Any]) -> Any:
+    """Every metric against the swept parameter: a panel each, a line per strategy with
+    its CI band, all panels sharing the x axis and one legend."""
+    from matplotlib.figure import Figure
+
     name, xs, numeric = sweep_axis(results)
-    label = _label(column) if column in METRIC_BY_COLUMN else "success rate"
-    fig, (ax,) = pl.new_figure()
-    rows = _estimates(table, column)
-    for strategy in results.strategies:
-        own = rows[rows["strategy"] == strategy].copy()
-        own["x"] = own["point"].map(xs)
-        own = own.dropna(subset=["x"]).sort_values("x")
-        ax.plot(own["x"], own["mean"], "o-", color=colours[strategy], label=strategy)
-        ax.fill_between(own["x"], own["ci_low"], own["ci_high"], color=colours[strategy],
-                        alpha=0.18, lw=0)  # fmt: skip
+    fig = Figure(figsize=(pl.WIDTH_IN * 1.5, 8.4), layout="constrained")
+    axes = fig.subplots(3, 3, sharex=True).ravel()
+    for ax, column in zip(axes, SWEPT, strict=True):
+        rows = _estimates(table, column)
+        for strategy in results.strategies:
+            own = rows[rows["strategy"] == strategy].copy()
+            own["x"] = own["point"].map(xs)
+            own = own.dropna(subset=["x"]).sort_values("x")
+            colour = colours[strategy]
+            ax.plot(own["x"], own["mean"], "o-", ms=4, color=colour, label=strategy)
+            ax.fill_between(own["x"], own["ci_low"], own["ci_high"], color=colour, alpha=0.18, lw=0)
+        ax.set_ylabel(_label(column) if column in METRIC_BY_COLUMN else "success rate")
     if not numeric:
-        ax.set_xticks(list(xs.values()), [results.point_label(p) for p in xs])
-    ax.set_xlabel(name)
-    ax.set_ylabel(label)
-    ax.set_title(f"{label.capitalize()} against {name} (mean, 95% CI)")
-    ax.legend(fontsize="small")
+        axes[-1].set_xticks(list(xs.values()), [results.point_label(p) for p in xs])
+    for ax in axes[-3:]:
+        ax.set_xlabel(name)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside upper right", ncols=len(labels), fontsize="small")
+    fig.suptitle(f"Metrics against {name} (mean, 95% CI)", fontweight="bold")
     return fig
 
 
@@ -141,6 +158,70 @@ def success_as_metric(success: pd.DataFrame) -> pd.DataFrame:
     )
 
 
+def timeline_strategy(results: Results, baselines: Sequence[str]) -> str:
+    """The episode worth drawing: an `spo` strategy if one ran, else the non-baseline
+    strategy that kept the deepest cache on average (the most to see)."""
+    kinds = {str(s.get("label")): s.get("kind") for s in results.manifest.get("strategies", [])}
+    strategies = results.strategies
+    spo = [s for s in strategies if kinds.get(s, s) == "spo"]
+    if spo:
+        return spo[0]
+    others = [s for s in strategies if s not in baselines] or list(strategies)
+    depth = results.ticks.groupby("strategy")["cache_depth"].mean().to_dict()
+    return max(others, key=lambda s: (depth.get(s, 0.0), -others.index(s)))
+
+
+Plan = list[tuple[str, str, Any]]  # (file name, caption, draw function)
+FIGURE_ORDER = [
+    "horizon_k", "tracking_error", "idle", "discarded", "tradeoff", "staleness_cdf",
+    "timeline", "sweep",
+]  # fmt: skip
+
+
+def _trace_plan(results: Results, baselines: Sequence[str], colours: dict[str, Any]) -> Plan:
+    """Figures from the per-tick trace of the first sweep point."""
+    strategies = results.strategies
+    point = results.points[0]
+    where = f"sweep point {results.point_label(point)}" if len(results.points) > 1 else "the run"
+    ticks = results.ticks[results.ticks["point"] == point]
+    eps = results.episodes[results.episodes["point"] == point]
+    epsilon = eps.groupby("strategy")["epsilon_base"].first().to_dict()
+    timeline = timeline_strategy(results, baselines)
+    return [
+        ("horizon_k", f"Horizon K over time ({where}).",
+         lambda: traces.horizon_figure(ticks, strategies, colours)),
+        ("tracking_error", f"Verifier error e_t with ε_base, misses as crosses ({where}).",
+         lambda: traces.tracking_figure(ticks, strategies, colours, epsilon)),
+        ("staleness_cdf", f"Staleness of executed actions ({where}).",
+         lambda: traces.staleness_figure(ticks, strategies, colours)),
+        ("timeline", f"One episode of {timeline} ({where}).",
+         lambda: traces.timeline_figure(ticks, timeline, colours[timeline])),
+    ]  # fmt: skip
+
+
+def _estimate_plan(
+    results: Results, table: pd.DataFrame, success: pd.DataFrame, colours: dict[str, Any]
+) -> Plan:
+    """Figures from the estimate tables (every sweep point)."""
+    strategies = results.strategies
+    labels = {p: results.point_label(p) for p in results.points}
+    point = results.points[0]
+    where = f" (sweep point {labels[point]})" if len(results.points) > 1 else ""
+    plan: Plan = [
+        ("idle", "Idle time per strategy.",
+         lambda: metric_figure(table, "idle_s", strategies, labels, colours)),
+        ("discarded", "Discarded predicted steps per strategy.",
+         lambda: metric_figure(table, "pred_discarded", strategies, labels, colours)),
+        ("tradeoff", f"Idle time against discarded predictions{where}.",
+         lambda: tradeoff_figure(table, point, strategies, colours)),
+    ]  # fmt: skip
+    if len(results.points) > 1:
+        both = pd.concat([table, success_as_metric(success)], ignore_index=True)
+        plan.append(("sweep", "Every metric across the sweep, one line per strategy.",
+                     lambda: sweep_figure(both, results, colours)))  # fmt: skip
+    return plan
+
+
 def write_figures(
     results: Results,
     table: pd.DataFrame,
@@ -148,37 +229,14 @@ def write_figures(
     baselines: Sequence[str],
     out: Path,
 ) -> list[FigureFile]:
-    """Render every figure of the report into ``out`` (the figures folder)."""
-    strategies = results.strategies
-    colours = pl.palette(strategies)
-    point = results.points[0]
-    where = f"sweep point {results.point_label(point)}" if len(results.points) > 1 else "the run"
-    ticks = results.ticks[results.ticks["point"] == point]
-    eps = results.episodes[results.episodes["point"] == point]
-    epsilon = eps.groupby("strategy")["epsilon_base"].first().to_dict()
-    labels = {p: results.point_label(p) for p in results.points}
-    timeline = next((s for s in strategies if s not in baselines), strategies[0])
-    plan: list[tuple[str, str, Any]] = [
-        ("horizon_k", f"Horizon K over time ({where}).",
-         lambda: traces.horizon_figure(ticks, strategies, colours)),
-        ("tracking_error", f"Verifier error e_t with ε_base, misses as crosses ({where}).",
-         lambda: traces.tracking_figure(ticks, strategies, colours, epsilon)),
-        ("idle", "Idle time per strategy.",
-         lambda: metric_figure(table, "idle_s", strategies, labels)),
-        ("discarded", "Discarded predicted steps per strategy.",
-         lambda: metric_figure(table, "pred_discarded", strategies, labels)),
-        ("tradeoff", f"Idle time against discarded predictions ({where}).",
-         lambda: tradeoff_figure(table, point, strategies, colours)),
-        ("staleness_cdf", f"Staleness of executed actions ({where}).",
-         lambda: traces.staleness_figure(ticks, strategies, colours)),
-        ("timeline", f"One episode of {timeline} ({where}).",
-         lambda: traces.timeline_figure(ticks, timeline, colours[timeline])),
-    ]  # fmt: skip
-    if len(results.points) > 1:
-        both = pd.concat([table, success_as_metric(success)], ignore_index=True)
-        for column in [*(m.column for m in METRICS), "success_rate"]:
-            plan.append((f"sweep_{column}", f"{column} across the sweep.",
-                         lambda c=column: sweep_figure(both, c, results, colours)))  # fmt: skip
+    """Render every figure of the report into ``out`` (the figures folder), in
+    :data:`FIGURE_ORDER`."""
+    if not results.strategies:
+        return []
+    colours = pl.palette(results.strategies)
+    plan = _trace_plan(results, baselines, colours)
+    plan += _estimate_plan(results, table, success, colours)
+    plan.sort(key=lambda item: FIGURE_ORDER.index(item[0]))
     files = []
     with pl.style():
         for name, caption, draw in plan:

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
 from spo_des.analysis import document as doc
 from spo_des.analysis.load import Results
 from spo_des.analysis.tables import METRIC_BY_COLUMN, percent

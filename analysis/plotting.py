@@ -16,12 +16,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-DPI = 110
+DPI = 100
 WIDTH_IN = 7.0
 HEIGHT_IN = 3.6
 EVENT_COLOR = "#c0392b"  # misses
 OUTAGE_COLOR = "#7f8c8d"
-HOLD_COLOR = "#e67e22"
+HOLD_COLOR = "#34495e"
 
 
 @contextlib.contextmanager

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+
 from spo_des.analysis import document as doc
 from spo_des.analysis import tables
 from spo_des.analysis.describe import describe_scenario
@@ -32,7 +33,8 @@ METHODS = (
     "point and replicate (both saw the same scene, network and disturbances); they report the "
     "median paired difference (strategy − baseline) with a percentile-bootstrap interval over "
     "pairs, the relative change of the means with its interval, and a two-sided Wilcoxon "
-    "signed-rank p-value, Holm-adjusted over every comparison in the table."
+    "signed-rank p-value, Holm-adjusted within each metric (over all points, baselines and "
+    "strategies compared on it)."
 )
 
 
@@ -76,13 +78,16 @@ def _title(results: Results) -> str:
 class _Tables:
     """The estimate tables of one run, computed once for summary, report and CSVs."""
 
-    def __init__(self, results: Results, baselines: Sequence[str] | None) -> None:
+    def __init__(
+        self, results: Results, baselines: Sequence[str] | None, paired: bool = True
+    ) -> None:
         seed = _seed(results)
         eps, strategies, points = results.episodes, results.strategies, results.points
         self.baselines = resolve_baselines(results, baselines)
         self.metrics = tables.metric_table(eps, strategies, points, seed)
         self.success = tables.success_table(eps, strategies, points, seed)
-        self.paired = tables.paired_table(eps, strategies, points, self.baselines, seed)
+        chosen = self.baselines if paired else []  # the summary shows no comparisons
+        self.paired = tables.paired_table(eps, strategies, points, chosen, seed)
 
 
 def _summary_blocks(results: Results, t: _Tables) -> list[doc.Block]:
@@ -101,7 +106,7 @@ def write_summary(run_dir: Path | str, baselines: Sequence[str] | None = None) -
     """Write ``report/summary.md`` (the short table the runner prints at the end)."""
     results = load(run_dir)
     out = results.run_dir / "report"
-    text = doc.to_markdown(_summary_blocks(results, _Tables(results, baselines)), out)
+    text = doc.to_markdown(_summary_blocks(results, _Tables(results, baselines, paired=False)), out)
     return _write_text(out / "summary.md", text)
 
 

@@ -12,6 +12,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
+
 from spo_des.analysis import stats
 
 
@@ -22,6 +23,7 @@ class Metric(NamedTuple):
     title: str
     unit: str
     lower_is_better: bool | None  # None: neither direction is better in itself
+    noun: str = ""  # how a sentence names it, when the title does not read as one
 
 
 METRICS: list[Metric] = [
@@ -29,7 +31,9 @@ METRICS: list[Metric] = [
     Metric("idle_s", "idle time", "s", True),
     Metric("hit_rate", "cache hit rate", "", False),
     Metric("mean_K", "mean horizon K", "steps", None),
-    Metric("pred_discarded", "discarded predictions", "steps", True),
+    Metric(
+        "pred_discarded", "discarded predictions", "steps", True, "number of discarded predictions"
+    ),
     Metric("e_max", "max tracking error", "", True),
     Metric("staleness_p99_ms", "p99 staleness", "ms", True),
     Metric("bytes_down", "downlink traffic", "bytes", True),
@@ -113,8 +117,10 @@ def paired_table(
 
     Baselines are compared with each other once, the later against the earlier.
 
-    Holm's correction runs over the whole table: every (point, baseline, strategy,
-    metric) test is one member of the family.
+    Holm's correction runs per metric: the family is every (point, baseline,
+    strategy) comparison of that metric, the set of tests that answer one question
+    ("which strategies idle less?"). A family over all metrics at once would make a
+    10-replicate run unable to show any effect (Wilcoxon's smallest p there is 0.002).
     """
     rows = []
     for point in points:
@@ -129,7 +135,10 @@ def paired_table(
                 for metric in METRICS:
                     rows.append(_paired_row(joined, point, base, strategy, metric, seed))
     table = pd.DataFrame(rows, columns=PAIRED_COLUMNS)
-    table["p_holm"] = stats.holm(table["p_value"].to_numpy()) if len(table) else []
+    table["p_holm"] = np.nan
+    for metric in METRICS:
+        rows_of = (table["metric"] == metric.column).to_numpy()
+        table.loc[rows_of, "p_holm"] = stats.holm(table.loc[rows_of, "p_value"].to_numpy())
     table["sentence"] = [sentence(row) for row in table.to_dict("records")]
     return table
 
@@ -189,17 +198,19 @@ def sentence(row: Mapping[Hashable, Any]) -> str:
     diff = float(row["median_diff"])
     if row["n_pairs"] == 0:
         return f"No paired episodes of {strategy} and {base}."
-    if not np.isfinite(p) or (diff == 0 and (not np.isfinite(rel) or rel == 0)):
-        return f"{strategy} and {base} did not differ in {metric.title} on these episodes."
+    if diff == 0 and (not np.isfinite(rel) or rel == 0):
+        return f"{strategy} and {base} did not differ in {metric.noun or metric.title}."
     direction = "higher" if (rel > 0 if np.isfinite(rel) else diff > 0) else "lower"
     size = f"{percent(rel, signed=False)} " if np.isfinite(rel) else ""
     tone = ""
     if metric.lower_is_better is not None:
         better = (direction == "lower") == metric.lower_is_better
         tone = " (better)" if better else " (worse)"
-    verdict = (
-        f"too consistent to be chance (adjusted p = {p:.2g})"
-        if p < 0.05
-        else f"with this many replicates it could be chance (adjusted p = {p:.2g})"
-    )
-    return f"{strategy} had {size}{direction} {metric.title} than {base}{tone}; {verdict}."
+    if not np.isfinite(p):
+        verdict = "too few differing pairs to test"
+    elif p < 0.05:
+        verdict = f"too consistent to be chance (adjusted p = {p:.2g})"
+    else:
+        verdict = f"with this many replicates it could be chance (adjusted p = {p:.2g})"
+    name = metric.noun or metric.title
+    return f"{strategy}'s {name} was {size}{direction} than {base}'s{tone}; {verdict}."

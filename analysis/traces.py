@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
 from spo_des.analysis import plotting as pl
 
 BAND = (10, 90)  # percentiles of the band over replicates
@@ -115,7 +116,7 @@ def timeline_figure(ticks: pd.DataFrame, strategy: str, colour: Any) -> Any:
         mpatches.Patch(color=pl.EVENT_COLOR, label="miss"),
     ]
     ax.legend(handles=handles, loc="upper right", fontsize="small", ncols=4)
-    ax.set_ylim(bottom=-0.5)
+    ax.set_ylim(-0.5, max(float(own["cache_depth"].max()), 1.0) * 1.25 + 0.5)
     ax.set_xlabel("simulated time (s)")
     ax.set_ylabel("cache depth (entries)")
     replicate = int(own["replicate"].iloc[0])

@@ -24,8 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from spo_des.models.protocols import FloatArray
 
+from spo_des.models.protocols import FloatArray
 from spo_des.robot import World, make_task
 
 

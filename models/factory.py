@@ -20,7 +20,7 @@ def make_models(scenario: Any, task: Any) -> tuple[Policy, WorldModel]:
             physics_substeps=control.physics_substeps,
         )
     if kind == "learned":
-        from spo_des.models.learned import load_learned  # type: ignore[import-not-found]
+        from spo_des.models.learned import load_learned
 
-        return load_learned(scenario.model.checkpoint, task)  # type: ignore[no-any-return]
+        return load_learned(scenario.model.checkpoint, task)
     raise ValueError(f"unknown model kind {kind!r}")

@@ -9,8 +9,8 @@ it predicts a slightly different world, which is how edge drift reaches the tube
 from __future__ import annotations
 
 import numpy as np
-from spo_des.models.protocols import FloatArray
 
+from spo_des.models.protocols import FloatArray
 from spo_des.robot import NO_MISMATCH, Dynamics, Task, World
 
 

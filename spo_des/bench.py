@@ -26,12 +26,15 @@ from spo_des.study import Calibrator
 SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "paper_oracle.yaml"
 
 
-def physics_only_s(scenario, steps: int) -> float:  # type: ignore[no-untyped-def]
+def physics_only_s(scenario, steps: int) -> float:
     """Wall time of ``steps`` bare stepSimulation calls on the task's scene."""
     from spo_des.robot import World, make_task
 
-    world = World(make_task(scenario.task), control_dt_s=1.0 / scenario.control.rate_hz,
-                  physics_substeps=scenario.control.physics_substeps)
+    world = World(
+        make_task(scenario.task),
+        control_dt_s=1.0 / scenario.control.rate_hz,
+        physics_substeps=scenario.control.physics_substeps,
+    )
     try:
         world.reset(generator(0, 0))
         client = world.client
@@ -43,15 +46,21 @@ def physics_only_s(scenario, steps: int) -> float:  # type: ignore[no-untyped-de
         world.close()
 
 
-def bench_strategy(scenario, weights, label: str, kind: str) -> dict[str, float]:  # type: ignore[no-untyped-def]
+def bench_strategy(scenario, weights, label: str, kind: str) -> dict[str, float]:
     key = EpisodeKey(0, "", label, kind, 0)
     start = time.perf_counter()
     result = run_episode(scenario, key, weights)
     wall = time.perf_counter() - start
     physics = physics_only_s(scenario, result.physics_steps)
     sim_s = float(result.row["sim_time_s"])
-    return {"sim_s": sim_s, "wall_s": wall, "rtf": sim_s / wall, "steps": result.physics_steps,
-            "physics_s": physics, "overhead": (wall - physics) / physics}
+    return {
+        "sim_s": sim_s,
+        "wall_s": wall,
+        "rtf": sim_s / wall,
+        "steps": result.physics_steps,
+        "physics_s": physics,
+        "overhead": (wall - physics) / physics,
+    }
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -61,14 +70,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     scenario = load_scenario(args.scenario)
     weights = Calibrator()(scenario)
-    print(f"scenario {scenario.name}: task {scenario.task}, {scenario.control.rate_hz:g} Hz, "
-          f"{scenario.control.physics_substeps} substeps/tick, one episode per strategy, one core")
-    print(f"{'strategy':<18}{'sim s':>8}{'wall s':>8}{'RTF':>8}{'steps':>9}"
-          f"{'physics s':>11}{'overhead':>10}")
+    print(
+        f"scenario {scenario.name}: task {scenario.task}, {scenario.control.rate_hz:g} Hz, "
+        f"{scenario.control.physics_substeps} substeps/tick, one episode per strategy, one core"
+    )
+    print(
+        f"{'strategy':<18}{'sim s':>8}{'wall s':>8}{'RTF':>8}{'steps':>9}"
+        f"{'physics s':>11}{'overhead':>10}"
+    )
     for spec in scenario.strategies:
         row = bench_strategy(scenario, weights, spec.label, spec.kind)
-        print(f"{spec.label:<18}{row['sim_s']:>8.2f}{row['wall_s']:>8.2f}{row['rtf']:>7.1f}×"
-              f"{row['steps']:>9d}{row['physics_s']:>11.2f}{row['overhead']:>9.1%}")
+        print(
+            f"{spec.label:<18}{row['sim_s']:>8.2f}{row['wall_s']:>8.2f}{row['rtf']:>7.1f}×"
+            f"{row['steps']:>9d}{row['physics_s']:>11.2f}{row['overhead']:>9.1%}"
+        )
     if args.profile:
         kind = next(s.kind for s in scenario.strategies if s.label == args.profile)
         profiler = cProfile.Profile()

@@ -21,13 +21,22 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a scenario and write its results folder")
     run.add_argument("scenario", type=Path)
-    run.add_argument("--set", dest="overrides", action="append", default=[],
-                     metavar="PATH=VALUE", help="override a field (repeatable)")
+    run.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="PATH=VALUE",
+        help="override a field (repeatable)",
+    )
     run.add_argument("--replicates", type=int, help="shorthand for --set replicates=N")
     run.add_argument("--jobs", type=int, help="worker processes (default: the core count)")
     run.add_argument("--out", type=Path, help="results folder (exactly this path)")
-    run.add_argument("--resume", action="store_true",
-                     help="continue the run in --out (or the latest run of this scenario)")
+    run.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out (or the latest run of this scenario)",
+    )
     run.add_argument("--no-report", action="store_true", help="skip the summary")
     validate = sub.add_parser("validate", help="check scenario files without running them")
     validate.add_argument("scenarios", type=Path, nargs="+")
@@ -41,8 +50,10 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
     try:
         if args.command == "run":
             return _run(args)
@@ -74,12 +85,20 @@ def _run(args: argparse.Namespace) -> int:
             return EXIT_BAD_INPUT
     out = out or default_run_dir(scenario)
     if (out / "manifest.json").exists() and not args.resume:
-        print(f"spo-des: error: {out} already holds a run; use --resume or another --out",
-              file=sys.stderr)
+        print(
+            f"spo-des: error: {out} already holds a run; use --resume or another --out",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     bar = _progress_bar(scenario.name)
-    summary = run_scenario(scenario, out, overrides=overrides, jobs=args.jobs,
-                           progress=bar.update, report=not args.no_report)
+    summary = run_scenario(
+        scenario,
+        out,
+        overrides=overrides,
+        jobs=args.jobs,
+        progress=bar.update,
+        report=not args.no_report,
+    )
     bar.close()
     print(f"results: {summary.folder}")
     if not args.no_report:
@@ -121,8 +140,10 @@ def _validate(args: argparse.Namespace) -> int:
         scenario = load_scenario(path, args.overrides)
         points = len(scenario.points())
         episodes = points * len(scenario.strategies) * scenario.replicates
-        print(f"{path}: ok ({scenario.task}, {len(scenario.strategies)} strategies, "
-              f"{points} point(s), {episodes} episodes)")
+        print(
+            f"{path}: ok ({scenario.task}, {len(scenario.strategies)} strategies, "
+            f"{points} point(s), {episodes} episodes)"
+        )
     return 0
 
 
@@ -133,7 +154,10 @@ def _list() -> int:
     print("tasks:      " + ", ".join(sorted(TASKS)))
     print("strategies: " + ", ".join(STRATEGIES))
     files = sorted(SCENARIO_DIR.glob("*.yaml"))
-    print("scenarios:  " + (", ".join(p.stem for p in files) if files else f"(none in {SCENARIO_DIR}/)"))
+    print(
+        "scenarios:  "
+        + (", ".join(p.stem for p in files) if files else f"(none in {SCENARIO_DIR}/)")
+    )
     return 0
 
 
@@ -141,8 +165,10 @@ def _report(args: argparse.Namespace) -> int:
     from spo_des.analysis import write_report
 
     if not (args.results / "episodes.parquet").exists():
-        print(f"spo-des: error: {args.results} is not a results folder (no episodes.parquet)",
-              file=sys.stderr)
+        print(
+            f"spo-des: error: {args.results} is not a results folder (no episodes.parquet)",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     path = write_report(args.results, baselines=args.baseline)
     print(f"report: {path}")

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import simpy
@@ -102,7 +103,7 @@ class CloudServer:
         """A request was delivered: queue it for a slot."""
         self.env.process(self._serve(request))
 
-    def _serve(self, request: Request):  # type: ignore[no-untyped-def]
+    def _serve(self, request: Request) -> Generator[simpy.Event, Any, None]:
         """Wakes when a slot frees, then after the simulated service time (µs)."""
         with self.slots.request() as slot:
             yield slot

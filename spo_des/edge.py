@@ -125,8 +125,10 @@ class EdgeNode:
     def _act(self, decision: Decision, observation: FloatArray, now: int) -> None:
         if decision.entry is not None:
             if not decision.entry.chunk.delivered:
-                raise RuntimeError(f"causality: chunk {decision.entry.chunk.request_id} ran "
-                                   f"at {now} µs before it was delivered")
+                raise RuntimeError(
+                    f"causality: chunk {decision.entry.chunk.request_id} ran "
+                    f"at {now} µs before it was delivered"
+                )
             action = self.drift.actuate(decision.entry.action)
             self.state.exec_steps += 1
         else:

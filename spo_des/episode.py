@@ -17,6 +17,7 @@ from spo_des.messages import Chunk, Request
 from spo_des.metrics import Accounting, episode_row
 from spo_des.models.protocols import FloatArray
 from spo_des.network import OutageSchedule, build_link
+from spo_des.resources import EpisodeResources
 from spo_des.seeding import episode_streams
 from spo_des.strategies import Counters, EdgeView, make_strategy
 from spo_des.trace import TickTrace
@@ -46,34 +47,37 @@ class EpisodeResult:
     physics_steps: int = 0  # stepSimulation calls, edge world and cloud replica together
 
 
-def run_episode(scenario: Any, key: EpisodeKey, weights: FloatArray) -> EpisodeResult:
-    """Run one episode of ``scenario`` (a sweep point's Scenario) to its end."""
-    from spo_des.models.factory import make_models
-    from spo_des.robot import Dynamics, World, hold_action, make_task
+def run_episode(
+    scenario: Any,
+    key: EpisodeKey,
+    weights: FloatArray,
+    resources: EpisodeResources | None = None,
+) -> EpisodeResult:
+    """Run one episode of ``scenario`` (a sweep point's Scenario) to its end.
+
+    ``resources`` lends worlds and models reused across episodes; without it the
+    episode builds its own and releases them at the end.
+    """
+    if resources is None:
+        with EpisodeResources() as own:
+            return run_episode(scenario, key, weights, own)
+    from spo_des.robot import hold_action
 
     streams = episode_streams(scenario.seed, key.point, key.replicate)
-    control, drift_cfg = scenario.control, scenario.drift
-    task = make_task(scenario.task)
-    dt_s = 1.0 / control.rate_hz
-    dynamics = Dynamics(friction_scale=drift_cfg.friction_scale, mass_scale=drift_cfg.mass_scale)
-    world = World(task, control_dt_s=dt_s, physics_substeps=control.physics_substeps,
-                  dynamics=dynamics)
-    policy, world_model = make_models(scenario, task)
-    try:
-        world.reset(streams["task_init"])
-        result = _simulate(scenario, key, weights, streams, task, world, policy, world_model,
-                           lambda s: hold_action(task, s))
-        result.physics_steps = world.physics_steps + _physics_steps(world_model)
-        return result
-    finally:
-        world.close()
-        for model in (policy, world_model):
-            close = getattr(model, "close", None)
-            if close is not None:
-                close()
+    task = resources.task(scenario.task)
+    world = resources.edge_world(scenario)
+    policy, world_model = resources.models(scenario)
+    steps_before = world.physics_steps + _physics_steps(world_model)
+    world.reset(streams["task_init"])
+    result = _simulate(
+        scenario, key, weights, streams, task, world, policy, world_model,
+        lambda s: hold_action(task, s),
+    )  # fmt: skip
+    result.physics_steps = world.physics_steps + _physics_steps(world_model) - steps_before
+    return result
 
 
-def _simulate(scenario, key, weights, streams, task, world, policy, world_model, hold):  # type: ignore[no-untyped-def]
+def _simulate(scenario, key, weights, streams, task, world, policy, world_model, hold):
     env = new_environment()
     control, edge_cfg, drift_cfg = scenario.control, scenario.edge, scenario.drift
     horizon_us = s_to_us(control.time_limit_s)
@@ -82,8 +86,13 @@ def _simulate(scenario, key, weights, streams, task, world, policy, world_model,
     outages = OutageSchedule.generate(scenario.outages, streams["outages"], horizon_us, extra)
     mode = scenario.outages.mode
     links = {
-        direction: build_link(getattr(scenario.network, direction), streams[direction], outages,
-                              direction=direction, outage_mode=mode)
+        direction: build_link(
+            getattr(scenario.network, direction),
+            streams[direction],
+            outages,
+            direction=direction,
+            outage_mode=mode,
+        )
         for direction in ("uplink", "downlink")
     }
     epsilon = edge_cfg.epsilon_base if edge_cfg.epsilon_base is not None else task.epsilon_default
@@ -93,7 +102,9 @@ def _simulate(scenario, key, weights, streams, task, world, policy, world_model,
     counters = Counters()
     state = EdgeState()
     view = EdgeView(
-        verifier=verifier, cache=cache, counters=counters,
+        verifier=verifier,
+        cache=cache,
+        counters=counters,
         request_timeout_us=ms_to_us(edge_cfg.request_timeout_ms),
         is_outstanding=lambda: bool(state.outstanding),
         last_request_us=lambda: state.last_request_us,
@@ -114,10 +125,15 @@ def _simulate(scenario, key, weights, streams, task, world, policy, world_model,
 
     cloud_cfg = scenario.cloud
     cloud = CloudServer(
-        env, servers=cloud_cfg.servers,
+        env,
+        servers=cloud_cfg.servers,
         cost=InferenceCost(cloud_cfg.base_ms, cloud_cfg.per_step_ms, cloud_cfg.spread),
-        rng=streams["cloud"], policy=policy, world_model=world_model, hold_action=hold,
-        predict_last=alignment == "post", reply=send_down,
+        rng=streams["cloud"],
+        policy=policy,
+        world_model=world_model,
+        hold_action=hold,
+        predict_last=alignment == "post",
+        reply=send_down,
     )
 
     def send_up(request: Request) -> None:
@@ -129,19 +145,31 @@ def _simulate(scenario, key, weights, streams, task, world, policy, world_model,
     for event in events:
         _apply_event(event, links, cloud)
     sensor_std = sensor_std_vector(
-        task.components(), task.d_s,
+        task.components(),
+        task.d_s,
         joint_pos_rad=drift_cfg.sensor_noise.joint_pos_rad,
         joint_vel_rad_s=drift_cfg.sensor_noise.joint_vel_rad_s,
         object_pos_m=drift_cfg.sensor_noise.object_pos_m,
     )
-    drift = Drift(streams["drift"], actuation_noise_rad_s=drift_cfg.actuation_noise_rad_s,
-                  sensor_std=sensor_std)
+    drift = Drift(
+        streams["drift"],
+        actuation_noise_rad_s=drift_cfg.actuation_noise_rad_s,
+        sensor_std=sensor_std,
+    )
     trace = TickTrace()
     edge = EdgeNode(
-        env, world=world, strategy=strategy, cache=cache, drift=drift, hold_action=hold,
+        env,
+        world=world,
+        strategy=strategy,
+        cache=cache,
+        drift=drift,
+        hold_action=hold,
         send=send_up,
         limits=EdgeLimits(control.rate_hz, control.max_steps, horizon_us),
-        pushes=pushes, outage_active=outages.active, trace=trace, state=state,
+        pushes=pushes,
+        outage_active=outages.active,
+        trace=trace,
+        state=state,
     )
     edge_holder.append(edge)
     edge.start()
@@ -149,9 +177,16 @@ def _simulate(scenario, key, weights, streams, task, world, policy, world_model,
     end_us = int(env.now)
     accounting.close(cache, counters)
     row = episode_row(
-        scenario=scenario, key=key, task=task, edge=state, counters=counters,
-        accounting=accounting, cloud=cloud, outage_us=outages.total_us(end_us + 1),
-        rate_hz=control.rate_hz, epsilon=epsilon,
+        scenario=scenario,
+        key=key,
+        task=task,
+        edge=state,
+        counters=counters,
+        accounting=accounting,
+        cloud=cloud,
+        outage_us=outages.total_us(end_us + 1),
+        rate_hz=control.rate_hz,
+        epsilon=epsilon,
     )
     table = trace.to_table(point=key.point, strategy=key.strategy, replicate=key.replicate)
     return EpisodeResult(row, table)
@@ -176,8 +211,13 @@ def _pushes(scenario: Any, rng: np.random.Generator, events: list[Any]) -> list[
         if e.kind == "push"
     ]
     cfg = scenario.drift.pushes
-    pushes += random_pushes(rng, rate_hz=cfg.rate_hz, impulse_ns=cfg.impulse_ns,
-                            targets=list(cfg.targets), horizon_s=scenario.control.time_limit_s)
+    pushes += random_pushes(
+        rng,
+        rate_hz=cfg.rate_hz,
+        impulse_ns=cfg.impulse_ns,
+        targets=list(cfg.targets),
+        horizon_s=scenario.control.time_limit_s,
+    )
     return pushes
 
 

@@ -28,7 +28,7 @@ def call_at(
     # A pre-triggered event, as simpy.Timeout builds itself, but with a chosen priority.
     event._ok = True
     event._value = None
-    event.callbacks.append(lambda _event: callback())  # type: ignore[union-attr]
+    event.callbacks.append(lambda _event: callback())
     env.schedule(event, URGENT if urgent else NORMAL, time_us - int(env.now))
     return event
 

@@ -62,13 +62,19 @@ TICK_SCHEMA = pa.schema(
         pa.field("executed", pa.bool_()),  # a policy action ran this tick (else SafeStop hold)
         pa.field("cache_depth", pa.int32()),  # entries left in the edge cache after this tick
         pa.field("horizon_k", pa.int32()),  # the horizon the strategy asks for now
-        pa.field("e_t", pa.float64()),  # tracking error of the action checked this tick, NaN if none
+        pa.field(
+            "e_t", pa.float64()
+        ),  # tracking error of the action checked this tick, NaN if none
         pa.field("miss", pa.bool_()),  # e_t > epsilon_base
-        pa.field("miss_component", pa.string()),  # state component with the largest share of e_t on a miss
+        pa.field(
+            "miss_component", pa.string()
+        ),  # state component with the largest share of e_t on a miss
         pa.field("request_sent", pa.bool_()),
         pa.field("replies_delivered", pa.int32()),
         pa.field("outage", pa.bool_()),
-        pa.field("staleness_ms", pa.float64()),  # age of the observation the executed action came from
+        pa.field(
+            "staleness_ms", pa.float64()
+        ),  # age of the observation the executed action came from
         pa.field("subgoals_done", pa.int32()),
     ]
 )

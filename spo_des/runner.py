@@ -20,6 +20,7 @@ from typing import Any
 import pyarrow as pa
 
 from spo_des.episode import EpisodeKey, run_episode
+from spo_des.resources import EpisodeResources
 from spo_des.results import EPISODE_SCHEMA, FAILURE_SCHEMA, TICK_SCHEMA
 from spo_des.run_folder import RunFolder
 from spo_des.storage import atomic_write_table, read_table
@@ -27,6 +28,7 @@ from spo_des.storage import atomic_write_table, read_table
 log = logging.getLogger(__name__)
 
 Progress = Callable[[int, int, int], None]  # (done, failed, total)
+MAX_BATCH = 5
 
 
 @dataclass(frozen=True)
@@ -57,35 +59,52 @@ def plan_jobs(scenario: Any, calibrate: Callable[[Any], Any]) -> list[EpisodeJob
     return jobs
 
 
-def execute(job: EpisodeJob) -> tuple[EpisodeKey, pa.Table | None, pa.Table | None, str]:
-    """Run one job in a worker; an exception becomes a failure record, not a crash."""
+Outcome = tuple[EpisodeKey, pa.Table | None, pa.Table | None, str]
+
+
+def execute(job: EpisodeJob, resources: EpisodeResources) -> Outcome:
+    """Run one job; an exception becomes a failure record, not a crash."""
     try:
-        result = run_episode(job.scenario, job.key, job.weights)
+        result = run_episode(job.scenario, job.key, job.weights, resources)
     except Exception:  # the sweep goes on; the error is recorded with its traceback
         return job.key, None, None, traceback.format_exc()
     episode = pa.Table.from_pylist([result.row], schema=EPISODE_SCHEMA)
     return job.key, episode, result.ticks, ""
 
 
+def execute_batch(batch: list[EpisodeJob]) -> list[Outcome]:
+    """Run a few jobs in one worker, sharing its PyBullet worlds between them."""
+    with EpisodeResources() as resources:
+        return [execute(job, resources) for job in batch]
+
+
+def batches(jobs: list[EpisodeJob], workers: int) -> list[list[EpisodeJob]]:
+    """Consecutive jobs in groups: big enough to amortise building worlds, small enough
+    that the workers stay busy to the end and the progress bar moves."""
+    size = max(1, min(MAX_BATCH, len(jobs) // (4 * max(1, workers))))
+    return [jobs[i : i + size] for i in range(0, len(jobs), size)]
+
+
 def _worker_init() -> None:
     try:
-        import torch  # type: ignore[import-not-found]
+        import torch
 
         torch.set_num_threads(1)
     except ImportError:
         pass
 
 
-def _results(jobs: list[EpisodeJob], workers: int) -> Iterator[tuple[Any, ...]]:
+def _results(jobs: list[EpisodeJob], workers: int) -> Iterator[Outcome]:
     if workers <= 1:
-        for job in jobs:
-            yield execute(job)
+        with EpisodeResources() as resources:
+            for job in jobs:
+                yield execute(job, resources)
         return
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_init) as pool:
-        futures = [pool.submit(execute, job) for job in jobs]
+        futures = [pool.submit(execute_batch, batch) for batch in batches(jobs, workers)]
         for future in as_completed(futures):
-            yield future.result()
+            yield from future.result()
 
 
 def run_jobs(
@@ -122,8 +141,9 @@ def join_parts(folder: RunFolder, jobs: list[EpisodeJob]) -> None:
     if failures:
         keyed = {name: row for name, row in failures.items() if not folder.has_part(name)}
         rows = [keyed[name] for name in sorted(keyed)]
-        atomic_write_table(folder.path / "failures.parquet",
-                           pa.Table.from_pylist(rows, schema=FAILURE_SCHEMA))
+        atomic_write_table(
+            folder.path / "failures.parquet", pa.Table.from_pylist(rows, schema=FAILURE_SCHEMA)
+        )
 
 
 def _concat(tables: list[pa.Table], schema: pa.Schema) -> pa.Table:

@@ -19,7 +19,10 @@ from spo_des.storage import atomic_write_json, atomic_write_text
 
 
 def default_run_dir(scenario: Any, root: Path = Path("results")) -> Path:
-    """``results/<scenario>/<run-id>``; the run id is the (host) start time, never used in the simulation."""
+    """``results/<scenario>/<run-id>``; the run id is the host's start time.
+
+    The host clock names the folder only; nothing inside the simulation reads it.
+    """
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     return root / scenario.name / stamp
 
@@ -39,8 +42,15 @@ class Calibrator:
         from spo_des.models.calibration import calibrate
 
         control, cal = scenario.control, scenario.edge.calibration
-        key = (scenario.task, control.rate_hz, control.physics_substeps,
-               cal.episodes, cal.seed, cal.variance_floor, _checkpoint(scenario))
+        key = (
+            scenario.task,
+            control.rate_hz,
+            control.physics_substeps,
+            cal.episodes,
+            cal.seed,
+            cal.variance_floor,
+            _checkpoint(scenario),
+        )
         if key not in self._cache:
             self._cache[key] = calibrate(
                 scenario.task,
@@ -80,7 +90,9 @@ def manifest(scenario: Any, jobs: list[EpisodeJob], overrides: Sequence[str]) ->
         "overrides": list(overrides),
         "points": [
             {"index": p.index, "label": p.label, "values": p.values} for p in scenario.points()
-        ] if points else [],
+        ]
+        if points
+        else [],
         "strategies": [
             {"label": s.label, "kind": s.kind, "params": dict(s.params)}
             for s in scenario.strategies
@@ -106,8 +118,10 @@ def run_scenario(
     started = time.time()  # host clock for the manifest's timings only
     folder = RunFolder(out_dir)
     folder.scenario_name = scenario.name
-    atomic_write_text(out_dir / "scenario.yaml",
-                      yaml.safe_dump(scenario.resolved, sort_keys=False, allow_unicode=True))
+    atomic_write_text(
+        out_dir / "scenario.yaml",
+        yaml.safe_dump(scenario.resolved, sort_keys=False, allow_unicode=True),
+    )
     atomic_write_text(out_dir / "overrides.txt", "".join(f"{o}\n" for o in overrides))
     planned = plan_jobs(scenario, Calibrator())
     info = manifest(scenario, planned, overrides)
@@ -115,9 +129,13 @@ def run_scenario(
     atomic_write_json(out_dir / "manifest.json", info)
     workers = jobs if jobs is not None else (os.cpu_count() or 1)
     summary = run_jobs(folder, planned, workers=workers, progress=progress)
-    info["timings"] = {"wall_s": round(time.time() - started, 3), "workers": workers,
-                       "ran": summary.ran, "skipped": summary.skipped,
-                       "failed": len(summary.failures)}
+    info["timings"] = {
+        "wall_s": round(time.time() - started, 3),
+        "workers": workers,
+        "ran": summary.ran,
+        "skipped": summary.skipped,
+        "failed": len(summary.failures),
+    }
     atomic_write_json(out_dir / "manifest.json", info)
     if report:
         from spo_des.analysis import write_summary

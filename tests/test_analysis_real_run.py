@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pandas as pd
-from spo_des.analysis import load, write_report
+import pytest
 
+from spo_des.analysis import load, write_report
 from spo_des.scenario import load_scenario
 from spo_des.study import run_scenario
 
@@ -48,8 +49,8 @@ def test_a_real_run_is_reported(tmp_path: Path) -> None:
     eps = results.episodes.set_index(["point", "strategy", "replicate"])["idle_s"]
     for point in (0, 1):
         diff = (eps.loc[point, "spo"] - eps.loc[point, "blocking"]).median()
-        assert idle.loc[point, "median_diff"] == diff
+        assert idle.loc[point, "median_diff"] == pytest.approx(diff, abs=1e-9)
     report = (out / "report.md").read_text(encoding="utf-8")
     assert "- Task: stack_blocks" in report
     assert "- Sweep: network.rtt_ms ∈ [40, 160]" in report
-    assert (out / "figures" / "sweep_idle_s.png").stat().st_size > 10_000
+    assert (out / "figures" / "sweep.png").stat().st_size > 10_000

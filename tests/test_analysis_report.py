@@ -20,8 +20,8 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 from PIL import Image
-from spo_des.analysis import load, write_report, write_summary
 
+from spo_des.analysis import holm, load, write_report, write_summary
 from spo_des.results import EPISODE_SCHEMA, FAILURE_SCHEMA, TICK_SCHEMA
 
 DT_S = 0.05
@@ -179,12 +179,9 @@ def test_report_writes_every_listed_file(reported: Path) -> None:
     names = set(_folder_bytes(out))
     expected_figures = {"horizon_k", "tracking_error", "idle", "discarded", "tradeoff",
                         "staleness_cdf", "timeline"}  # fmt: skip
-    swept = ["sim_time_s", "idle_s", "hit_rate", "mean_K", "pred_discarded", "e_max",
-             "staleness_p99_ms", "bytes_down", "success_rate"]  # fmt: skip
-    sweeps = {f"sweep_{m}" for m in swept}
     assert names == {
         "summary.md", "report.md", "report.html",
-        *(f"figures/{f}.png" for f in expected_figures | sweeps),
+        *(f"figures/{f}.png" for f in expected_figures | {"sweep"}),
         *(f"tables/{t}.csv" for t in ["metrics", "success", "paired", "missing_episodes"]),
     }  # fmt: skip
 
@@ -201,7 +198,7 @@ def test_figures_are_non_blank_pngs(reported: Path) -> None:
 def test_html_embeds_every_image(reported: Path) -> None:
     html = (reported / "report" / "report.html").read_text(encoding="utf-8")
     sources = re.findall(r'src="([^"]*)"', html)
-    assert len(sources) == 16
+    assert len(sources) == 8
     assert all(s.startswith("data:image/png;base64,") for s in sources)
     assert not re.search(r"href=|url\(|<link|<script", html)
     first = sources[0].split(",", 1)[1]
@@ -238,15 +235,17 @@ def test_paired_difference_has_the_right_sign(reported: Path) -> None:
         row = idle[(point, "blocking", "spo")]
         assert row["median_diff"] == pytest.approx(float(np.median(spo_minus_blocking)))
         assert row["diff_high"] < 0 and row["rel_change"] < 0
-        assert (
-            row["sentence"].startswith("spo had ")
-            and "lower idle time than blocking (better)" in row["sentence"]
+        assert re.fullmatch(
+            r"spo's idle time was \d+% lower than blocking's \(better\); .*", row["sentence"]
         )
         assert idle[(point, "blocking", "nftc")]["median_diff"] < 0
     assert set(table["baseline"]) == {"blocking", "nftc"}
     pairs = sorted(set(zip(table["baseline"], table["strategy"], strict=True)))
     assert pairs == [("blocking", "nftc"), ("blocking", "spo"), ("nftc", "spo")]
     assert len(table) == 2 * 3 * 8  # points × comparisons × metrics
+    for _, family in table.groupby("metric"):  # Holm within each metric's 6 comparisons
+        expected = holm(family["p_value"].to_numpy())
+        np.testing.assert_allclose(family["p_holm"], expected, rtol=1e-9, equal_nan=True)
 
 
 def test_two_reports_are_byte_identical(tmp_path: Path, reported: Path) -> None:
@@ -273,3 +272,15 @@ def test_missing_and_failed_episodes_are_reported(tmp_path: Path) -> None:
     assert report.index("Warning") < report.index("What was simulated")
     html = (run / "report" / "report.html").read_text(encoding="utf-8")
     assert '<div class="alert">' in html
+
+
+def test_a_run_with_nothing_but_failures_is_still_reported(tmp_path: Path) -> None:
+    keys = tuple((0, s, 0) for s in STRATEGIES)
+    run = build_run(tmp_path, points=1, replicates=1, fail=keys)
+    (run / "scenario.yaml").unlink()
+    out = write_report(run)
+    report = (out / "report.md").read_text(encoding="utf-8")
+    assert "**3 episode(s) are missing** from episodes.parquet (3 failed with an error" in report
+    assert "- Task: —" in report and "- Network uplink: —" in report
+    assert "| `spo` | 0 | — | — | — | — | — |" in report
+    assert len(list((out / "figures").glob("*.png"))) == 7

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 from scipy import stats as sps
+
 from spo_des.analysis import stats
 
 IDLE_S = np.array([1.2, 3.4, 2.2, 5.1, 0.3, 2.8, 4.4, 2.0, 1.7])
@@ -89,3 +92,11 @@ def test_paired_compare_drops_undefined_pairs() -> None:
     assert est.n_pairs == 1
     assert est.median_diff == stats.Estimate(0.5, 0.5, 0.5)
     assert math.isnan(est.p_value)
+
+
+def test_importing_the_analysis_does_not_load_matplotlib() -> None:
+    code = (
+        "import sys, spo_des.analysis; print(sorted({'matplotlib', 'seaborn'} & set(sys.modules)))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

@@ -6,8 +6,11 @@ from helpers import ROOT
 from spo_des.scenario import load_scenario
 from spo_des.study import run_scenario
 
-SHORT = ["control.max_steps=40", "replicates=2",
-         "strategies={blocking: {}, nftc: {k: 10}, spo: {}}"]
+SHORT = [
+    "control.max_steps=40",
+    "replicates=2",
+    "strategies={blocking: {}, nftc: {k: 10}, spo: {}}",
+]
 
 
 def _run(out, jobs, overrides=SHORT):

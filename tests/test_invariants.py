@@ -30,8 +30,10 @@ def run_dir(tmp_path_factory):
 
 
 def _frames(run_dir):
-    return (pq.read_table(run_dir / "episodes.parquet").to_pandas(),
-            pq.read_table(run_dir / "ticks.parquet").to_pandas())
+    return (
+        pq.read_table(run_dir / "episodes.parquet").to_pandas(),
+        pq.read_table(run_dir / "ticks.parquet").to_pandas(),
+    )
 
 
 def test_every_predicted_step_is_executed_or_discarded(run_dir):

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 import pybullet as pb
 
-from spo_des.models.protocols import FloatArray
+from spo_des.models.protocols import BoolArray, FloatArray
 from spo_des.robot.control import CartesianController
 from spo_des.robot.geometry import from_euler
 from spo_des.robot.task import SceneObject, Task
@@ -139,14 +139,14 @@ class StackBlocks(Task):
         """Named column views of ``states[N, d_s]``."""
         return {comp: states[:, sl] for comp, sl in self.components().items()}
 
-    def _on_base(self, v: dict[str, FloatArray]) -> FloatArray:
+    def _on_base(self, v: dict[str, FloatArray]) -> BoolArray:
         """Cube centred over the base, its bottom on the base's top."""
         block, base = v["block.pose"], v["base.pose"]
         xy_ok = np.linalg.norm(block[:, :2] - base[:, :2], axis=1) < self.place_tol_xy_m
         bottom = block[:, 2] - self.block_size_m / 2
         return xy_ok & (np.abs(bottom - self.base_top_m) < self.place_tol_z_m)
 
-    def _held(self, v: dict[str, FloatArray]) -> FloatArray:
+    def _held(self, v: dict[str, FloatArray]) -> BoolArray:
         """Fingers closed on the cube, with the cube between the pads."""
         rel = v["block.pose"][:, :3] - v["ee_pose"][:, :3]
         between = (np.linalg.norm(rel[:, :2], axis=1) < 0.015) & (np.abs(rel[:, 2]) < 0.02)

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from spo_des.models.protocols import FloatArray
+from spo_des.models.protocols import BoolArray, FloatArray
 from spo_des.robot import panda
 from spo_des.robot.geometry import wrap_quarter_turn, yaw_of
 
@@ -34,7 +34,7 @@ class Scene:
     block_yaw: FloatArray
     base_yaw: FloatArray
     gap: FloatArray
-    closed: FloatArray
+    closed: BoolArray
 
     @classmethod
     def of(cls, task: StackBlocks, v: Views) -> Scene:

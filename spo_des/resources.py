@@ -1,0 +1,75 @@
+"""PyBullet worlds and cloud models reused across the episodes one worker runs.
+
+Building a World loads the Panda URDF (about 0.3 s), as long as a short episode's
+physics. Every ``World.reset`` and ``set_state`` starts from the clean snapshot taken
+when the world was built, so a reused world gives the same bytes as a fresh one (the
+resume test relies on this: it reruns one episode alone).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from spo_des.models.protocols import Policy, WorldModel
+
+
+class EpisodeResources:
+    """Owns the worlds and models; ``close()`` releases every PyBullet client."""
+
+    def __init__(self) -> None:
+        self._tasks: dict[str, Any] = {}
+        self._worlds: dict[tuple[Any, ...], Any] = {}
+        self._models: dict[tuple[Any, ...], tuple[Policy, WorldModel]] = {}
+
+    def task(self, name: str) -> Any:
+        from spo_des.robot import make_task
+
+        if name not in self._tasks:
+            self._tasks[name] = make_task(name)
+        return self._tasks[name]
+
+    def edge_world(self, scenario: Any) -> Any:
+        """The edge's world for the scenario's task, control and dynamics mismatch."""
+        from spo_des.robot import Dynamics, World
+
+        control, drift = scenario.control, scenario.drift
+        dynamics = Dynamics(friction_scale=drift.friction_scale, mass_scale=drift.mass_scale)
+        key = (scenario.task, control.rate_hz, control.physics_substeps, dynamics)
+        if key not in self._worlds:
+            self._worlds[key] = World(
+                self.task(scenario.task),
+                control_dt_s=1.0 / control.rate_hz,
+                physics_substeps=control.physics_substeps,
+                dynamics=dynamics,
+            )
+        return self._worlds[key]
+
+    def models(self, scenario: Any) -> tuple[Policy, WorldModel]:
+        """The cloud's policy and world model for the scenario's ``model:`` section."""
+        from spo_des.models.factory import make_models
+
+        control = scenario.control
+        key = (scenario.task, control.rate_hz, control.physics_substeps, scenario.model)
+        if key not in self._models:
+            self._models[key] = make_models(scenario, self.task(scenario.task))
+        return self._models[key]
+
+    def close(self) -> None:
+        for world in self._worlds.values():
+            world.close()
+        for policy, world_model in self._models.values():
+            for model in (world_model, policy):
+                close = getattr(model, "close", None)
+                if close is not None:
+                    close()
+        for task in self._tasks.values():
+            task.close()
+        self._worlds.clear()
+        self._models.clear()
+        self._tasks.clear()
+
+    def __enter__(self) -> EpisodeResources:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
