@@ -24,3 +24,13 @@ def make_models(scenario: Any, task: Any) -> tuple[Policy, WorldModel]:
 
         return load_learned(scenario.model.checkpoint, task)
     raise ValueError(f"unknown model kind {kind!r}")
+
+
+def prepare_models(scenario: Any) -> None:
+    """Work a run needs done once before its episodes start (in the parent process).
+
+    The oracle needs nothing. A learned model whose checkpoint does not exist yet is
+    where training on demand would hook in (see ``spo_des.models.commands``).
+    """
+    if scenario.model.kind == "oracle":
+        return

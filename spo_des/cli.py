@@ -45,6 +45,29 @@ def _parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="write RESULTS_DIR/report/ from a results folder")
     report.add_argument("results", type=Path)
     report.add_argument("--baseline", action="append", help="baseline strategy (repeatable)")
+    snapshot = sub.add_parser("snapshot", help="render a task's initial scene to a PNG")
+    snapshot.add_argument("task")
+    snapshot.add_argument("--seed", type=int, default=0)
+    snapshot.add_argument("--out", type=Path, required=True)
+    snapshot.add_argument("--width", type=int, default=640)
+    snapshot.add_argument("--height", type=int, default=480)
+    collect = sub.add_parser("collect", help="record expert demonstrations to Parquet")
+    collect.add_argument("--task", required=True)
+    collect.add_argument("--episodes", type=int, default=50)
+    collect.add_argument("--out", type=Path, required=True)
+    collect.add_argument("--seed", type=int, default=0)
+    collect.add_argument("--jobs", type=int, help="worker processes (default: the core count)")
+    train = sub.add_parser("train", help="train the learned policy and world model for a task")
+    train.add_argument("--task", required=True)
+    train.add_argument("--data", type=Path, help="demonstrations folder (default: collect now)")
+    train.add_argument("--out", type=Path, help="checkpoint folder (default: checkpoints/TASK)")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument(
+        "--episodes", type=int, help="demonstrations to collect when --data is not given"
+    )
+    train.add_argument("--epochs", type=int, help="maximum epochs")
+    bench = sub.add_parser("bench", help="real-time factor and kernel overhead (make bench)")
+    bench.add_argument("rest", nargs=argparse.REMAINDER)
     return parser
 
 
@@ -63,6 +86,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _list()
         if args.command == "report":
             return _report(args)
+        if args.command == "snapshot":
+            from spo_des.snapshot import snapshot_command
+
+            return snapshot_command(args)
+        if args.command in ("collect", "train"):
+            from spo_des.models import commands
+
+            return commands.collect(args) if args.command == "collect" else commands.train(args)
+        if args.command == "bench":
+            from spo_des.bench import main as bench_main
+
+            return bench_main(args.rest)
     except ScenarioError as error:
         print(f"spo-des: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -123,6 +123,10 @@ def run_scenario(
         yaml.safe_dump(scenario.resolved, sort_keys=False, allow_unicode=True),
     )
     atomic_write_text(out_dir / "overrides.txt", "".join(f"{o}\n" for o in overrides))
+    from spo_des.models.factory import prepare_models
+
+    for point in scenario.points():
+        prepare_models(point.scenario)
     planned = plan_jobs(scenario, Calibrator())
     info = manifest(scenario, planned, overrides)
     info["run_id"] = out_dir.name
