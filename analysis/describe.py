@@ -30,6 +30,8 @@ def show(value: object, unit: str = "") -> str:
         value = int(value)
     if isinstance(value, dict):
         return "(" + ", ".join(f"{k} {show(v)}" for k, v in value.items()) + ")"
+    if isinstance(value, list):
+        return "[" + ", ".join(show(v) for v in value) + "]"
     text = " ".join(str(value).split())  # folded YAML text keeps newlines
     return f"{text} {unit}" if unit else text
 

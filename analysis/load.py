@@ -108,13 +108,21 @@ def find_missing(
     return absent.sort_values(EPISODE_KEY, kind="stable").reset_index(drop=True)[columns]
 
 
-def load(run_dir: Path | str) -> Results:
-    """Load ``results/<scenario>/<run-id>/`` into a :class:`Results`."""
+def load(run_dir: Path | str, *, with_ticks: bool = True) -> Results:
+    """Load ``results/<scenario>/<run-id>/`` into a :class:`Results`.
+
+    ``with_ticks=False`` leaves ``ticks`` empty (with its columns): the summary needs
+    only the episodes, and a sweep's tick trace can be large.
+    """
     root = Path(run_dir)
     if not (root / "episodes.parquet").exists() and not (root / "manifest.json").exists():
         raise FileNotFoundError(f"{root}: no episodes.parquet or manifest.json; not a run folder")
     episodes = _read_table(root / "episodes.parquet", EPISODE_SCHEMA)
-    ticks = _read_table(root / "ticks.parquet", TICK_SCHEMA)
+    ticks = (
+        _read_table(root / "ticks.parquet", TICK_SCHEMA)
+        if with_ticks
+        else TICK_SCHEMA.empty_table().to_pandas()
+    )
     failures = _read_table(root / "failures.parquet", FAILURE_SCHEMA)
     manifest = _read_json(root / "manifest.json")
     episodes = episodes.sort_values(EPISODE_KEY, kind="stable").reset_index(drop=True)

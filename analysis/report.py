@@ -104,7 +104,7 @@ def _summary_blocks(results: Results, t: _Tables) -> list[doc.Block]:
 
 def write_summary(run_dir: Path | str, baselines: Sequence[str] | None = None) -> Path:
     """Write ``report/summary.md`` (the short table the runner prints at the end)."""
-    results = load(run_dir)
+    results = load(run_dir, with_ticks=False)
     out = results.run_dir / "report"
     text = doc.to_markdown(_summary_blocks(results, _Tables(results, baselines, paired=False)), out)
     return _write_text(out / "summary.md", text)

@@ -263,6 +263,7 @@ def test_missing_and_failed_episodes_are_reported(tmp_path: Path) -> None:
     ]
     summary = write_summary(run).read_text(encoding="utf-8")
     report = (write_report(run) / "report.md").read_text(encoding="utf-8")
+    assert (run / "report" / "summary.md").read_text(encoding="utf-8") == summary
     for text in (summary, report):
         assert (
             "> **Warning.** **2 episode(s) are missing** from episodes.parquet (1 failed with "

@@ -16,7 +16,7 @@ def _episodes() -> pd.DataFrame:
     rows = []
     for strategy, idle in IDLE_S.items():
         for replicate, idle_s in enumerate(idle):
-            row = {m.column: 1.0 for m in tables.METRICS}
+            row: dict[str, object] = {m.column: 1.0 for m in tables.METRICS}
             row |= {"point": 0, "strategy": strategy, "replicate": replicate, "idle_s": idle_s}
             row |= {"success": replicate != 4, "subgoals_done": 3, "subgoals_total": 3}
             rows.append(row)

@@ -143,3 +143,20 @@ def test_malformed_sweeps(sweep: dict[str, object], path: str, message: str) -> 
             {"task": "stack_blocks", "seed": 0, "sweep": sweep}, source="<t>", base_dir=Path(".")
         )
     assert (caught.value.path, caught.value.message) == (path, message)
+
+
+def test_a_sweep_whose_values_change_nothing_is_an_error():
+    # Both links set their own delay, so the rtt_ms shorthand is overridden everywhere.
+    from pathlib import Path
+
+    from spo_des.scenario import ScenarioError, parse_scenario
+
+    document = {
+        "task": "stack_blocks",
+        "network": {"uplink": "delay 10ms", "downlink": "delay 10ms"},
+        "sweep": {"network.rtt_ms": [40, 120]},
+    }
+    with pytest.raises(ScenarioError) as caught:
+        parse_scenario(document, source="x.yaml", base_dir=Path("."))
+    assert caught.value.path == "sweep"
+    assert "network.rtt_ms=40" in caught.value.message

@@ -93,7 +93,26 @@ class Scenario:
             except ScenarioError as error:
                 raise blame(self.sweep, error, index, label) from None
             points.append(SweepPoint(index, label, values, scenario))
+        self._check_distinct(points)
         return points
+
+    def _check_distinct(self, points: list[SweepPoint]) -> None:
+        """Two points that describe the same experiment mean a swept value had no effect
+        (e.g. ``network.rtt_ms`` swept while both links set their own delay)."""
+        seen: dict[str, SweepPoint] = {}
+        for point in points:
+            key = repr(point.scenario)
+            if key in seen:
+                first = seen[key]
+                raise ScenarioError(
+                    self.source,
+                    "sweep",
+                    None,
+                    f"points {first.index} ({first.label}) and {point.index} ({point.label}) "
+                    "describe the same experiment: a swept value has no effect (is the field "
+                    "overridden elsewhere, e.g. network.rtt_ms by a link's own delay?)",
+                )
+            seen[key] = point
 
     def strategy(self, label: str) -> StrategySpec:
         """The strategy with this label (KeyError if there is none)."""
