@@ -113,7 +113,8 @@ def load_mlp(path: Path) -> NormalisedMLP:
     """Read a file written by ``save_mlp``; refuses anything but tensors and plain data."""
     payload = torch.load(path, map_location="cpu", weights_only=True)
     spec = NetSpec(**payload["spec"])
-    net = build_net(spec)
+    with torch.random.fork_rng(devices=[]):  # the initial weights are overwritten anyway
+        net = build_net(spec)
     net.load_state_dict(payload["state_dict"])
     norm = {k: v.numpy().astype(np.float64) for k, v in payload["normaliser"].items()}
     return NormalisedMLP(spec, net, Normaliser(**norm))

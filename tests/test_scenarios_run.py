@@ -1,0 +1,36 @@
+"""Every file in scenarios/ runs, in a short form: first and last sweep point, each
+strategy, one replicate, a few control ticks — real PyBullet, real links, real cloud."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import ROOT
+
+from spo_des.episode import EpisodeKey, run_episode
+from spo_des.resources import EpisodeResources
+from spo_des.robot import make_task
+from spo_des.scenario import load_scenario
+
+SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
+SHORT = ["control.max_steps=6", "control.time_limit_s=3", "replicates=1"]
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_scenario_runs_in_short_form(path: Path) -> None:
+    scenario = load_scenario(path, SHORT)
+    if scenario.model.kind == "learned":
+        from spo_des.models.factory import prepare_models
+
+        prepare_models(scenario)  # builds the checkpoint when it is missing
+    points = scenario.points()
+    with EpisodeResources() as resources:
+        for point in {points[0].index: points[0], points[-1].index: points[-1]}.values():
+            weights = np.ones(make_task(point.scenario.task).d_s)
+            for spec in point.scenario.strategies:
+                key = EpisodeKey(point.index, point.label, spec.label, spec.kind, 0)
+                result = run_episode(point.scenario, key, weights, resources)
+                row = result.row
+                assert row["ticks"] == result.ticks.num_rows > 0
+                assert row["pred_generated"] == row["pred_executed"] + row["pred_discarded"]
+                assert row["end_reason"] in ("success", "max_steps", "time_limit")
