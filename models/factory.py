@@ -22,7 +22,7 @@ def make_models(scenario: Any, task: Any) -> tuple[Policy, WorldModel]:
     if kind == "learned":
         from spo_des.models.learned import load_learned
 
-        return load_learned(scenario.model.checkpoint, task)
+        return load_learned(scenario.model.checkpoint, task, 1.0 / scenario.control.rate_hz)
     raise ValueError(f"unknown model kind {kind!r}")
 
 
@@ -30,7 +30,11 @@ def prepare_models(scenario: Any) -> None:
     """Work a run needs done once before its episodes start (in the parent process).
 
     The oracle needs nothing. A learned model whose checkpoint does not exist yet is
-    where training on demand would hook in (see ``spo_des.models.commands``).
+    trained here when the scenario's ``model.train`` says how (collection and training
+    take a few minutes; see docs/learned_models.md), so that workers only ever load it.
     """
     if scenario.model.kind == "oracle":
         return
+    from spo_des.models.commands import ensure_checkpoint
+
+    ensure_checkpoint(scenario)

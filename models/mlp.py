@@ -14,6 +14,8 @@ accumulate over a rollout.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -71,6 +73,25 @@ class Normaliser:
         return z * self.out_scale + self.out_mean
 
 
+@contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """Run torch on one thread, then restore the caller's setting.
+
+    Workers already run with one thread (the runner's initializer); this covers the
+    parent process (``--jobs 1``, training, the model card). Two threads on these small
+    layers were 17× slower per call on a busy 2-core machine, and one thread keeps
+    every reduction in one order whatever the host.
+    """
+    threads = torch.get_num_threads()
+    if threads != 1:
+        torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        if threads != 1:
+            torch.set_num_threads(threads)
+
+
 def build_net(spec: NetSpec) -> nn.Sequential:
     """Linear-ReLU blocks then a linear head; initialised from torch's current generator."""
     layers: list[nn.Module] = []
@@ -93,7 +114,7 @@ class NormalisedMLP:
     def __call__(self, x: FloatArray) -> FloatArray:
         """``x[N, inputs]`` → ``y[N, outputs]``; the network itself runs in float32."""
         z = self.normaliser.inputs(np.atleast_2d(np.asarray(x, dtype=np.float64)))
-        with torch.inference_mode():
+        with one_torch_thread(), torch.inference_mode():
             out = self.net(torch.from_numpy(z.astype(np.float32))).numpy()
         return self.normaliser.outputs(out.astype(np.float64))
 

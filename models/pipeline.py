@@ -58,6 +58,8 @@ class TrainRequest:
     control_dt_s: float = 0.02
     physics_substeps: int = 5
     jobs: int = 1
+    max_ticks: int = CollectConfig.max_ticks
+    evaluation_episodes: int = CLOSED_LOOP_EPISODES
     config: TrainConfig = field(default_factory=TrainConfig)
 
 
@@ -96,6 +98,7 @@ def _collect_into(folder: Path, request: TrainRequest, make_bar: BarFactory | No
         seed=request.seed,
         control_dt_s=request.control_dt_s,
         physics_substeps=request.physics_substeps,
+        max_ticks=request.max_ticks,
     )
     bar = make_bar("collect", request.episodes, "episode") if make_bar else None
     table = collect(config, jobs=request.jobs, progress=bar.update if bar else None)
@@ -164,7 +167,7 @@ def _card(
             "collect": demos.config,
         },
         "training": {**asdict(config), "torch": torch.__version__,
-                     "torch_threads": torch.get_num_threads(), "python": platform.python_version()},
+                     "torch_threads": 1, "python": platform.python_version()},
         "policy": _fit_summary(policy_fit, "state", "expert label (clean action)"),
         "world_model": _fit_summary(world_fit, "state ++ executed action", "next_state - state"),
         **evaluation,
@@ -210,7 +213,11 @@ def _evaluate(
         )
         max_ticks = int(demos.config["max_ticks"])
         closed = closed_loop_success(
-            policy, world, episodes=CLOSED_LOOP_EPISODES, seed=request.seed + 1, max_ticks=max_ticks
+            policy,
+            world,
+            episodes=request.evaluation_episodes,
+            seed=request.seed + 1,
+            max_ticks=max_ticks,
         )
     finally:
         world.close()

@@ -3,8 +3,11 @@
 Determinism on the CPU: the initial weights come from ``torch.manual_seed(seed)``
 inside ``torch.random.fork_rng`` (so torch's global generator is left as it was), the
 minibatch order from a ``torch.Generator`` seeded the same way, and the run sits
-inside ``torch.use_deterministic_algorithms(True)`` (restored afterwards). Same data,
-same seed and the same torch thread count give the same weights bit for bit.
+inside ``torch.use_deterministic_algorithms(True)`` with one torch thread (both
+restored afterwards). One thread makes the weights independent of the machine's core
+count (a parallel reduction sums in another order), and it is also the faster choice
+for these small layers on a shared machine: measured on 2 busy cores, an epoch of
+18k rows took 2.5 s with one thread and 20-30 s with two.
 
 The validation split is by episode, never by row: consecutive ticks of one episode
 are nearly identical, so a row split would measure interpolation, not generalisation
@@ -16,12 +19,13 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from spo_des.models.mlp import NetSpec, NormalisedMLP, Normaliser, build_net
+from spo_des.models.mlp import NetSpec, NormalisedMLP, Normaliser, build_net, one_torch_thread
 from spo_des.models.protocols import BoolArray, FloatArray
 
 #: Called once per epoch with (epoch, train loss, validation loss).
@@ -38,8 +42,8 @@ class TrainConfig:
     batch_size: int = 256
     learning_rate: float = 1e-3
     weight_decay: float = 1e-6
-    max_epochs: int = 60
-    patience: int = 8  # epochs without a better validation loss before stopping
+    max_epochs: int = 40
+    patience: int = 6  # epochs without a better validation loss before stopping
     validation_fraction: float = 0.2
 
 
@@ -77,7 +81,7 @@ def split_by_episode(
 def deterministic_torch(seed: int) -> Iterator[torch.Generator]:
     """Seeded initialisation and deterministic kernels, leaving torch's global state alone."""
     previous = torch.are_deterministic_algorithms_enabled()
-    with torch.random.fork_rng(devices=[]):
+    with torch.random.fork_rng(devices=[]), one_torch_thread():
         torch.manual_seed(seed)
         torch.use_deterministic_algorithms(True)
         try:
@@ -86,9 +90,14 @@ def deterministic_torch(seed: int) -> Iterator[torch.Generator]:
             torch.use_deterministic_algorithms(previous)
 
 
-def _mse(net: torch.nn.Module, x: torch.Tensor, y: torch.Tensor) -> float:
+def _loss(net: torch.nn.Module, x: torch.Tensor, y: torch.Tensor, active: torch.Tensor) -> Any:
+    """MSE over the target components that vary; constant ones are predicted exactly anyway."""
+    return torch.mean((net(x)[:, active] - y[:, active]) ** 2)
+
+
+def _mse(net: torch.nn.Module, x: torch.Tensor, y: torch.Tensor, active: torch.Tensor) -> float:
     with torch.no_grad():
-        return float(torch.mean((net(x) - y) ** 2))
+        return float(_loss(net, x, y, active))
 
 
 def fit(
@@ -105,6 +114,7 @@ def fit(
     y = torch.from_numpy(normaliser.targets(targets).astype(np.float32))
     x_tr, y_tr = x[torch.from_numpy(train)], y[torch.from_numpy(train)]
     x_va, y_va = x[torch.from_numpy(validation)], y[torch.from_numpy(validation)]
+    active = torch.from_numpy(np.flatnonzero(normaliser.out_scale > 0))
     spec = NetSpec(inputs.shape[1], targets.shape[1], config.hidden_units, config.hidden_layers)
     with deterministic_torch(config.seed) as generator:
         net = build_net(spec)
@@ -115,9 +125,9 @@ def fit(
         best_state = {k: v.clone() for k, v in net.state_dict().items()}
         for epoch in range(config.max_epochs):
             net.train()
-            train_loss = _epoch(net, optimiser, x_tr, y_tr, config.batch_size, generator)
+            train_loss = _epoch(net, optimiser, (x_tr, y_tr, active), config.batch_size, generator)
             net.eval()
-            validation_loss = _mse(net, x_va, y_va) if len(x_va) else train_loss
+            validation_loss = _mse(net, x_va, y_va, active) if len(x_va) else train_loss
             result.train_loss.append(train_loss)
             result.validation_loss.append(validation_loss)
             if on_epoch:
@@ -135,19 +145,19 @@ def fit(
 def _epoch(
     net: torch.nn.Module,
     optimiser: torch.optim.Optimizer,
-    x: torch.Tensor,
-    y: torch.Tensor,
+    data: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
     batch_size: int,
     generator: torch.Generator,
 ) -> float:
     """One pass in a seeded random order; the mean training loss over its rows."""
+    x, y, active = data
     order = torch.randperm(len(x), generator=generator)
     total = 0.0
     for start in range(0, len(x), batch_size):
         index = order[start : start + batch_size]
         optimiser.zero_grad()
-        loss = torch.mean((net(x[index]) - y[index]) ** 2)
+        loss = _loss(net, x[index], y[index], active)
         loss.backward()
         optimiser.step()
-        total += float(loss) * len(index)
+        total += loss.item() * len(index)
     return total / max(1, len(x))

@@ -1,9 +1,14 @@
-"""``make bench``: the real-time factor and the kernel's overhead over bare physics.
+"""``make bench``: real-time factor, overhead over bare physics, sweep throughput, memory.
 
-For each strategy on ``stack_blocks`` with the oracle, one episode is run on one core
-and timed; then a physics-only loop makes the same number of stepSimulation calls on
-the same scene. Overhead = (episode wall − physics-only wall) / physics-only wall.
-Figures are measured in this one run; the machine is shared, so compare ratios.
+(a) For each strategy on ``stack_blocks`` with the oracle, one episode runs on one
+core with its worlds already built (as in a sweep, where a worker reuses them).
+(b) Every stepSimulation call of that episode is timed where it is made: the physics
+a physics-only loop making the same calls on the same states would cost. Overhead =
+(episode wall − physics) / physics; the expert's own time (the oracle policy, queried
+on every predicted state) is shown apart, since it is a model cost, not the kernel's.
+(c) A short sweep runs on one and on two local worker processes: episodes per second
+and the speedup. (d) The peak resident memory of any worker process.
+Figures are measured in this one run on a shared machine: compare ratios.
 """
 
 from __future__ import annotations
@@ -12,88 +17,218 @@ import argparse
 import cProfile
 import io
 import pstats
+import resource
+import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import pybullet as pb
 
 from spo_des.episode import EpisodeKey, run_episode
+from spo_des.executors import LocalProcesses
+from spo_des.resources import EpisodeResources
+from spo_des.run_folder import RunFolder
+from spo_des.runner import plan_jobs, run_jobs
 from spo_des.scenario import load_scenario
 from spo_des.seeding import generator
 from spo_des.study import Calibrator
 
-SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "paper_oracle.yaml"
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+SCENARIO = SCENARIOS / "paper_oracle.yaml"
+SWEEP = SCENARIOS / "handover.yaml"
+SWEEP_OVERRIDES = [
+    "control.max_steps=100",
+    "replicates=4",
+    "strategies={blocking: {}, nftc: {k: 10}, spo: {}}",
+    "report.baselines=[blocking]",
+]  # 12 episodes
+TARGETS = {"overhead": 0.15, "speedup": 1.7, "rss_mb": 500.0}
 
 
-def physics_only_s(scenario, steps: int) -> float:
-    """Wall time of ``steps`` bare stepSimulation calls on the task's scene."""
-    from spo_des.robot import World, make_task
+class Stopwatch:
+    """Accumulated wall time of the calls wrapped by :meth:`wrap`."""
 
-    world = World(
-        make_task(scenario.task),
-        control_dt_s=1.0 / scenario.control.rate_hz,
-        physics_substeps=scenario.control.physics_substeps,
-    )
+    def __init__(self) -> None:
+        self.seconds = 0.0
+
+    def wrap(self, function: Callable[..., Any]) -> Callable[..., Any]:
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                self.seconds += time.perf_counter() - start
+
+        return timed
+
+
+class _TimedPolicy:
+    """The policy with its ``act`` timed; other attributes pass through."""
+
+    def __init__(self, policy: Any, watch: Stopwatch) -> None:
+        self._policy = policy
+        self.act = watch.wrap(policy.act)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._policy, name)
+
+
+class TimedResources(EpisodeResources):
+    """Episode resources whose policy is timed, for the expert's share of the wall."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.expert = Stopwatch()
+        self._timed: dict[int, tuple[Any, Any]] = {}
+
+    def models(self, scenario: Any) -> tuple[Any, Any]:
+        policy, world_model = super().models(scenario)
+        if id(policy) not in self._timed:
+            self._timed[id(policy)] = (_TimedPolicy(policy, self.expert), world_model)
+        return self._timed[id(policy)]
+
+
+@contextmanager
+def timed_physics() -> Iterator[Stopwatch]:
+    """Time every ``pybullet.stepSimulation`` call made inside the block."""
+    watch, original = Stopwatch(), pb.stepSimulation
+    pb.stepSimulation = watch.wrap(original)
     try:
-        world.reset(generator(0, 0))
-        client = world.client
-        start = time.perf_counter()
-        for _ in range(steps):
-            pb.stepSimulation(physicsClientId=client)
-        return time.perf_counter() - start
+        yield watch
     finally:
-        world.close()
+        pb.stepSimulation = original
 
 
-def bench_strategy(scenario, weights, label: str, kind: str) -> dict[str, float]:
+def bench_strategy(scenario: Any, weights: Any, label: str, kind: str) -> dict[str, float]:
     key = EpisodeKey(0, "", label, kind, 0)
-    start = time.perf_counter()
-    result = run_episode(scenario, key, weights)
-    wall = time.perf_counter() - start
-    physics = physics_only_s(scenario, result.physics_steps)
+    with TimedResources() as resources:
+        # Built and used once before timing, as a sweep's worker has them after its
+        # first episode (the expert builds its IK arm on first use).
+        world, (policy, world_model) = resources.edge_world(scenario), resources.models(scenario)
+        world.reset(generator(0, 0))
+        policy.act(world.state()[None, :])
+        resources.expert.seconds = 0.0
+        robot = _time_robot([world, world_model])
+        with timed_physics() as physics:
+            start = time.perf_counter()
+            result = run_episode(scenario, key, weights, resources)
+            wall = time.perf_counter() - start
+        expert = resources.expert.seconds
     sim_s = float(result.row["sim_time_s"])
     return {
         "sim_s": sim_s,
         "wall_s": wall,
         "rtf": sim_s / wall,
         "steps": result.physics_steps,
-        "physics_s": physics,
-        "overhead": (wall - physics) / physics,
+        "physics_s": physics.seconds,
+        "expert_s": expert,
+        "robot_s": robot.seconds,
+        "overhead": (wall - physics.seconds) / physics.seconds,
+        "kernel": (wall - physics.seconds - expert - robot.seconds) / physics.seconds,
     }
+
+
+def _time_robot(holders: list[Any]) -> Stopwatch:
+    """Time the robot-side bookkeeping of the edge world and the cloud's replica:
+    reading the state vector and evaluating the task (PyBullet queries, geometry)."""
+    watch = Stopwatch()
+    for holder in holders:
+        world = getattr(holder, "world", holder)
+        for name in ("state", "evaluate"):
+            if hasattr(world, name):
+                setattr(world, name, watch.wrap(getattr(world, name)))
+    return watch
+
+
+def _children_peak_rss_mb() -> float:
+    """The largest peak RSS of any child process waited for so far (Linux: kB)."""
+    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+
+
+def sweep_throughput(workers: int, jobs: list[Any]) -> tuple[float, float]:
+    """(episodes per second, peak worker RSS in MB) of the jobs on ``workers`` processes."""
+    with tempfile.TemporaryDirectory() as folder:
+        start = time.perf_counter()
+        summary = run_jobs(RunFolder(Path(folder)), jobs, executor=LocalProcesses(workers))
+        wall = time.perf_counter() - start
+    if summary.failures:
+        raise RuntimeError(f"bench sweep failed: {summary.failures}")
+    return len(jobs) / wall, _children_peak_rss_mb()
+
+
+def _print_strategies(scenario: Any, weights: Any) -> list[float]:
+    print(
+        f"(a, b) scenario {scenario.name}: task {scenario.task}, {scenario.control.rate_hz:g} Hz,"
+        f" {scenario.control.physics_substeps} substeps/tick, one episode per strategy, one core"
+    )
+    print(
+        f"{'strategy':<12}{'sim s':>7}{'wall s':>8}{'RTF':>8}{'steps':>8}{'physics s':>11}"
+        f"{'expert s':>10}{'robot s':>9}{'overhead':>10}{'kernel':>9}"
+    )
+    import pandas  # noqa: F401  pyarrow imports it on the first table; a worker pays it once
+
+    kernels = []
+    for spec in scenario.strategies:
+        row = bench_strategy(scenario, weights, spec.label, spec.kind)
+        kernels.append(row["kernel"])
+        print(
+            f"{spec.label:<12}{row['sim_s']:>7.2f}{row['wall_s']:>8.2f}{row['rtf']:>7.1f}×"
+            f"{row['steps']:>8d}{row['physics_s']:>11.2f}{row['expert_s']:>10.2f}"
+            f"{row['robot_s']:>9.2f}"
+            f"{row['overhead']:>10.1%}{row['kernel']:>9.1%}"
+        )
+    print(
+        "  overhead = (wall − physics)/physics, target ≤ "
+        f"{TARGETS['overhead']:.0%}; kernel = the same without the expert's and the robot's"
+        " bookkeeping time (state reads, task evaluation)"
+    )
+    return kernels
+
+
+def _print_sweep() -> None:
+    scenario = load_scenario(SWEEP, SWEEP_OVERRIDES)
+    jobs = plan_jobs(scenario, Calibrator())
+    print(f"\n(c, d) sweep: {scenario.name} with {len(jobs)} episodes of ≤ 100 steps")
+    one, rss_one = sweep_throughput(1, jobs)
+    two, rss_two = sweep_throughput(2, jobs)
+    print(f"  1 worker : {one:6.2f} episodes/s")
+    print(f"  2 workers: {two:6.2f} episodes/s   speedup {two / one:.2f}×"
+          f" (target ≥ {TARGETS['speedup']}× on 2 cores)")  # fmt: skip
+    print(f"  peak RSS per worker: {max(rss_one, rss_two):.0f} MB"
+          f" (target ≤ {TARGETS['rss_mb']:.0f} MB)")  # fmt: skip
+
+
+def _profile(scenario: Any, weights: Any, label: str) -> None:
+    kind = next(s.kind for s in scenario.strategies if s.label == label)
+    profiler = cProfile.Profile()
+    with EpisodeResources() as resources:
+        resources.edge_world(scenario)
+        resources.models(scenario)
+        profiler.enable()
+        run_episode(scenario, EpisodeKey(0, "", label, kind, 0), weights, resources)
+        profiler.disable()
+    out = io.StringIO()
+    pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(12)
+    print(f"\nprofile of one {label} episode (top 12 by own time):")
+    print("\n".join(out.getvalue().splitlines()[6:]))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m spo_des.bench", description=__doc__)
     parser.add_argument("--scenario", type=Path, default=SCENARIO)
-    parser.add_argument("--profile", default="spo", help="strategy to profile ('' for none)")
+    parser.add_argument("--profile", default="", help="strategy to profile (default: none)")
+    parser.add_argument("--no-sweep", action="store_true", help="skip (c) and (d)")
     args = parser.parse_args(argv)
     scenario = load_scenario(args.scenario)
     weights = Calibrator()(scenario)
-    print(
-        f"scenario {scenario.name}: task {scenario.task}, {scenario.control.rate_hz:g} Hz, "
-        f"{scenario.control.physics_substeps} substeps/tick, one episode per strategy, one core"
-    )
-    print(
-        f"{'strategy':<18}{'sim s':>8}{'wall s':>8}{'RTF':>8}{'steps':>9}"
-        f"{'physics s':>11}{'overhead':>10}"
-    )
-    for spec in scenario.strategies:
-        row = bench_strategy(scenario, weights, spec.label, spec.kind)
-        print(
-            f"{spec.label:<18}{row['sim_s']:>8.2f}{row['wall_s']:>8.2f}{row['rtf']:>7.1f}×"
-            f"{row['steps']:>9d}{row['physics_s']:>11.2f}{row['overhead']:>9.1%}"
-        )
+    _print_strategies(scenario, weights)
+    if not args.no_sweep:
+        _print_sweep()
     if args.profile:
-        kind = next(s.kind for s in scenario.strategies if s.label == args.profile)
-        profiler = cProfile.Profile()
-        profiler.enable()
-        run_episode(scenario, EpisodeKey(0, "", args.profile, kind, 0), weights)
-        profiler.disable()
-        out = io.StringIO()
-        pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(12)
-        print(f"\nprofile of one {args.profile} episode (top 12 by own time):")
-        print("\n".join(out.getvalue().splitlines()[6:]))
+        _profile(scenario, weights, args.profile)
     return 0
 
 

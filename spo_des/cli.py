@@ -7,6 +7,7 @@ import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from spo_des.scenario.errors import ScenarioError
 
@@ -30,7 +31,20 @@ def _parser() -> argparse.ArgumentParser:
         help="override a field (repeatable)",
     )
     run.add_argument("--replicates", type=int, help="shorthand for --set replicates=N")
-    run.add_argument("--jobs", type=int, help="worker processes (default: the core count)")
+    run.add_argument(
+        "--jobs", type=int, help="worker processes, local or Dask (default: the core count)"
+    )
+    run.add_argument(
+        "--executor",
+        choices=("local", "dask"),
+        default="local",
+        help="where episodes run: local processes, or a Dask cluster (default: local)",
+    )
+    run.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="Dask scheduler address (default: a LocalCluster of --jobs workers)",
+    )
     run.add_argument("--out", type=Path, help="results folder (exactly this path)")
     run.add_argument(
         "--resume",
@@ -105,9 +119,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from spo_des.executors import make_executor
     from spo_des.scenario import load_scenario
     from spo_des.study import default_run_dir, latest_run_dir, run_scenario
 
+    if args.scheduler and args.executor != "dask":
+        print("spo-des: error: --scheduler needs --executor dask", file=sys.stderr)
+        return EXIT_BAD_INPUT
     overrides = list(args.overrides)
     if args.replicates is not None:
         overrides.append(f"replicates={args.replicates}")
@@ -125,21 +143,32 @@ def _run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return EXIT_BAD_INPUT
-    bar = _progress_bar(scenario.name)
-    summary = run_scenario(
-        scenario,
-        out,
-        overrides=overrides,
-        jobs=args.jobs,
-        progress=bar.update,
-        report=not args.no_report,
-    )
-    bar.close()
+    executor = make_executor(args.executor, args.jobs, args.scheduler)
+    # run_scenario takes `executor=` once study.py forwards it to run_jobs; until then
+    # only a Dask run passes it (a local run is fully described by `jobs`).
+    chosen: dict[str, Any] = {} if args.executor == "local" else {"executor": executor}
+    bar = _Bar(scenario.name)
+    try:
+        summary = run_scenario(
+            scenario,
+            out,
+            overrides=overrides,
+            jobs=executor.workers,
+            progress=bar.update,
+            report=not args.no_report,
+            **chosen,
+        )
+    finally:
+        bar.close()
     print(f"results: {summary.folder}")
     if not args.no_report:
         print(f"summary: {summary.folder / 'report' / 'summary.md'}")
     if summary.failures:
-        print(f"{len(summary.failures)} episode(s) failed (see failures.parquet):", file=sys.stderr)
+        print(
+            f"{len(summary.failures)} of {summary.total} episode(s) failed"
+            f" (see {summary.folder / 'failures.parquet'}):",
+            file=sys.stderr,
+        )
         for name, last_line in summary.failures:
             print(f"  {name}: {last_line}", file=sys.stderr)
         return EXIT_FAILURES
@@ -147,14 +176,24 @@ def _run(args: argparse.Namespace) -> int:
 
 
 class _Bar:
-    """A tqdm bar over episodes, fed (done, failed, total)."""
+    """One tqdm bar over the sweep's episodes, fed (done, failed, total).
+
+    The first update sets the bar's start: episodes skipped on resume are shown as
+    done but do not count toward the rate, so the ETA reflects this run's speed.
+    Updates arrive one per episode, in bursts when a batch finishes.
+    """
 
     def __init__(self, name: str) -> None:
         from tqdm import tqdm
 
         self._bar = tqdm(total=0, desc=name, unit="episode", file=sys.stderr, dynamic_ncols=True)
+        self._started = False
 
     def update(self, done: int, failed: int, total: int) -> None:
+        if not self._started:
+            self._started = True
+            self._bar.reset(total=total)
+            self._bar.initial = done
         self._bar.total = total
         self._bar.n = done
         self._bar.set_postfix(failed=failed, refresh=False)
@@ -162,10 +201,6 @@ class _Bar:
 
     def close(self) -> None:
         self._bar.close()
-
-
-def _progress_bar(name: str) -> _Bar:
-    return _Bar(name)
 
 
 def _validate(args: argparse.Namespace) -> int:

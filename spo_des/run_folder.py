@@ -11,6 +11,8 @@ import pyarrow as pa
 from spo_des.storage import atomic_write_json, atomic_write_table
 
 PARTS = "parts"
+#: What ``storage.atomic_write_bytes`` names a file while it is being written.
+TEMPORARY_GLOB = ".*.tmp-*"
 
 
 class RunFolder:
@@ -20,6 +22,17 @@ class RunFolder:
         self.path = path
         self.scenario_name = ""
         (path / PARTS).mkdir(parents=True, exist_ok=True)
+
+    def remove_temporaries(self) -> int:
+        """Delete half-written files of a run that was killed; returns how many.
+
+        A temporary name is never read as a result, so these are only litter; call
+        this when no other process writes into the folder (a run owns its folder).
+        """
+        stale = [*self.path.glob(TEMPORARY_GLOB), *(self.path / PARTS).glob(TEMPORARY_GLOB)]
+        for path in stale:
+            path.unlink(missing_ok=True)
+        return len(stale)
 
     def part_path(self, name: str, kind: str) -> Path:
         return self.path / PARTS / f"{name}.{kind}.parquet"

@@ -49,8 +49,15 @@ class Calibrator:
             cal.episodes,
             cal.seed,
             cal.variance_floor,
+            scenario.model.kind,
             _checkpoint(scenario),
         )
+        if key not in self._cache and scenario.model.kind == "learned":
+            # A learned model's tube is calibrated on its own training data (DESIGN §3),
+            # stored in the checkpoint by `spo-des train`.
+            from spo_des.models.learned import load_calibration
+
+            self._cache[key] = load_calibration(scenario.model.checkpoint, cal.variance_floor)
         if key not in self._cache:
             self._cache[key] = calibrate(
                 scenario.task,

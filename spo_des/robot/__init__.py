@@ -1,8 +1,15 @@
 """The robot side: the PyBullet world, the task contract and the task registry."""
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 from spo_des.robot.task import SceneObject, Task
 from spo_des.robot.tasks import TASKS
 from spo_des.robot.world import NO_MISMATCH, Dynamics, World, hold_action
+
+if TYPE_CHECKING:
+    from spo_des.robot.gym_env import TaskEnv
 
 
 def make_task(name: str) -> Task:
@@ -10,6 +17,13 @@ def make_task(name: str) -> Task:
     if name not in TASKS:
         raise KeyError(f"unknown task {name!r}: expected one of {sorted(TASKS)}")
     return TASKS[name]()
+
+
+def make_env(task: str | Task, **kwargs: Any) -> TaskEnv:
+    """A ``gymnasium.Env`` for ``task`` (see ``spo_des.robot.gym_env``; gymnasium loads lazily)."""
+    from spo_des.robot.gym_env import make_env as _make_env
+
+    return _make_env(task, **kwargs)
 
 
 __all__ = [
@@ -20,5 +34,6 @@ __all__ = [
     "Task",
     "World",
     "hold_action",
+    "make_env",
     "make_task",
 ]

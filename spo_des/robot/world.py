@@ -128,9 +128,27 @@ class World:
 
     def reset(self, rng: np.random.Generator) -> None:
         """Home the arm, open the gripper and let the task place its objects from ``rng``."""
-        pb.restoreState(self._clean, physicsClientId=self.client)
+        self._restore_clean()
         self._set_robot(np.asarray(panda.HOME_Q), np.zeros(N_ARM_JOINTS), panda.GRIPPER_OPEN)
         self.task.init_episode(self, rng)
+
+    def _restore_clean(self) -> None:
+        """Back to the clean snapshot, with no contact manifold of a task object left.
+
+        restoreState does not reach the collision algorithms that Bullet keeps per
+        overlapping pair, and those of compound shapes (a ring of four boxes resting
+        on the table) carry contact points from step to step, so without this a
+        reused world would start an episode differently from a fresh one.
+        Re-registering each task body with the broadphase (what
+        setCollisionFilterGroupMask does; PyBullet's default filters) drops its pairs.
+        ``set_state`` keeps them: a replica queried along the edge's own trajectory
+        then carries the same contact history as the edge and predicts it exactly.
+        """
+        cid = self.client
+        pb.restoreState(self._clean, physicsClientId=cid)
+        for name, body in self.objects.items():
+            group, mask = (1, -1) if name in self._movable else (2, -3)
+            pb.setCollisionFilterGroupMask(body, -1, group, mask, physicsClientId=cid)
 
     def place(self, name: str, pose: Sequence[float]) -> None:
         """Put object ``name`` at ``pose`` (x, y, z, qx, qy, qz, qw), at rest."""

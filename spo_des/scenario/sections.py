@@ -44,11 +44,21 @@ class CloudConfig:
 
 
 @dataclass(frozen=True)
+class TrainSpec:
+    """How ``prepare_models`` trains a learned checkpoint that does not exist yet."""
+
+    episodes: int = 60  # noisy expert demonstrations to collect
+    seed: int = 0  # collection, split, initialisation and minibatch order
+    max_epochs: int = 40  # early stopping usually ends sooner
+
+
+@dataclass(frozen=True)
 class ModelConfig:
     """Policy and world model on the cloud: the oracle, or a learned checkpoint."""
 
     kind: str = "oracle"
     checkpoint: str | None = None  # absolute, resolved against the scenario's folder
+    train: TrainSpec | None = None  # learned only: train the checkpoint if it is missing
 
 
 @dataclass(frozen=True)
@@ -126,20 +136,36 @@ def parse_cloud(fields: Fields) -> CloudConfig:
 
 
 def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
-    """The checkpoint must exist only when it is used (``kind: learned``)."""
+    """The checkpoint must exist only when it is used (``kind: learned``) and cannot be
+    trained on demand (no ``train:`` section)."""
     kind = fields.string("kind", "oracle", choices=MODEL_KINDS)
     written = (
         fields.string("checkpoint") if kind == "learned" else fields.optional_string("checkpoint")
     )
+    train = _parse_train(fields) if kind == "learned" else None
     checkpoint: str | None = None
     if written is not None:
         path = Path(written).expanduser()
         path = path if path.is_absolute() else base_dir / path
-        if kind == "learned" and not path.exists():
+        if kind == "learned" and train is None and not path.exists():
             raise FieldError(fields.child("checkpoint"), f"no such file: {path}")
         checkpoint = str(path)
     fields.finish()
-    return ModelConfig(kind, checkpoint)
+    return ModelConfig(kind, checkpoint, train)
+
+
+def _parse_train(fields: Fields) -> TrainSpec | None:
+    """An absent or null ``train:`` means the checkpoint must already exist."""
+    if fields.value("train", None) is None:
+        return None
+    section = fields.mapping("train")
+    spec = TrainSpec(
+        episodes=section.integer("episodes", 60, min=2),
+        seed=section.integer("seed", 0, min=0),
+        max_epochs=section.integer("max_epochs", 40, min=1),
+    )
+    section.finish()
+    return spec
 
 
 def _parse_calibration(fields: Fields) -> CalibrationConfig:

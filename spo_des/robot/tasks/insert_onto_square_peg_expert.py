@@ -95,7 +95,7 @@ def _insert(task: InsertOntoSquarePeg, sc: Scene, v: Views) -> Targets:
     down_z = task.peg_top_m - task.insert_depth_m - 0.005 + half_h
     lined_up = (xy_err < task.align_tol_m) & (np.abs(turn) < task.yaw_tol_rad)
     # Once the hole is around the peg, keep going down whatever the small errors.
-    going_down = lined_up & (bottom > task.peg_top_m) | task.around_target(v)
+    going_down = (lined_up & (bottom > task.peg_top_m)) | task.around_target(v)
     low = bottom < task.peg_top_m + task.carry_clearance_m / 2
     goal_xy = np.where((low & ~going_down)[:, None], sc.ring[:, :2], sc.peg[:, :2])
     goal_z = np.where(going_down, down_z, carry_z)

@@ -1,0 +1,99 @@
+"""``spo-des collect`` and ``spo-des train``, and training on demand for a scenario.
+
+Progress bars (tqdm) go to stderr; the library modules only call the hooks given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from spo_des.models.demonstrations import CollectConfig, collect as collect_table
+from spo_des.models.demonstrations import write_demonstrations
+from spo_des.models.learned import is_complete
+from spo_des.models.pipeline import Bar, TrainRequest, build_checkpoint
+from spo_des.models.training import TrainConfig
+
+log = logging.getLogger(__name__)
+
+CHECKPOINT_ROOT = Path("checkpoints")
+
+
+def _bar(description: str, total: int, unit: str) -> Bar:
+    from tqdm import tqdm
+
+    bar: Bar = tqdm(total=total, desc=description, unit=unit, file=sys.stderr, dynamic_ncols=True)
+    return bar
+
+
+#: Below this many episodes per worker, starting worker processes (~5 s each, spawn
+#: re-imports PyBullet and torch) costs more than it saves.
+EPISODES_PER_WORKER = 8
+
+
+def _jobs(requested: int | None, episodes: int) -> int:
+    if requested is not None:
+        return requested
+    return max(1, min(os.cpu_count() or 1, episodes // EPISODES_PER_WORKER))
+
+
+def collect(args: argparse.Namespace) -> int:
+    """``spo-des collect --task T --episodes N --out DIR [--seed S] [--jobs J]``."""
+    config = CollectConfig(task=args.task, episodes=args.episodes, seed=args.seed)
+    bar = _bar("collect", args.episodes, "episode")
+    table = collect_table(config, jobs=_jobs(args.jobs, args.episodes), progress=bar.update)
+    bar.close()
+    path = write_demonstrations(args.out, table)
+    print(f"demonstrations: {path} ({table.num_rows} transitions, {args.episodes} episodes)")
+    return 0
+
+
+def train(args: argparse.Namespace) -> int:
+    """``spo-des train --task T [--data DIR] [--out DIR] [--seed S] [--episodes N] [--epochs E]``."""
+    config = TrainConfig()
+    if args.epochs is not None:
+        config = replace(config, max_epochs=args.epochs)
+    episodes = args.episodes if args.episodes is not None else TrainRequest.episodes
+    request = TrainRequest(
+        task=args.task,
+        out=args.out if args.out is not None else CHECKPOINT_ROOT / args.task,
+        data=args.data,
+        episodes=episodes,
+        seed=args.seed,
+        jobs=_jobs(None, episodes),
+        config=config,
+    )
+    started = time.perf_counter()  # host clock for the message only
+    folder = build_checkpoint(request, _bar)
+    print(f"checkpoint: {folder} ({time.perf_counter() - started:.0f} s)")
+    print(f"model card: {folder / 'model_card.json'}")
+    return 0
+
+
+def ensure_checkpoint(scenario: Any) -> None:
+    """Train the scenario's learned checkpoint if it is missing and the scenario says how."""
+    model = scenario.model
+    if is_complete(model.checkpoint):
+        return
+    spec = model.train
+    if spec is None:
+        raise FileNotFoundError(f"{model.checkpoint} is not a trained checkpoint")
+    control = scenario.control
+    request = TrainRequest(
+        task=scenario.task,
+        out=Path(model.checkpoint),
+        episodes=spec.episodes,
+        seed=spec.seed,
+        control_dt_s=1.0 / control.rate_hz,
+        physics_substeps=control.physics_substeps,
+        jobs=_jobs(None, spec.episodes),
+        config=replace(TrainConfig(), max_epochs=spec.max_epochs),
+    )
+    log.warning("training %s for %s (no checkpoint yet)", model.checkpoint, scenario.task)
+    build_checkpoint(request, _bar)

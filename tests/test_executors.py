@@ -1,0 +1,96 @@
+"""Every executor gives the same result bytes: this process, local processes, Dask."""
+
+from __future__ import annotations
+
+import pyarrow.parquet as pq
+import pytest
+from helpers import scenario
+
+from spo_des.executors import DaskCluster, InProcess, LocalProcesses, make_executor
+from spo_des.run_folder import RunFolder
+from spo_des.runner import batches, plan_jobs, run_jobs
+from spo_des.study import Calibrator
+
+# 2 sweep points × 2 strategies × 1 replicate: 4 short episodes with jitter and outages.
+SWEEP = {
+    "name": "executors",
+    "task": "stack_blocks",
+    "control": {"max_steps": 20},
+    "network": {"rtt_ms": 60, "jitter_ms": 5},
+    "outages": {"sources": [{"kind": "poisson", "rate_hz": 2.0, "duration_ms": 60}]},
+    "edge": {"calibration": {"episodes": 1}},
+    "strategies": {"blocking": {}, "spo": {"k_min": 2, "k_max": 6, "beta": 1}},
+    "replicates": 1,
+    "sweep": {"network.rtt_ms": [40, 120]},
+}
+RESULTS = ("episodes.parquet", "ticks.parquet")
+
+
+@pytest.fixture(scope="module")
+def jobs():
+    return plan_jobs(scenario(SWEEP), Calibrator())
+
+
+def _run(folder_path, jobs, executor):
+    folder = RunFolder(folder_path)
+    folder.scenario_name = "executors"
+    summary = run_jobs(folder, jobs, executor=executor)
+    assert (summary.ran, summary.skipped, summary.failures) == (4, 0, [])
+    return {name: (folder_path / name).read_bytes() for name in RESULTS}
+
+
+@pytest.fixture(scope="module")
+def reference(jobs, tmp_path_factory):
+    return _run(tmp_path_factory.mktemp("in-process"), jobs, InProcess())
+
+
+def test_the_plan_is_in_key_order(jobs):
+    assert [job.key.name for job in jobs] == [
+        "p000-blocking-r000",
+        "p000-spo-r000",
+        "p001-blocking-r000",
+        "p001-spo-r000",
+    ]
+    assert [job.key.point_label for job in jobs] == ["network.rtt_ms=40"] * 2 + [
+        "network.rtt_ms=120"
+    ] * 2
+
+
+def test_the_reference_holds_every_episode_in_key_order(reference, tmp_path):
+    (tmp_path / "e.parquet").write_bytes(reference["episodes.parquet"])
+    episodes = pq.read_table(tmp_path / "e.parquet").to_pydict()
+    assert list(zip(episodes["point"], episodes["strategy"], strict=True)) == [
+        (0, "blocking"),
+        (0, "spo"),
+        (1, "blocking"),
+        (1, "spo"),
+    ]
+
+
+def test_two_local_processes_give_the_same_bytes(jobs, reference, tmp_path):
+    assert _run(tmp_path, jobs, LocalProcesses(2)) == reference
+
+
+def test_a_dask_local_cluster_gives_the_same_bytes(jobs, reference, tmp_path):
+    assert _run(tmp_path, jobs, DaskCluster(2)) == reference
+
+
+def test_batches_keep_every_job_once_and_in_order(jobs):
+    many = jobs * 11  # 44 jobs
+    for workers in (1, 2, 8):
+        groups = batches(many, workers)
+        assert [job for group in groups for job in group] == many
+    assert [len(g) for g in batches(many, 2)] == [5] * 8 + [4]
+    assert [len(g) for g in batches(many, 8)] == [2] * 22
+    assert [len(g) for g in batches(jobs, 2)] == [1] * 4
+
+
+def test_make_executor_picks_by_name_and_count():
+    assert isinstance(make_executor("local", 1), InProcess)
+    assert make_executor("local", 3).describe() == "local processes (3)"
+    assert make_executor("dask", 2).describe() == "dask LocalCluster (2 workers)"
+    assert make_executor("dask", 2, "tcp://10.0.0.1:8786").describe() == "dask (tcp://10.0.0.1:8786)"
+    with pytest.raises(ValueError, match="unknown executor 'ray'"):
+        make_executor("ray", 2)
+    with pytest.raises(ValueError, match="--scheduler needs --executor dask"):
+        make_executor("local", 2, "tcp://10.0.0.1:8786")

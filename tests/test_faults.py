@@ -1,0 +1,141 @@
+"""Runs survive faults: SIGKILL mid-sweep then --resume, and episodes that raise.
+
+Real runs of the command line in a subprocess; the failure is forced through the
+documented fault-injection hook ``SPO_DES_FAIL_EPISODE``, read in the worker.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from spo_des.executors import FAIL_EPISODE_ENV
+from spo_des.scenario import load_scenario
+from spo_des.study import run_scenario
+
+# 2 sweep points × 2 strategies × 2 replicates = 8 short episodes.
+SWEEP_YAML = """\
+name: faults
+task: stack_blocks
+control: {max_steps: 20}
+network: {rtt_ms: 60, jitter_ms: 5}
+outages: {sources: [{kind: poisson, rate_hz: 2.0, duration_ms: 60}]}
+edge: {calibration: {episodes: 1}}
+strategies: {blocking: {}, spo: {k_min: 2, k_max: 6, beta: 1}}
+replicates: 2
+sweep: {network.rtt_ms: [40, 120]}
+"""
+EPISODES = 8
+RESULTS = ("episodes.parquet", "ticks.parquet")
+FAILING = "p001-spo-r000"
+
+
+@pytest.fixture(scope="module")
+def scenario_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("scenario") / "faults.yaml"
+    path.write_text(SWEEP_YAML)
+    return path
+
+
+@pytest.fixture(scope="module")
+def reference(scenario_file, tmp_path_factory) -> dict[str, bytes]:
+    """An uninterrupted run, in this process."""
+    out = tmp_path_factory.mktemp("reference")
+    summary = run_scenario(load_scenario(scenario_file), out, jobs=1, report=False)
+    assert (summary.ran, summary.failures) == (EPISODES, [])
+    return {name: (out / name).read_bytes() for name in RESULTS}
+
+
+def _command(scenario_file: Path, out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "spo_des.cli", "run", str(scenario_file), "--out", str(out),
+            "--no-report", *extra]  # fmt: skip
+
+
+def _run_cli(command: list[str], env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    environ = {k: v for k, v in os.environ.items() if k != FAIL_EPISODE_ENV} | (env or {})
+    return subprocess.run(command, capture_output=True, text=True, env=environ, timeout=300)
+
+
+def _committed(out: Path) -> list[str]:
+    return sorted(p.name.removesuffix(".ticks.parquet") for p in (out / "parts").glob("*.ticks.parquet"))
+
+
+def _files(out: Path) -> dict[str, bytes]:
+    return {name: (out / name).read_bytes() for name in RESULTS}
+
+
+def _kill_after_parts(command: list[str], out: Path, parts: int) -> None:
+    """Start the run in its own process group; SIGKILL the group once ``parts`` are in."""
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and process.poll() is None:
+            if (out / "parts").is_dir() and len(_committed(out)) >= parts:
+                break
+            time.sleep(0.05)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+
+
+def test_resume_after_sigkill_gives_the_bytes_of_an_uninterrupted_run(
+    scenario_file, reference, tmp_path
+):
+    out = tmp_path / "run"
+    _kill_after_parts(_command(scenario_file, out, "--jobs", "1"), out, parts=2)
+    committed = _committed(out)
+    assert 2 <= len(committed) < EPISODES  # killed mid-sweep, not before or after it
+    assert not (out / "episodes.parquet").exists()
+    # What a kill during a write leaves: a temporary file, and an episode whose
+    # episode part was renamed into place but whose ticks part was not.
+    (out / "parts" / ".p001-spo-r001.ticks.parquet.tmp-99999").write_bytes(b"torn")
+    half = out / "parts" / "p001-spo-r001.episode.parquet"
+    half.write_bytes((out / "parts" / f"{committed[0]}.episode.parquet").read_bytes())
+    resumed = _run_cli(_command(scenario_file, out, "--jobs", "2", "--resume"))
+    assert resumed.returncode == 0, resumed.stderr
+    assert _files(out) == reference
+    assert len(_committed(out)) == EPISODES
+    assert list((out / "parts").glob(".*")) == []  # the temporary file is cleaned up
+    episodes = pq.read_table(out / "episodes.parquet")
+    assert episodes.num_rows == EPISODES  # none missing, none duplicated
+
+
+def test_a_failing_episode_is_recorded_and_the_run_exits_non_zero(
+    scenario_file, reference, tmp_path
+):
+    out = tmp_path / "run"
+    failed = _run_cli(_command(scenario_file, out, "--jobs", "2"), {FAIL_EPISODE_ENV: FAILING})
+    assert failed.returncode == 1
+    assert f"1 of {EPISODES} episode(s) failed" in failed.stderr
+    assert f"{FAILING}: spo_des.executors.InjectedFault: fault injected" in failed.stderr
+    failures = pq.read_table(out / "failures.parquet").to_pylist()
+    assert [(f["point"], f["strategy"], f["replicate"]) for f in failures] == [(1, "spo", 0)]
+    assert failures[0]["scenario"] == "faults"
+    assert failures[0]["error"].startswith("spo_des.executors.InjectedFault: fault injected")
+    assert "Traceback (most recent call last)" in failures[0]["traceback"]
+    # The other seven episodes are intact: the reference's rows without the failed one.
+    (tmp_path / "ref.parquet").write_bytes(reference["episodes.parquet"])
+    expected = pq.read_table(tmp_path / "ref.parquet").to_pylist()
+    expected = [row for row in expected if (row["point"], row["strategy"], row["replicate"]) != (1, "spo", 0)]  # fmt: skip
+    assert pq.read_table(out / "episodes.parquet").to_pylist() == expected
+    # Rerun without the fault: only the failed episode runs; the failure record goes.
+    again = _run_cli(_command(scenario_file, out, "--jobs", "1", "--resume"))
+    assert again.returncode == 0, again.stderr
+    assert not (out / "failures.parquet").exists()
+    assert _files(out) == reference
+
+
+def test_a_fault_hook_that_names_no_episode_changes_nothing(scenario_file, reference, tmp_path):
+    out = tmp_path / "run"
+    result = _run_cli(_command(scenario_file, out, "--jobs", "1"), {FAIL_EPISODE_ENV: "p009-x-r000"})
+    assert result.returncode == 0, result.stderr
+    assert _files(out) == reference
