@@ -89,7 +89,9 @@ def test_make_executor_picks_by_name_and_count():
     assert isinstance(make_executor("local", 1), InProcess)
     assert make_executor("local", 3).describe() == "local processes (3)"
     assert make_executor("dask", 2).describe() == "dask LocalCluster (2 workers)"
-    assert make_executor("dask", 2, "tcp://10.0.0.1:8786").describe() == "dask (tcp://10.0.0.1:8786)"
+    assert (
+        make_executor("dask", 2, "tcp://10.0.0.1:8786").describe() == "dask (tcp://10.0.0.1:8786)"
+    )
     with pytest.raises(ValueError, match="unknown executor 'ray'"):
         make_executor("ray", 2)
     with pytest.raises(ValueError, match="--scheduler needs --executor dask"):

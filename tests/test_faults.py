@@ -64,7 +64,9 @@ def _run_cli(command: list[str], env: dict[str, str] | None = None) -> subproces
 
 
 def _committed(out: Path) -> list[str]:
-    return sorted(p.name.removesuffix(".ticks.parquet") for p in (out / "parts").glob("*.ticks.parquet"))
+    return sorted(
+        p.name.removesuffix(".ticks.parquet") for p in (out / "parts").glob("*.ticks.parquet")
+    )
 
 
 def _files(out: Path) -> dict[str, bytes]:
@@ -136,6 +138,8 @@ def test_a_failing_episode_is_recorded_and_the_run_exits_non_zero(
 
 def test_a_fault_hook_that_names_no_episode_changes_nothing(scenario_file, reference, tmp_path):
     out = tmp_path / "run"
-    result = _run_cli(_command(scenario_file, out, "--jobs", "1"), {FAIL_EPISODE_ENV: "p009-x-r000"})
+    result = _run_cli(
+        _command(scenario_file, out, "--jobs", "1"), {FAIL_EPISODE_ENV: "p009-x-r000"}
+    )
     assert result.returncode == 0, result.stderr
     assert _files(out) == reference

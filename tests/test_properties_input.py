@@ -103,7 +103,9 @@ def _run_short(scenario: Any, resources: EpisodeResources) -> None:
     short = dataclasses.replace(point, control=control)
     spec = short.strategies[0]
     task = resources.task(short.task)
-    result = run_episode(short, EpisodeKey(0, "", spec.label, spec.kind, 0), np.ones(task.d_s), resources)
+    result = run_episode(
+        short, EpisodeKey(0, "", spec.label, spec.kind, 0), np.ones(task.d_s), resources
+    )
     assert result.row["exec_steps"] <= 5
     assert result.ticks.num_rows == result.row["ticks"]
 
@@ -131,7 +133,11 @@ def test_a_random_document_is_run_or_rejected_with_a_scenario_error(document):
 
 
 @settings(max_examples=40, deadline=None)
-@given(text=st.text(alphabet=st.sampled_from(list("task: stack_blocks{}[],-#'\"\n !&*|>0.5")), max_size=60))
+@given(
+    text=st.text(
+        alphabet=st.sampled_from(list("task: stack_blocks{}[],-#'\"\n !&*|>0.5")), max_size=60
+    )
+)
 def test_random_yaml_text_is_loaded_or_rejected_with_a_scenario_error(text):
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "fuzz.yaml"

@@ -59,11 +59,17 @@ def strategies(draw: st.DrawFn) -> tuple[str, dict]:
         return kind, {"k": draw(st.integers(1, 12))}
     if kind == "spo":
         k_min = draw(st.integers(1, 5))
-        return kind, {"k_min": k_min, "k_max": k_min + draw(st.integers(0, 8)), "beta": draw(st.integers(1, 3))}
+        return kind, {
+            "k_min": k_min,
+            "k_max": k_min + draw(st.integers(0, 8)),
+            "beta": draw(st.integers(1, 3)),
+        }
     return kind, {}
 
 
-def _document(uplink: dict, downlink: dict, outage: dict, kind: str, params: dict, epsilon: float) -> dict:
+def _document(
+    uplink: dict, downlink: dict, outage: dict, kind: str, params: dict, epsilon: float
+) -> dict:
     return {
         "task": "stack_blocks",
         "control": {"max_steps": 30, "time_limit_s": 20},
@@ -94,12 +100,16 @@ def weights():
 @given(link=networks(), outage=outages(), seed=st.integers(0, 2**16),
        gaps_us=st.lists(st.integers(0, 30_000), min_size=1, max_size=60),
        direction=st.sampled_from(["uplink", "downlink"]))  # fmt: skip
-def test_links_never_deliver_early_and_fifo_links_keep_send_order(link, outage, seed, gaps_us, direction):
+def test_links_never_deliver_early_and_fifo_links_keep_send_order(
+    link, outage, seed, gaps_us, direction
+):
     scn = scenario(_document(link, link, outage, "blocking", {}, 1.0))
     streams = episode_streams(seed, 0, 0)
     schedule = OutageSchedule.generate(scn.outages, streams["outages"], s_to_us(5.0))
     cfg = getattr(scn.network, direction)
-    built = build_link(cfg, streams[direction], schedule, direction=direction, outage_mode=scn.outages.mode)
+    built = build_link(
+        cfg, streams[direction], schedule, direction=direction, outage_mode=scn.outages.mode
+    )
     sends = np.cumsum(gaps_us).tolist()
     deliveries = [(send, built.transmit(send, 200)) for send in sends]
     arrived = [(send, at) for send, at in deliveries if at is not None]
@@ -114,7 +124,9 @@ def test_links_never_deliver_early_and_fifo_links_keep_send_order(link, outage, 
         assert len(arrived) == len(sends)  # a reliable transport retransmits until through
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(uplink=networks(), downlink=networks(), outage=outages(), strategy=strategies(),
        epsilon=st.floats(0.5, 40), replicate=st.integers(0, 1000))  # fmt: skip
 def test_episode_invariants_hold_on_random_networks(

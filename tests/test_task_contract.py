@@ -74,10 +74,16 @@ def _static_pairs(world: World) -> set[tuple[str, str]]:
 
 
 def test_seeded_scenes_never_interpenetrate(world: World) -> None:
-    allowed = _static_pairs(world)
-    for seed in range(8):
-        world.reset(np.random.default_rng(seed))
-        assert set(_touching(world)) <= allowed, f"seed {seed}"
+    # A world of its own: closest-point queries on compound shapes leave traces in
+    # Bullet's caches that the shared world's exact-repeat test would see.
+    probe = World(world.task, control_dt_s=0.02, physics_substeps=5)
+    allowed = _static_pairs(probe)
+    try:
+        for seed in range(8):
+            probe.reset(np.random.default_rng(seed))
+            assert set(_touching(probe)) <= allowed, f"seed {seed}"
+    finally:
+        probe.close()
 
 
 def test_same_seed_same_scene_and_same_motion(world: World) -> None:
