@@ -48,13 +48,17 @@ IntArray = NDArray[np.int64]
 class CollectConfig:
     """How demonstrations are gathered; every field is recorded in the file's metadata.
 
-    ``noise_rad_s`` is the stationary σ of the joint-velocity noise, about a tenth of the
-    expert's typical joint speed. ``noise_correlation`` 0.5 per 20 ms tick gives it a time
-    constant of about 30 ms. Measured on stack_blocks (8 episodes): 0.05 rad/s at 0.5
-    lets the expert finish 7 of 8 scenes in 250-390 ticks; 0.08 at 0.9 made it fail all
-    four tried, because the expert waits to align within 6 mm before it grasps and the
-    slow noise keeps pushing it out. Failed episodes are kept: their labels are still
-    the expert's answers, at exactly the states a learned policy drifts into.
+    ``noise_rad_s`` is the largest stationary σ of the joint-velocity noise, about a
+    tenth of the expert's typical joint speed; each episode draws its own σ uniformly
+    in [0, ``noise_rad_s``], so the data holds near-nominal runs (which finish the
+    task) as well as strongly perturbed ones (which show the recoveries).
+    ``noise_correlation`` 0.5 per 20 ms tick gives the noise a time constant of about
+    30 ms. Measured with a fixed σ = 0.05 rad/s at 0.5: the stack_blocks expert finishes
+    7 of 8 scenes in 250-390 ticks, the insert_onto_square_peg expert only 2 of 6 (its
+    clearance is 4 mm); σ = 0.08 at 0.9 made the stack_blocks expert fail all four
+    scenes tried, because it waits to align within 6 mm before it grasps and slow
+    noise keeps pushing it out. Failed episodes are kept: their labels are still the
+    expert's answers, at exactly the states a learned policy drifts into.
     """
 
     task: str
@@ -106,8 +110,9 @@ def record_episode(
     world.reset(np.random.Generator(np.random.PCG64(init_seq)))
     rng = np.random.Generator(np.random.PCG64(noise_seq))
     rho = config.noise_correlation
-    innovation = config.noise_rad_s * np.sqrt(1.0 - rho**2)
-    noise = rng.normal(0.0, config.noise_rad_s, N_ARM_JOINTS)
+    sigma = config.noise_rad_s * float(rng.uniform())  # this episode's noise level
+    innovation = sigma * np.sqrt(1.0 - rho**2)
+    noise = rng.normal(0.0, sigma, N_ARM_JOINTS)
     rows: dict[str, list[Any]] = {k: [] for k in ("tick", "hold", *VECTOR_COLUMNS)}
     hold_left = 0
     state = world.state()

@@ -163,6 +163,7 @@ def _run(args: argparse.Namespace) -> int:
     print(f"results: {summary.folder}")
     if not args.no_report:
         print(f"summary: {summary.folder / 'report' / 'summary.md'}")
+        print(f"report:  {summary.folder / 'report' / 'report.html'}")
     if summary.failures:
         print(
             f"{len(summary.failures)} of {summary.total} episode(s) failed"

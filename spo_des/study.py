@@ -149,7 +149,7 @@ def run_scenario(
     }
     atomic_write_json(out_dir / "manifest.json", info)
     if report:
-        from spo_des.analysis import write_summary
+        from spo_des.analysis import write_report
 
-        write_summary(out_dir)
+        write_report(out_dir)
     return summary
