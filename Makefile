@@ -4,9 +4,10 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 NAME   ?= handover
+TASK   ?= insert_onto_square_peg
 ARGS   ?=
 
-.PHONY: install scenario test lint format bench clean
+.PHONY: install scenario train test lint format bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -19,6 +20,11 @@ install: $(STAMP)
 ## make scenario NAME=handover [ARGS="--set replicates=3 --jobs 2"]
 scenario: $(STAMP)
 	$(BIN)/spo-des run scenarios/$(NAME).yaml $(ARGS)
+
+## make train TASK=insert_onto_square_peg [ARGS="--episodes 60 --seed 0"]
+## writes checkpoints/$(TASK)/ (weights, calibration.json, model_card.json, figure)
+train: $(STAMP)
+	$(BIN)/spo-des train --task $(TASK) $(ARGS)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

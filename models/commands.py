@@ -14,8 +14,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from spo_des.models.demonstrations import CollectConfig, collect as collect_table
-from spo_des.models.demonstrations import write_demonstrations
+from spo_des.models.demonstrations import CollectConfig, write_demonstrations
+from spo_des.models.demonstrations import collect as collect_table
 from spo_des.models.learned import is_complete
 from spo_des.models.pipeline import Bar, TrainRequest, build_checkpoint
 from spo_des.models.training import TrainConfig
@@ -55,7 +55,8 @@ def collect(args: argparse.Namespace) -> int:
 
 
 def train(args: argparse.Namespace) -> int:
-    """``spo-des train --task T [--data DIR] [--out DIR] [--seed S] [--episodes N] [--epochs E]``."""
+    """``spo-des train --task T [--data DIR] [--out DIR] [--seed S] [--episodes N]``
+    ``[--epochs E]``; without ``--data`` the demonstrations are collected first."""
     config = TrainConfig()
     if args.epochs is not None:
         config = replace(config, max_epochs=args.epochs)

@@ -42,7 +42,7 @@ class NetSpec:
 
 @dataclass(frozen=True)
 class Normaliser:
-    """Affine maps around the network: ``(x − in_mean)/in_std`` in, ``y·out_scale + out_mean`` out."""
+    """Affine maps around the network: ``(x − in_mean)/in_std`` in, ``y·scale + mean`` out."""
 
     in_mean: FloatArray
     in_std: FloatArray

@@ -75,9 +75,7 @@ def build_checkpoint(request: TrainRequest, make_bar: BarFactory | None = None) 
         raise ValueError(f"{data_path} holds {demos.task!r} demonstrations, not {request.task!r}")
     config = replace(request.config, seed=request.seed)
     train, validation = split_by_episode(demos.episode, config.validation_fraction, config.seed)
-    policy_fit = _fit(
-        "policy", demos.state, demos.label, train, validation, config, make_bar
-    )
+    policy_fit = _fit("policy", demos.state, demos.label, train, validation, config, make_bar)
     model_inputs = np.concatenate([demos.state, demos.action], axis=1)
     world_fit = _fit(
         "world model", model_inputs, demos.next_state - demos.state, train, validation, config,
@@ -119,7 +117,9 @@ def _fit(
     bar = make_bar(f"train {name}", config.max_epochs, "epoch") if make_bar else None
 
     def on_epoch(epoch: int, train_loss: float, validation_loss: float) -> None:
-        log.info("%s epoch %d: train %.5f validation %.5f", name, epoch, train_loss, validation_loss)
+        log.info(
+            "%s epoch %d: train %.5f validation %.5f", name, epoch, train_loss, validation_loss
+        )
         if bar:
             bar.update(1)
 
@@ -206,7 +206,9 @@ def _evaluate(
     rng = np.random.Generator(np.random.PCG64(request.seed))
     chosen = np.sort(rng.choice(candidates, min(OPEN_LOOP_STARTS, candidates.size), replace=False))
     task = make_task(request.task)
-    world = World(task, control_dt_s=request.control_dt_s, physics_substeps=request.physics_substeps)
+    world = World(
+        task, control_dt_s=request.control_dt_s, physics_substeps=request.physics_substeps
+    )
     try:
         error = open_loop_error(
             policy, world_model, world, demos.state[chosen], weights, task.epsilon_default

@@ -71,7 +71,7 @@ def split_by_episode(
     """(train, validation) row masks; a seeded share of whole episodes is held out."""
     ids = np.unique(episode)
     rng = np.random.Generator(np.random.PCG64(seed))
-    held = max(1, int(round(fraction * ids.size))) if ids.size > 1 else 0
+    held = max(1, round(fraction * ids.size)) if ids.size > 1 else 0
     validation_ids = rng.permutation(ids)[:held]
     validation = np.isin(episode, validation_ids)
     return ~validation, validation

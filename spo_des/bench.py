@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
+import os
 import pstats
 import resource
 import tempfile
@@ -90,6 +91,9 @@ class TimedResources(EpisodeResources):
             self._timed[id(policy)] = (_TimedPolicy(policy, self.expert), world_model)
         return self._timed[id(policy)]
 
+    def __enter__(self) -> TimedResources:
+        return self
+
 
 @contextmanager
 def timed_physics() -> Iterator[Stopwatch]:
@@ -148,15 +152,23 @@ def _children_peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
 
 
-def sweep_throughput(workers: int, jobs: list[Any]) -> tuple[float, float]:
-    """(episodes per second, peak worker RSS in MB) of the jobs on ``workers`` processes."""
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def sweep_throughput(workers: int, jobs: list[Any]) -> tuple[float, float, float]:
+    """(episodes per second, worker CPU seconds per episode, peak worker RSS in MB) of
+    the jobs on ``workers`` processes; CPU per episode shows what a busy machine hides."""
+    cpu_before = _children_cpu_s()
     with tempfile.TemporaryDirectory() as folder:
         start = time.perf_counter()
         summary = run_jobs(RunFolder(Path(folder)), jobs, executor=LocalProcesses(workers))
         wall = time.perf_counter() - start
     if summary.failures:
         raise RuntimeError(f"bench sweep failed: {summary.failures}")
-    return len(jobs) / wall, _children_peak_rss_mb()
+    cpu = (_children_cpu_s() - cpu_before) / len(jobs)
+    return len(jobs) / wall, cpu, _children_peak_rss_mb()
 
 
 def _print_strategies(scenario: Any, weights: Any) -> list[float]:
@@ -192,10 +204,11 @@ def _print_sweep() -> None:
     scenario = load_scenario(SWEEP, SWEEP_OVERRIDES)
     jobs = plan_jobs(scenario, Calibrator())
     print(f"\n(c, d) sweep: {scenario.name} with {len(jobs)} episodes of ≤ 100 steps")
-    one, rss_one = sweep_throughput(1, jobs)
-    two, rss_two = sweep_throughput(2, jobs)
-    print(f"  1 worker : {one:6.2f} episodes/s")
-    print(f"  2 workers: {two:6.2f} episodes/s   speedup {two / one:.2f}×"
+    one, cpu_one, rss_one = sweep_throughput(1, jobs)
+    two, cpu_two, rss_two = sweep_throughput(2, jobs)
+    print(f"  1 worker : {one:6.2f} episodes/s, {cpu_one:.2f} worker CPU s/episode")
+    print(f"  2 workers: {two:6.2f} episodes/s, {cpu_two:.2f} worker CPU s/episode,"
+          f" speedup {two / one:.2f}×"
           f" (target ≥ {TARGETS['speedup']}× on 2 cores)")  # fmt: skip
     print(f"  peak RSS per worker: {max(rss_one, rss_two):.0f} MB"
           f" (target ≤ {TARGETS['rss_mb']:.0f} MB)")  # fmt: skip
@@ -224,9 +237,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     scenario = load_scenario(args.scenario)
     weights = Calibrator()(scenario)
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (a shared machine)")
     _print_strategies(scenario, weights)
     if not args.no_sweep:
         _print_sweep()
+        print(f"load average {os.getloadavg()[0]:.1f} at the end")
     if args.profile:
         _profile(scenario, weights, args.profile)
     return 0

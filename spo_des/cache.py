@@ -17,6 +17,7 @@ class Entry:
     index: int  # position of the action in its chunk
     check_state: FloatArray
     action: FloatArray
+    tick: int = -1  # absolute tick it is planned for (pipelined splice); -1: next tick
 
 
 class EdgeCache:
@@ -38,6 +39,38 @@ class EdgeCache:
             raise ValueError("chunk lacks the states its alignment needs")
         for k in range(chunk.horizon):
             self._entries.append(Entry(chunk, k, chunk.states[k + offset], chunk.actions[k]))
+
+    def load_at(self, chunk: Chunk, first_tick: int, now_tick: int) -> int:
+        """Splice ``chunk`` in by absolute tick: its action k is for tick ``first_tick + k``.
+
+        Cached entries planned for ``first_tick`` or later are replaced, and the chunk's
+        own actions for ticks before ``now_tick`` (already past) are dropped; both are
+        discarded, and their count is returned.
+        """
+        offset = 0 if self.alignment == "pre" else 1
+        replaced = self.truncate(first_tick)
+        late = 0
+        for k in range(chunk.horizon):
+            tick = first_tick + k
+            if tick < now_tick:
+                late += 1
+                continue
+            entry = Entry(chunk, k, chunk.states[k + offset], chunk.actions[k], tick)
+            self._entries.append(entry)
+        chunk.discarded += late
+        return replaced + late
+
+    def truncate(self, tick: int) -> int:
+        """Discard the entries planned for ``tick`` or later; returns how many."""
+        count = 0
+        while self._entries and self._entries[-1].tick >= tick:
+            self._entries.pop().chunk.discarded += 1
+            count += 1
+        return count
+
+    def entries(self) -> list[Entry]:
+        """The cached entries in execution order (a copy)."""
+        return list(self._entries)
 
     def peek(self) -> Entry:
         return self._entries[0]

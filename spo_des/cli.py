@@ -7,7 +7,6 @@ import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 from spo_des.scenario.errors import ScenarioError
 
@@ -144,9 +143,6 @@ def _run(args: argparse.Namespace) -> int:
         )
         return EXIT_BAD_INPUT
     executor = make_executor(args.executor, args.jobs, args.scheduler)
-    # run_scenario takes `executor=` once study.py forwards it to run_jobs; until then
-    # only a Dask run passes it (a local run is fully described by `jobs`).
-    chosen: dict[str, Any] = {} if args.executor == "local" else {"executor": executor}
     bar = _Bar(scenario.name)
     try:
         summary = run_scenario(
@@ -156,7 +152,7 @@ def _run(args: argparse.Namespace) -> int:
             jobs=executor.workers,
             progress=bar.update,
             report=not args.no_report,
-            **chosen,
+            executor=executor,
         )
     finally:
         bar.close()

@@ -41,11 +41,15 @@ def rollout(
     """States ŝ_1..ŝ_K(+1) and actions â_1..â_K for one request (DESIGN §3).
 
     A request sent as the robot begins to hold starts with one SafeStop step, so that
-    ŝ_1 is the rest state the chunk will actually arrive at.
+    ŝ_1 is the rest state the chunk will actually arrive at. A pipelined prefetch first
+    rolls the observation through the actions the edge still has queued, so that ŝ_1
+    is the predicted state at the hand-over tick.
     """
     state = request.observation
     if not request.rollout:
         return as_rows(state), policy.act(as_rows(state))
+    for queued in () if request.queued_actions is None else request.queued_actions:
+        state = world_model.step(as_rows(state), as_rows(queued))[0]
     if request.from_hold:
         state = world_model.step(as_rows(state), as_rows(hold_action(state)))[0]
     states, actions = [state], []
@@ -85,6 +89,9 @@ class CloudServer:
         self.reply = reply
         self.busy_us = 0
         self.generated = 0
+        self.replaced = 0  # replaceable requests overwritten while they waited
+        self.queue_delays_us: list[int] = []  # slot wait of every request served
+        self._waiting: dict[int, list[Request]] = {}
         self._speed_changes: list[tuple[int, float]] = []
 
     def set_speed(self, at_us: int, factor: float) -> None:
@@ -100,15 +107,35 @@ class CloudServer:
         return factor
 
     def receive(self, request: Request) -> None:
-        """A request was delivered: queue it for a slot."""
-        self.env.process(self._serve(request))
+        """A request was delivered: queue it for a slot.
 
-    def _serve(self, request: Request) -> Generator[simpy.Event, Any, None]:
+        A replaceable request takes the queue place of the same robot's replaceable
+        request that still waits, if there is one (LeRobot's server keeps the latest
+        observation only); must-go requests are never replaced.
+        """
+        if request.replaceable:
+            waiting = self._waiting.get(request.robot)
+            if waiting is not None:
+                waiting[0] = request
+                self.replaced += 1
+                return
+            self._waiting[request.robot] = holder = [request]
+            self.env.process(self._serve(holder))
+        else:
+            self.env.process(self._serve([request]))
+
+    def _serve(self, holder: list[Request]) -> Generator[simpy.Event, Any, None]:
         """Wakes when a slot frees, then after the simulated service time (µs)."""
+        arrived_us = int(self.env.now)
         with self.slots.request() as slot:
             yield slot
+            request = holder[0]
+            if self._waiting.get(request.robot) is holder:
+                del self._waiting[request.robot]
+            self.queue_delays_us.append(int(self.env.now) - arrived_us)
+            queued = 0 if request.queued_actions is None else len(request.queued_actions)
             service_us = self.cost.sample_us(
-                request.horizon, self.rng, self.speed_factor(int(self.env.now))
+                request.horizon + queued, self.rng, self.speed_factor(int(self.env.now))
             )
             states, actions = rollout(
                 self.policy,
@@ -120,6 +147,8 @@ class CloudServer:
             yield self.env.timeout(service_us)
             self.busy_us += service_us
         chunk = Chunk(request.request_id, request.obs_time_us, states, actions)
+        chunk.start_tick, chunk.after_hold = request.start_tick, request.from_hold
+        chunk.label = request.label
         chunk.done_us = int(self.env.now)
         self.generated += chunk.horizon
         self.reply(chunk)

@@ -60,6 +60,7 @@ class EdgeNode:
         outage_active: Callable[[int], bool],
         trace: TickTrace,
         state: EdgeState,
+        robot: int = 0,
     ) -> None:
         self.env = env
         self.world = world
@@ -73,6 +74,7 @@ class EdgeNode:
         self.outage_active = outage_active
         self.trace = trace
         self.state = state
+        self.robot = robot
         self.done = simpy.Event(env)
 
     def start(self) -> None:
@@ -81,6 +83,7 @@ class EdgeNode:
     def deliver(self, chunk: Chunk) -> None:
         """A reply reached the edge (an urgent event: before a tick at the same µs)."""
         chunk.delivered = True
+        chunk.delivered_us = int(self.env.now)
         self.state.inbox.append(chunk)
 
     def _tick(self) -> None:
@@ -90,7 +93,7 @@ class EdgeNode:
         observation = self.drift.observe(self.world.state())
         decision = self.strategy.decide(observation, now)
         if decision.request is not None:
-            self._request(observation, decision.request, now)
+            self._request(observation, decision, now)
         self._act(decision, observation, now)
         self._record(decision, now, delivered)
         if not self._finished(now):
@@ -103,7 +106,12 @@ class EdgeNode:
     def _drain(self) -> int:
         inbox, self.state.inbox = self.state.inbox, []
         for chunk in inbox:
-            if chunk.request_id in self.state.outstanding:
+            self.strategy.on_reply(chunk)
+            if self.strategy.concurrent and chunk.request_id in self.state.outstanding:
+                self.state.outstanding.discard(chunk.request_id)
+                self.state.chunks.append(chunk)
+                self.strategy.accept(chunk)
+            elif chunk.request_id in self.state.outstanding:
                 self.state.outstanding.clear()  # the first reply answers every copy sent
                 self.state.chunks.append(chunk)
                 self.strategy.accept(chunk)
@@ -113,9 +121,19 @@ class EdgeNode:
                 self.state.chunks.append(chunk)
         return len(inbox)
 
-    def _request(self, observation: FloatArray, spec: tuple[int, bool, bool], now: int) -> None:
-        horizon, from_hold, rollout = spec
+    def _request(self, observation: FloatArray, decision: Decision, now: int) -> None:
+        assert decision.request is not None
+        horizon, from_hold, rollout = decision.request
         request = Request(self.state.next_request_id, now, observation, horizon, from_hold, rollout)
+        extras = decision.extras
+        if extras is not None:
+            request.queued_actions = extras.queued_actions
+            request.start_tick = extras.start_tick
+            request.replaceable = extras.replaceable
+            request.label = extras.label
+            if extras.supersede:
+                self.state.outstanding.clear()  # their replies will be stale
+        request.robot = self.robot
         self.state.next_request_id += 1
         self.state.outstanding.add(request.request_id)
         self.state.last_request_us = now

@@ -108,6 +108,8 @@ def _simulate(scenario, key, weights, streams, task, world, policy, world_model,
         request_timeout_us=ms_to_us(edge_cfg.request_timeout_ms),
         is_outstanding=lambda: bool(state.outstanding),
         last_request_us=lambda: state.last_request_us,
+        tick_us=control.tick_us,
+        current_tick=lambda: state.ticks,
     )
     strategy = make_strategy(key.kind, _strategy_params(scenario, key), view)
     accounting = Accounting()

@@ -27,9 +27,21 @@ class Request:
     horizon: int
     from_hold: bool  # the robot holds from this tick on: the cloud starts with SafeStop
     rollout: bool = True  # False: blocking inference, one action for the observation itself
+    #: Actions the edge will still run before the new chunk takes over (pipelined
+    #: prefetch): the cloud rolls the observation forward through them first.
+    queued_actions: FloatArray | None = None
+    #: Absolute tick index at which the chunk's first action is meant to run; -1: on arrival.
+    start_tick: int = -1
+    #: Async inference: a waiting request the cloud may replace by a newer one (LeRobot's
+    #: server keeps only the latest observation unless it is marked must-go).
+    replaceable: bool = False
+    #: Which robot sent it (fleet): the cloud replaces only that robot's waiting request.
+    robot: int = 0
+    label: int = 0  # a timestep label returned with the chunk (async inference)
 
     def size_bytes(self) -> int:
-        return MESSAGE_HEADER_BYTES + FLOAT32_BYTES * int(self.observation.shape[0])
+        queued = 0 if self.queued_actions is None else int(self.queued_actions.size)
+        return MESSAGE_HEADER_BYTES + FLOAT32_BYTES * (int(self.observation.shape[0]) + queued)
 
 
 @dataclass
@@ -49,6 +61,10 @@ class Chunk:
     delivered: bool = False
     done_us: int = 0
     extra: dict[str, float] = field(default_factory=dict)
+    start_tick: int = -1  # the request's start_tick: where the chunk is spliced in
+    after_hold: bool = False  # the rollout began with SafeStop: ŝ_1 is a rest state
+    delivered_us: int = -1  # when the reply reached the edge (the RTT sample's end)
+    label: int = 0  # the request's timestep label (async inference), or 0
 
     @property
     def horizon(self) -> int:

@@ -61,7 +61,14 @@ def episode_row(
     dt_s = 1.0 / rate_hz
     ticks = edge.ticks
     checked = counters.hits + counters.misses + counters.empty_requests
-    discarded = counters.flushed + counters.stale + accounting.lost + accounting.left_at_end
+    discarded = (
+        counters.flushed
+        + counters.stale
+        + counters.superseded
+        + counters.merged
+        + accounting.lost
+        + accounting.left_at_end
+    )
     staleness = edge.staleness_ms
     return {
         "scenario": scenario.name,

@@ -50,9 +50,9 @@ class Camera:
 
 DEFAULT_CAMERA = Camera((0.5, 0.0, 0.05), 0.9, 60.0, -40.0)
 CAMERAS: dict[str, Camera] = {
-    "stack_blocks": Camera((0.5, 0.0, 0.05), 0.8, 60.0, -40.0),
-    "insert_onto_square_peg": Camera((0.5, 0.0, 0.05), 0.75, 60.0, -45.0),
-    "put_groceries_in_cupboard": Camera((0.5, 0.0, 0.08), 1.15, 45.0, -40.0),
+    "stack_blocks": Camera((0.5, 0.0, 0.12), 0.95, -120.0, -35.0),
+    "insert_onto_square_peg": Camera((0.52, 0.0, 0.12), 0.9, -120.0, -38.0),
+    "put_groceries_in_cupboard": Camera((0.5, 0.0, 0.08), 1.2, -120.0, -40.0),
 }
 
 

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from spo_des.executors import Executor
 from spo_des.run_folder import RunFolder
 from spo_des.runner import EpisodeJob, Progress, RunSummary, plan_jobs, run_jobs
 from spo_des.storage import atomic_write_json, atomic_write_text
@@ -120,6 +121,7 @@ def run_scenario(
     jobs: int | None = None,
     progress: Progress | None = None,
     report: bool = True,
+    executor: Executor | None = None,
 ) -> RunSummary:
     """Run (or resume, when ``out_dir`` holds committed episodes) and write the summary."""
     started = time.time()  # host clock for the manifest's timings only
@@ -139,7 +141,7 @@ def run_scenario(
     info["run_id"] = out_dir.name
     atomic_write_json(out_dir / "manifest.json", info)
     workers = jobs if jobs is not None else (os.cpu_count() or 1)
-    summary = run_jobs(folder, planned, workers=workers, progress=progress)
+    summary = run_jobs(folder, planned, workers=workers, executor=executor, progress=progress)
     info["timings"] = {
         "wall_s": round(time.time() - started, 3),
         "workers": workers,

@@ -127,7 +127,7 @@ def test_a_failing_episode_is_recorded_and_the_run_exits_non_zero(
     # The other seven episodes are intact: the reference's rows without the failed one.
     (tmp_path / "ref.parquet").write_bytes(reference["episodes.parquet"])
     expected = pq.read_table(tmp_path / "ref.parquet").to_pylist()
-    expected = [row for row in expected if (row["point"], row["strategy"], row["replicate"]) != (1, "spo", 0)]  # fmt: skip
+    expected = [r for r in expected if (r["point"], r["strategy"], r["replicate"]) != (1, "spo", 0)]
     assert pq.read_table(out / "episodes.parquet").to_pylist() == expected
     # Rerun without the fault: only the failed episode runs; the failure record goes.
     again = _run_cli(_command(scenario_file, out, "--jobs", "1", "--resume"))

@@ -81,7 +81,7 @@ def test_training_lowers_the_validation_loss_and_stops_early(demos: Demonstratio
     assert result.best_epoch == int(np.argmin(result.validation_loss))
     assert result.epochs == result.best_epoch + SMALL.patience + 1 < SMALL.max_epochs
     # The model kept is the best epoch's, not the last one's.
-    train, validation = split_by_episode(demos.episode, 0.34, SMALL.seed)
+    _, validation = split_by_episode(demos.episode, 0.34, SMALL.seed)
     norm = result.model.normaliser
     varying = norm.out_scale > 0  # the gripper label is +1 throughout these 70 ticks
     assert varying.tolist() == [True] * 7 + [False]

@@ -58,7 +58,9 @@ def test_target_slot_is_drawn_from_the_seed(world: World, task: InsertOntoSquare
     assert slots == {-1, 0, 1}
 
 
-def _ring_at(task: InsertOntoSquarePeg, state: np.ndarray, peg: str, z: float, dx: float = 0.0) -> np.ndarray:
+def _ring_at(
+    task: InsertOntoSquarePeg, state: np.ndarray, peg: str, z: float, dx: float = 0.0
+) -> np.ndarray:
     comps = task.components()
     out = state.copy()
     pose = state[comps[f"{peg}.pose"]]

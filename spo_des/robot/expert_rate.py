@@ -42,9 +42,10 @@ def run_seed(task_name: str, seed: int) -> Outcome:
     world = World(task, control_dt_s=CONTROL_DT_S, physics_substeps=PHYSICS_SUBSTEPS)
     world.reset(np.random.default_rng(seed))
     expert_s = step_s = 0.0
-    success, done, tick = False, 0, 0
+    success, done, ticks = False, 0, 0
     try:
-        for tick in range(1, CAP_TICKS.get(task_name, 600) + 1):
+        while not success and ticks < CAP_TICKS.get(task_name, 600):
+            ticks += 1
             t0 = time.perf_counter()
             action = task.expert(world.state()[None, :])[0]
             t1 = time.perf_counter()
@@ -53,12 +54,10 @@ def run_seed(task_name: str, seed: int) -> Outcome:
             step_s += time.perf_counter() - t1
             expert_s += t1 - t0
             success, done = world.evaluate()
-            if success:
-                break
     finally:
         world.close()
         task.close()
-    return Outcome(seed, success, tick, done, expert_s / tick, step_s / tick)
+    return Outcome(seed, success, ticks, done, expert_s / ticks, step_s / ticks)
 
 
 def _run(args: tuple[str, int]) -> Outcome:

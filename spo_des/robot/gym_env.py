@@ -10,7 +10,7 @@ or to a ``gymnasium.wrappers.TimeLimit``.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, SupportsFloat
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -57,7 +57,7 @@ def observation_bounds(task: Task) -> tuple[ObsType, ObsType]:
 class TaskEnv(gym.Env[ObsType, ActType]):
     """One task in one PyBullet world, stepped one control tick per ``step``."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}  # noqa: RUF012
 
     def __init__(
         self,
@@ -111,7 +111,7 @@ class TaskEnv(gym.Env[ObsType, ActType]):
         self._subgoals = int(info["subgoals_done"])
         return obs, reward, bool(info["success"]), False, info
 
-    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+    def render(self) -> NDArray[np.uint8] | None:
         """The scene as an RGB array from the task's snapshot camera (``rgb_array`` mode)."""
         if self.render_mode is None:
             return None

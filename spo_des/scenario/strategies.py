@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from spo_des.scenario.fields import FieldError, Fields, check_string
+from spo_des.scenario.fields import FieldError, Fields, check_integer, check_string
 
 #: Labels end up in file names, table columns and figure legends.
 _LABEL = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")
@@ -48,6 +48,32 @@ def _spo(fields: Fields) -> dict[str, Any]:
     return {"k_min": k_min, "k_max": k_max, "beta": fields.integer("beta", 1, min=1)}
 
 
+def _spo_pipelined(fields: Fields) -> dict[str, Any]:
+    """AHS bounds (``k_max`` a number or ``auto``) and the prefetch margin over SRTT."""
+    k_min = fields.integer("k_min", 2, min=1)
+    raw_k_max = fields.value("k_max", 10)
+    k_max: int | str
+    if raw_k_max == "auto":
+        k_max = "auto"
+    else:
+        try:
+            k_max = check_integer(raw_k_max, fields.child("k_max"), min=1)
+        except FieldError as error:
+            raise FieldError(error.path, "expected an integer ≥ 1 or 'auto'") from None
+        if k_max < k_min:
+            raise FieldError(
+                fields.child("k_max"), f"k_min ({k_min}) must not exceed k_max ({k_max})"
+            )
+    return {
+        "k_min": k_min,
+        "k_max": k_max,
+        "beta": fields.integer("beta", 1, min=1),
+        "rttvar_gain": fields.number("rttvar_gain", 4.0, min=0),
+        "margin_ms": fields.number("margin_ms", 0.0, min=0),
+        "k_max_cap": fields.integer("k_max_cap", 50, min=k_min),
+    }
+
+
 #: Strategy kind → reader of its parameters. DESIGN §3 describes each kind.
 STRATEGY_PARAMS: dict[str, Callable[[Fields], dict[str, Any]]] = {
     "blocking": _no_params,
@@ -55,10 +81,11 @@ STRATEGY_PARAMS: dict[str, Callable[[Fields], dict[str, Any]]] = {
     "nftc": _fixed_k,
     "spo": _spo,
     "open_loop_chunk": _fixed_k,
+    "spo_pipelined": _spo_pipelined,
 }
 
-#: What a scenario without a ``strategies:`` section compares: every kind, defaults.
-DEFAULT_STRATEGIES: tuple[str, ...] = tuple(STRATEGY_PARAMS)
+#: What a scenario without a ``strategies:`` section compares: the paper's kinds, defaults.
+DEFAULT_STRATEGIES: tuple[str, ...] = ("blocking", "t1sc", "nftc", "spo", "open_loop_chunk")
 
 
 def parse_strategy(label: str, fields: Fields) -> StrategySpec:

@@ -7,6 +7,7 @@ from typing import Any
 
 from spo_des.strategies.base import Counters, Decision, EdgeView, Strategy
 from spo_des.strategies.blocking import Blocking
+from spo_des.strategies.pipelined import PipelinedSPO
 from spo_des.strategies.cached import (
     FixedTenStepCache,
     OpenLoopChunk,
@@ -22,6 +23,7 @@ STRATEGIES: dict[str, type[Strategy]] = {
         FixedTenStepCache,
         SpeculativePolicyOrchestration,
         OpenLoopChunk,
+        PipelinedSPO,
     )
 }
 

@@ -27,6 +27,19 @@ class Counters:
     flushed: int = 0
     stale: int = 0
     errors: list[float] = field(default_factory=list)
+    superseded: int = 0  # replaced by a spliced chunk, or planned for a tick already past
+    merged: int = 0  # blended into an executed action that another chunk's step carried
+
+
+@dataclass(frozen=True)
+class RequestExtras:
+    """What a request carries beyond (horizon, from_hold, rollout), for newer strategies."""
+
+    queued_actions: FloatArray | None = None  # still to run before the hand-over tick
+    start_tick: int = -1  # hand-over tick: where the reply is spliced in; -1 on arrival
+    supersede: bool = False  # earlier requests are abandoned: their replies are stale
+    replaceable: bool = False  # the cloud may replace it by this robot's newer request
+    label: int = 0  # a timestep label the reply carries back (async inference)
 
 
 @dataclass
@@ -38,6 +51,11 @@ class Decision:
     miss: bool = False
     miss_component: str = ""
     request: tuple[int, bool, bool] | None = None  # (horizon, from_hold, rollout)
+    extras: RequestExtras | None = None
+
+
+def _tick_zero() -> int:
+    return 0
 
 
 @dataclass
@@ -50,6 +68,8 @@ class EdgeView:
     request_timeout_us: int
     is_outstanding: Callable[[], bool]
     last_request_us: Callable[[], int]
+    tick_us: int = 20_000  # Δt
+    current_tick: Callable[[], int] = _tick_zero  # index of the tick being decided
 
 
 class Strategy(ABC):
@@ -57,6 +77,8 @@ class Strategy(ABC):
 
     kind: ClassVar[str]
     verifies: ClassVar[bool] = True
+    #: Several requests may be in flight and every reply is used (none is stale).
+    concurrent: ClassVar[bool] = False
 
     def __init__(self, params: Mapping[str, Any], view: EdgeView) -> None:
         self.params = dict(params)
@@ -73,6 +95,9 @@ class Strategy(ABC):
     def accept(self, chunk: Chunk) -> None:
         """A reply to an outstanding request arrived: load it into the cache."""
         self.view.cache.load(chunk)
+
+    def on_reply(self, chunk: Chunk) -> None:
+        """Any reply reached the edge, answered or stale (a round-trip sample)."""
 
     def check(self, observation: FloatArray, entry: Entry) -> tuple[float, bool, str]:
         """Tracking error of the next entry, whether it leaves the tube, and the culprit."""

@@ -166,7 +166,9 @@ class InsertOntoSquarePeg(Task):
 
     def init_episode(self, world: World, rng: np.random.Generator) -> None:
         """Base, pegs and ring at random spots (see Randomizations), never overlapping."""
-        base_xy = rng.uniform([self.base_x_m[0], self.base_y_m[0]], [self.base_x_m[1], self.base_y_m[1]])
+        base_xy = rng.uniform(
+            [self.base_x_m[0], self.base_y_m[0]], [self.base_x_m[1], self.base_y_m[1]]
+        )
         base_yaw = float(rng.uniform(-self.base_yaw_rad, self.base_yaw_rad))
         target_slot = int(rng.integers(3))
         slots = [target_slot, *(s for s in range(3) if s != target_slot)]

@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
-import pybullet as pb
 
 from spo_des.models.protocols import BoolArray, FloatArray
 from spo_des.robot.control import CartesianController, CartesianGains
@@ -117,7 +116,8 @@ class PutGroceriesInCupboard(Task):
     def init_episode(self, world: World, rng: np.random.Generator) -> None:
         """Cupboard jittered, items in a random order along one row (see Randomizations)."""
         cup_xy = rng.uniform(
-            [self.cupboard_x_m[0], self.cupboard_y_m[0]], [self.cupboard_x_m[1], self.cupboard_y_m[1]]
+            [self.cupboard_x_m[0], self.cupboard_y_m[0]],
+            [self.cupboard_x_m[1], self.cupboard_y_m[1]],
         )
         world.place("cupboard", [float(cup_xy[0]), float(cup_xy[1]), 0.0, 0.0, 0.0, 0.0, 1.0])
         layout = row_layout(

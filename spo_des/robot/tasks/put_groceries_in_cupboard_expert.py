@@ -108,13 +108,17 @@ def _pick(task: PutGroceriesInCupboard, sc: Scene) -> Targets:
     grasp_pt = np.column_stack([sc.item[:, :2], sc.item[:, 2] - sc.half_h + sc.grasp])
     opened = sc.fully_open()
     below = sc.ee[:, 2] < travel_z - 0.01
-    descend = opened & yaw_ok & ((xy_err < task.align_tol_m) | (below & (xy_err < 2 * task.align_tol_m)))
+    descend = (
+        opened & yaw_ok & ((xy_err < task.align_tol_m) | (below & (xy_err < 2 * task.align_tol_m)))
+    )
     closing = sc.closed & (xy_err < 2 * task.align_tol_m)
     level = np.abs(sc.ee[:, 2] - grasp_pt[:, 2]) < task.grasp_tol_z_m
     at_grasp = (descend | closing) & level
     far_and_low = (xy_err > 2 * task.align_tol_m) & (sc.ee[:, 2] < travel_z - 0.02)
     # Rise straight up before moving sideways, and only once open (an item just let go).
-    rise = np.where(opened[:, None], np.column_stack([sc.ee[:, :2], np.full(len(sc.ee), travel_z)]), sc.ee)
+    rise = np.where(
+        opened[:, None], np.column_stack([sc.ee[:, :2], np.full(len(sc.ee), travel_z)]), sc.ee
+    )
     target = np.column_stack([sc.item[:, :2], np.full(len(sc.ee), travel_z)])
     target = np.where(descend[:, None], grasp_pt, target)
     target = np.where(far_and_low[:, None], rise, target)
@@ -129,7 +133,9 @@ def _carry(task: PutGroceriesInCupboard, sc: Scene) -> Targets:
     bottom = sc.item[:, 2] - sc.half_h
     # The hand's underside must pass over the tallest item already on the shelf.
     shelf_clear = cup.shelf_top_m + TALLEST_M + task.clearance_m
-    carry_bottom = np.maximum(TALLEST_M + task.clearance_m, shelf_clear - sc.grasp - task.hand_above_grasp_m)
+    carry_bottom = np.maximum(
+        TALLEST_M + task.clearance_m, shelf_clear - sc.grasp - task.hand_above_grasp_m
+    )
     dy = np.abs(sc.item[:, 1] - sc.slot[:, 1])
     entered = sc.item[:, 0] > sc.front_x
     in_lane = (dy < task.lane_tol_m) | (entered & (dy < 2 * task.lane_tol_m))

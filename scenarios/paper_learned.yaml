@@ -1,0 +1,51 @@
+# The SPO paper's second experiment: the oracle replaced by learned models of modest
+# accuracy (a policy and a world model, each a 3-layer MLP with 512 hidden units,
+# trained on expert demonstrations of insert_onto_square_peg), the same network as
+# paper_oracle. The paper reports idle time more than 60% below blocking and about
+# 60% fewer discarded predictions than NFTC. Field reference: docs/scenarios.md;
+# the models: docs/learned_models.md.
+name: paper_learned
+description: >
+  Learned MLP policy and world model on insert_onto_square_peg, 50 Hz control, RTT
+  150 ms +- 30 ms (netem 75 ms +- 15 ms each way), K_min 2, K_max 10, beta 1, the
+  task's epsilon with W calibrated on the training data; blocking, T1SC, NFTC and SPO,
+  10 replicates each. The checkpoint is trained on first use (a few minutes).
+task: insert_onto_square_peg
+
+control:
+  rate_hz: 50          # Δt = 20 ms, the paper's control rate; the models are trained at it
+  max_steps: 600       # the paper's step cap per episode
+
+network:
+  # As paper_oracle: `tc netem delay 75ms 15ms` on each direction, netem's uniform
+  # jitter, so each one-way delay is uniform in 60-90 ms and the RTT is 150 ms ± 30 ms.
+  uplink: "delay 75ms 15ms"
+  downlink: "delay 75ms 15ms"
+
+model:
+  kind: learned
+  # Resolved against this file's folder: <repo>/checkpoints/insert_onto_square_peg.
+  # Built on demand, not committed (two 2.2 MB weight files plus the data they came
+  # from, and tied to the torch and PyBullet versions that made them).
+  checkpoint: ../checkpoints/insert_onto_square_peg
+  train:
+    episodes: 60       # noisy expert demonstrations, ~18k transitions; ~1 min to collect
+    seed: 0            # collection, validation split, initial weights, minibatch order
+    max_epochs: 40     # early stopping (patience 6) usually ends both models sooner
+
+edge:
+  # epsilon_base is left at the task's default (1.0): W is the inverse variance of the
+  # training data with the task's floors, so e is a root-sum of z-scores and ε = 1 is
+  # the task's measured boundary between execution noise and a real divergence. The
+  # paper's 20 belongs to its own normalisation (see InsertOntoSquarePeg.epsilon_default).
+  # W itself comes from the checkpoint's calibration.json, not from oracle episodes.
+  verify_alignment: pre
+
+strategies:
+  blocking: {}
+  t1sc: {}
+  nftc: {k: 10}        # the paper's fixed-horizon baseline, K = 10 = K_max
+  spo: {k_min: 2, k_max: 10, beta: 1}   # the paper's AHS settings
+
+seed: 0
+replicates: 10         # the paper's count; 40 episodes
