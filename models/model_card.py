@@ -24,6 +24,8 @@ from spo_des.robot import World
 
 HORIZON = 10
 PERCENTILE = 95
+#: Below this whitened RMS a component is left out of the figure (static bodies).
+STATIC_ERROR = 1e-9
 
 
 def rollout_states(
@@ -126,11 +128,18 @@ def plot_open_loop(error: dict[str, Any], path: Path, title: str) -> None:
     twin = left.twinx()
     twin.plot(k, error["inside_tube_share"], color="tab:green", marker=".", label="inside ε")
     twin.set(ylabel="share of rollouts inside ε up to k", ylim=(0, 1.05))
-    left.legend(loc="upper left")
+    lines = left.get_legend_handles_labels()
+    extra = twin.get_legend_handles_labels()
+    left.legend(lines[0] + extra[0], lines[1] + extra[1], loc="upper left", fontsize="small")
+    static = []
     for name, values in error["components"].items():
+        if max(values["whitened_rms"]) < STATIC_ERROR:
+            static.append(name)  # a fixed body: exact up to rounding, nothing to plot
+            continue
         right.plot(k, values["whitened_rms"], marker=".", label=name)
     right.set(xlabel="horizon k (ticks)", ylabel="whitened RMS per component", yscale="log")
-    right.legend(fontsize="small", ncol=2)
+    right.legend(fontsize="small", ncol=2, title=f"exact: {', '.join(static)}" if static else None,
+                 title_fontsize="x-small")  # fmt: skip
     fig.suptitle(title)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)

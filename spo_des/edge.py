@@ -168,7 +168,7 @@ class EdgeNode:
             tick=self.state.ticks,
             t_us=now,
             executed=entry is not None,
-            cache_depth=len(self.cache),
+            cache_depth=self.strategy.depth(),
             horizon_k=self.strategy.horizon(),
             e_t=decision.error,
             miss=decision.miss,

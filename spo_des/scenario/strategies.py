@@ -74,6 +74,32 @@ def _spo_pipelined(fields: Fields) -> dict[str, Any]:
     }
 
 
+AGGREGATES = ("weighted_average", "latest_only", "average", "conservative")
+
+
+def _async_threshold(fields: Fields) -> dict[str, Any]:
+    """LeRobot async inference: chunk size, queue threshold, how overlaps are merged."""
+    return {
+        "actions_per_chunk": fields.integer("actions_per_chunk", 10, min=1),
+        "chunk_size_threshold": fields.number("chunk_size_threshold", 0.5, min=0, max=1),
+        "aggregate": fields.string("aggregate", "weighted_average", choices=AGGREGATES),
+    }
+
+
+def _temporal_ensemble(fields: Fields) -> dict[str, Any]:
+    """ACT temporal ensembling: chunk size and the weight decay m of exp(−m·i)."""
+    return {"k": fields.integer("k", 10, min=1), "m": fields.number("m", 0.01, min=0)}
+
+
+def _frozen_prefix_blend(fields: Fields) -> dict[str, Any]:
+    """RTC's schedule: chunk size k, execution horizon s ≤ k, delay d in ticks or ``auto``."""
+    k = fields.integer("k", 10, min=1)
+    s = fields.integer("s", min(5, k), min=1, max=k)
+    raw_d = fields.value("d", "auto")
+    d: int | str = "auto" if raw_d == "auto" else check_integer(raw_d, fields.child("d"), min=0)
+    return {"k": k, "s": s, "d": d}
+
+
 #: Strategy kind → reader of its parameters. DESIGN §3 describes each kind.
 STRATEGY_PARAMS: dict[str, Callable[[Fields], dict[str, Any]]] = {
     "blocking": _no_params,
@@ -82,6 +108,9 @@ STRATEGY_PARAMS: dict[str, Callable[[Fields], dict[str, Any]]] = {
     "spo": _spo,
     "open_loop_chunk": _fixed_k,
     "spo_pipelined": _spo_pipelined,
+    "async_threshold": _async_threshold,
+    "temporal_ensemble": _temporal_ensemble,
+    "frozen_prefix_blend": _frozen_prefix_blend,
 }
 
 #: What a scenario without a ``strategies:`` section compares: the paper's kinds, defaults.

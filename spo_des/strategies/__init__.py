@@ -5,15 +5,18 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from spo_des.strategies.async_inference import AsyncThreshold
 from spo_des.strategies.base import Counters, Decision, EdgeView, Strategy
 from spo_des.strategies.blocking import Blocking
-from spo_des.strategies.pipelined import PipelinedSPO
 from spo_des.strategies.cached import (
     FixedTenStepCache,
     OpenLoopChunk,
     SpeculativePolicyOrchestration,
     TopOneSpeculativeCache,
 )
+from spo_des.strategies.ensemble import TemporalEnsemble
+from spo_des.strategies.frozen_prefix import FrozenPrefixBlend
+from spo_des.strategies.pipelined import PipelinedSPO
 
 STRATEGIES: dict[str, type[Strategy]] = {
     cls.kind: cls
@@ -24,6 +27,9 @@ STRATEGIES: dict[str, type[Strategy]] = {
         SpeculativePolicyOrchestration,
         OpenLoopChunk,
         PipelinedSPO,
+        AsyncThreshold,
+        TemporalEnsemble,
+        FrozenPrefixBlend,
     )
 }
 

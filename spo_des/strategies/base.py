@@ -96,7 +96,11 @@ class Strategy(ABC):
         """A reply to an outstanding request arrived: load it into the cache."""
         self.view.cache.load(chunk)
 
-    def on_reply(self, chunk: Chunk) -> None:
+    def depth(self) -> int:
+        """Actions queued for the coming ticks (the trace's ``cache_depth``)."""
+        return len(self.view.cache)
+
+    def on_reply(self, chunk: Chunk) -> None:  # noqa: B027 (a hook: most strategies ignore it)
         """Any reply reached the edge, answered or stale (a round-trip sample)."""
 
     def check(self, observation: FloatArray, entry: Entry) -> tuple[float, bool, str]:

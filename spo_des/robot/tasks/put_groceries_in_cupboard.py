@@ -29,14 +29,15 @@ class PutGroceriesInCupboard(Task):
     Description:
         Seven items of simple geometry stand on the table (``GROCERIES``: crackers,
         chocolate and strawberry jello, sugar and spam as boxes; soup and mustard as
-        cylinders; each at most 5.5 cm across its narrow side so the Panda's 8 cm
-        opening takes it). A static cupboard (``cupboard``: two side walls, a back
-        wall and a shelf ``Cupboard.shelf_top_m`` above the table; open at the front
-        and, so that a top-down grasp can reach the shelf, at the top) stands behind
-        them. Each item has its own slot on the shelf. The expert takes the items in
-        the order of ``GROCERIES``, skipping those already inside: grasps the current
-        one from above across its narrow side, lifts it above everything, carries it
-        to the front of its slot, slides it in, sets it on the shelf and lets go.
+        octagonal cans, see ``build_grocery``), each at most 5.5 cm across its narrow
+        side so that the Panda's 8 cm opening takes it. A static cupboard
+        (``cupboard``: two side walls, a back wall and a shelf
+        ``Cupboard.shelf_top_m`` above the table; open at the front and, so that a
+        top-down grasp can reach the shelf, at the top) stands behind them. Each
+        item has its own slot on the shelf. The expert takes the items in the order
+        of ``GROCERIES``, skipping those already inside: grasps the current one from
+        above across its narrow side, lifts it above everything, carries it to the
+        front of its slot, slides it in, sets it on the shelf and lets go.
     Randomizations:
         The cupboard's position within ``cupboard_x_m`` × ``cupboard_y_m``. The items
         stand in one row across the table in a random order (a permutation), at
