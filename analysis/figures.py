@@ -185,9 +185,7 @@ def _trace_plan(results: Results, baselines: Sequence[str], colours: dict[str, A
     where = f"sweep point {results.point_label(point)}" if len(results.points) > 1 else "the run"
     ticks = results.ticks[results.ticks["point"] == point]
     eps = results.episodes[results.episodes["point"] == point]
-    epsilon = {
-        str(k): float(v) for k, v in eps.groupby("strategy")["epsilon_base"].first().items()
-    }
+    epsilon = {str(k): float(v) for k, v in eps.groupby("strategy")["epsilon_base"].first().items()}
     timeline = timeline_strategy(results, baselines)
     return [
         ("horizon_k", f"Horizon K over time ({where}).",

@@ -61,6 +61,7 @@ strategies:
   t1sc: {}                         # cache one verified step
   nftc: {k: 10}                    # fixed 10-step chunks, verified
   spo: {k_min: 2, k_max: 10, beta: 1}   # SPO with Adaptive Horizon Scaling, as in the paper
+  spo_pipelined: {k_min: 2, k_max: 10, beta: 1}   # ours: SPO plus a prefetch timed by an RTT estimate (docs/strategies.md)
 
 seed: 0
 # 10 episodes per strategy (4 strategies → 40 episodes). Every strategy of one

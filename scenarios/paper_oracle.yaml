@@ -30,6 +30,7 @@ strategies:
   t1sc: {}
   nftc: {k: 10}        # the paper's fixed-horizon baseline uses K = 10 = K_max
   spo: {k_min: 2, k_max: 10, beta: 1}
+  spo_pipelined: {k_min: 2, k_max: 10, beta: 1}
 
 seed: 0
 replicates: 10

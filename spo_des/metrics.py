@@ -104,4 +104,10 @@ def episode_row(
         "cloud_busy_s": cloud.busy_us / 1e6,
         "outage_s": outage_us / 1e6,
         "epsilon_base": float(epsilon),
+        "pred_flushed": counters.flushed,
+        "pred_stale": counters.stale,
+        "pred_superseded": counters.superseded,
+        "pred_merged": counters.merged,
+        "pred_lost": accounting.lost,
+        "pred_left_at_end": accounting.left_at_end,
     }

@@ -49,6 +49,13 @@ EPISODE_SCHEMA = pa.schema(
         pa.field("cloud_busy_s", pa.float64()),
         pa.field("outage_s", pa.float64()),
         pa.field("epsilon_base", pa.float64()),
+        # pred_discarded by cause (DESIGN §5); they sum to it
+        pa.field("pred_flushed", pa.int64()),  # thrown away on an ε-tube miss
+        pa.field("pred_stale", pa.int64()),  # replies to requests already answered or superseded
+        pa.field("pred_superseded", pa.int64()),  # replaced by a splice, or for a tick past
+        pa.field("pred_merged", pa.int64()),  # blended into an action another step carried
+        pa.field("pred_lost", pa.int64()),  # lost on the downlink
+        pa.field("pred_left_at_end", pa.int64()),  # cached or in flight when the episode ended
     ]
 )
 

@@ -69,7 +69,10 @@ def test_defaults_of_a_minimal_file(tmp_path: Path) -> None:
 
 
 def test_strategy_kinds_are_listed_once() -> None:
-    assert list(STRATEGY_PARAMS) == ["blocking", "t1sc", "nftc", "spo", "open_loop_chunk"]
+    assert list(STRATEGY_PARAMS) == [
+        "blocking", "t1sc", "nftc", "spo", "open_loop_chunk",
+        "spo_pipelined", "async_threshold", "temporal_ensemble", "frozen_prefix_blend",
+    ]  # fmt: skip
 
 
 def test_labelled_strategies_and_default_baselines() -> None:

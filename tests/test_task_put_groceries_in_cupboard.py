@@ -64,6 +64,15 @@ def test_expert_shelves_the_last_item(
     assert ticks < 400
 
 
+def test_expert_shelves_a_can(world: World, task: PutGroceriesInCupboard) -> None:
+    world.reset(np.random.default_rng(3))
+    world.set_state(_shelved(task, world.state(), 3))
+    assert GROCERIES[3].shape == "can"
+    success, done, ticks = _run(world, until=4, cap=450)
+    assert (success, done) == (False, 4)
+    assert ticks < 400
+
+
 def test_expert_reaches_the_first_subgoal_from_a_reset(world: World) -> None:
     world.reset(np.random.default_rng(5))
     assert world.evaluate() == (False, 0)

@@ -142,7 +142,9 @@ def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
     written = (
         fields.string("checkpoint") if kind == "learned" else fields.optional_string("checkpoint")
     )
-    train = _parse_train(fields) if kind == "learned" else None
+    train = _parse_train(fields)
+    if train is not None and kind != "learned":
+        raise FieldError(fields.child("train"), "only a learned model can be trained")
     checkpoint: str | None = None
     if written is not None:
         path = Path(written).expanduser()

@@ -101,7 +101,9 @@ def _travel_z(task: PutGroceriesInCupboard) -> float:
 
 def _pick(task: PutGroceriesInCupboard, sc: Scene) -> Targets:
     """Item loose: travel high above it, turn, open, descend, close across its narrow side."""
-    heading = np.where(sc.round_, np.pi / 2, (sc.item_yaw + np.pi / 2) % np.pi)
+    # A can is an octagon: close on two opposite flats (the nearest pair, every 45°).
+    can_heading = np.pi / 2 + (sc.item_yaw + np.pi / 8) % (np.pi / 4) - np.pi / 8
+    heading = np.where(sc.round_, can_heading, (sc.item_yaw + np.pi / 2) % np.pi)
     yaw_ok = np.abs(half_turn_error(heading - sc.ee_yaw)) < task.yaw_tol_rad
     xy_err = np.linalg.norm(sc.item[:, :2] - sc.ee[:, :2], axis=1)
     travel_z = _travel_z(task)

@@ -96,16 +96,19 @@ def build_grocery(item: Grocery, cid: int) -> int:
     if item.shape == "box":
         shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[hx, hy, hz], physicsClientId=cid)
     else:
-        # Two square boxes, one turned 45°: an octagonal "can". A true cylinder (or a
-        # convex mesh) gets its contacts from GJK, whose persistent manifold carries
-        # history that the state vector cannot, so neither a reset nor the cloud's
-        # replica would reproduce it; boxes' contacts are rebuilt each step.
-        turned = pb.getQuaternionFromEuler([0.0, 0.0, np.pi / 4])
+        # An octagonal "can": the union of four bars of the octagon's side width,
+        # turned 0°, 45°, 90° and 135° (each bar's corners are octagon vertices). A
+        # true cylinder (or a convex mesh) gets its contacts from GJK, whose persistent
+        # manifold carries history that the state vector cannot, so neither a reset
+        # nor the cloud's replica would reproduce it; boxes' contacts are rebuilt
+        # every step.
+        bar = [hx, hx * np.tan(np.pi / 8), hz]
+        turns = [pb.getQuaternionFromEuler([0.0, 0.0, k * np.pi / 4]) for k in range(4)]
         shape = pb.createCollisionShapeArray(
-            [pb.GEOM_BOX] * 2,
-            halfExtents=[[hx, hy, hz]] * 2,
-            collisionFramePositions=[[0.0, 0.0, 0.0]] * 2,
-            collisionFrameOrientations=[[0.0, 0.0, 0.0, 1.0], list(turned)],
+            [pb.GEOM_BOX] * 4,
+            halfExtents=[bar] * 4,
+            collisionFramePositions=[[0.0, 0.0, 0.0]] * 4,
+            collisionFrameOrientations=[list(q) for q in turns],
             physicsClientId=cid,
         )
     body = int(pb.createMultiBody(item.mass_kg, shape, physicsClientId=cid))
