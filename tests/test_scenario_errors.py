@@ -6,9 +6,12 @@ from pathlib import Path
 
 import pytest
 
-from spo_des.scenario import ScenarioError, load_scenario, parse_scenario
+from spo_des.robot import TASKS
+from spo_des.scenario import STRATEGY_PARAMS, ScenarioError, load_scenario, parse_scenario
 
 BAD = Path(__file__).parent / "data" / "bad_scenarios"
+TASK_NAMES = ", ".join(TASKS)
+KINDS = ", ".join(STRATEGY_PARAMS)
 
 # file → (path, line, message)
 EXPECTED: dict[str, tuple[str, int | None, str]] = {
@@ -32,11 +35,11 @@ EXPECTED: dict[str, tuple[str, int | None, str]] = {
     ),
     "kmin_above_kmax.yaml": ("strategies.spo.k_max", 6, "k_min (12) must not exceed k_max (8)"),
     "missing_task.yaml": ("task", None, "is required but missing"),
-    "unknown_task.yaml": ("task", 2, "expected one of stack_blocks; got 'pick_cherries'"),
+    "unknown_task.yaml": ("task", 2, f"expected one of {TASK_NAMES}; got 'pick_cherries'"),
     "unknown_strategy_kind.yaml": (
         "strategies.fast.strategy",
         6,
-        "expected one of blocking, t1sc, nftc, spo, open_loop_chunk; got 'warp_drive'",
+        f"expected one of {KINDS}; got 'warp_drive'",
     ),
     "bad_netem.yaml": ("network.downlink", 5, "bad token 'sometimes': expects a value after it"),
     "yaml_syntax.yaml": ("", 4, "YAML syntax error: expected ',' or ']', but got '}'"),
@@ -152,7 +155,7 @@ def test_unsafe_yaml_tag_is_refused(tmp_path: Path) -> None:
         (
             {"task": "stack_blocks", "strategies": {"k20": {"k": 20}}},
             "strategies.k20",
-            "'k20' is not a strategy kind (blocking, t1sc, nftc, spo, open_loop_chunk);"
+            f"'k20' is not a strategy kind ({KINDS});"
             " name the kind with `strategy:`",
         ),
         (

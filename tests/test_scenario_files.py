@@ -99,6 +99,7 @@ def test_paper_oracle_holds_the_papers_numbers() -> None:
         ("t1sc", {}),
         ("nftc", {"k": 10}),
         ("spo", {"k_min": 2, "k_max": 10, "beta": 1}),
+        ("spo_pipelined", {**scenario.strategy("spo_pipelined").params, "k_max": 10}),
     ]
     assert scenario.outages.sources == ()
     assert scenario.replicates == 10
@@ -111,7 +112,9 @@ def test_handover_outages() -> None:
         (s.kind, s.rate_hz, s.duration.low_ms, s.duration.high_ms) for s in scenario.outages.sources
     ] == [("poisson", 0.25, 30.0, 150.0), ("poisson", 0.016667, 1000.0, 3000.0)]
     assert scenario.network.uplink.delay.mean_ms * 2 == 60.0
-    assert [s.label for s in scenario.strategies] == ["blocking", "t1sc", "nftc", "spo"]
+    assert [s.label for s in scenario.strategies] == [
+        "blocking", "t1sc", "nftc", "spo", "spo_pipelined",
+    ]  # fmt: skip
 
 
 def test_round_trip_of_every_outage_kind_and_link_field(tmp_path: Path) -> None:

@@ -145,7 +145,8 @@ def _carry(task: PutGroceriesInCupboard, sc: Scene) -> Targets:
     stage = np.column_stack([sc.front_x - sc.half_w - 0.04, sc.slot[:, 1]])
     goal_xy = np.where(in_lane[:, None], sc.slot, stage)
     low = bottom < carry_bottom - 0.02
-    goal_xy = np.where((low & ~in_lane & ~entered)[:, None], sc.item[:, :2], goal_xy)
+    # Lift straight up off the table first (a tall can tips if dragged while low).
+    goal_xy = np.where((low & ~entered)[:, None], sc.item[:, :2], goal_xy)
     place_bottom = cup.shelf_top_m + 0.002
     goal_bottom = np.where(over, place_bottom, carry_bottom)
     goal = np.column_stack([goal_xy, goal_bottom + sc.half_h]) - (sc.item - sc.ee)
