@@ -59,6 +59,11 @@ class OracleWorldModel:
             out[i] = self.world.state()
         return out
 
+    def begin_episode(self) -> None:
+        """Start the replica's contact history afresh, so a prediction never depends on
+        the episodes this worker ran before (see ``World._restore_clean``)."""
+        self.world.restore_clean()
+
     def close(self) -> None:
         """Disconnect the replica."""
         self.world.close()

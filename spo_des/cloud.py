@@ -11,6 +11,7 @@ import simpy
 
 from spo_des.messages import Chunk, Request, as_rows
 from spo_des.models.protocols import FloatArray, Policy, WorldModel
+from spo_des.safe_stop import hold_until_rest
 from spo_des.units import ms_to_us
 
 HoldAction = Callable[[FloatArray], FloatArray]
@@ -40,8 +41,9 @@ def rollout(
 ) -> tuple[FloatArray, FloatArray]:
     """States ŝ_1..ŝ_K(+1) and actions â_1..â_K for one request (DESIGN §3).
 
-    A request sent as the robot begins to hold starts with one SafeStop step, so that
-    ŝ_1 is the rest state the chunk will actually arrive at. A pipelined prefetch first
+    A request sent as the robot begins to hold starts by applying SafeStop until the
+    arm is at rest (one tick for ``zero_velocity``, several for ``jerk_limited``), so
+    that ŝ_1 is the rest state the chunk will actually arrive at. A pipelined prefetch first
     rolls the observation through the actions the edge still has queued, so that ŝ_1
     is the predicted state at the hand-over tick.
     """
@@ -51,7 +53,9 @@ def rollout(
     for queued in () if request.queued_actions is None else request.queued_actions:
         state = world_model.step(as_rows(state), as_rows(queued))[0]
     if request.from_hold:
-        state = world_model.step(as_rows(state), as_rows(hold_action(state)))[0]
+        state = hold_until_rest(
+            lambda s, a: world_model.step(as_rows(s), as_rows(a))[0], hold_action, state
+        )
     states, actions = [state], []
     for k in range(request.horizon):
         action = policy.act(as_rows(state))[0]

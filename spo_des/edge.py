@@ -40,6 +40,9 @@ class EdgeState:
     success: bool = False
     subgoals_done: int = 0
     staleness_ms: list[float] = field(default_factory=list)
+    # executed arm joint velocities (rad/s): before the first tick, then after each step
+    joint_vel: list[FloatArray] = field(default_factory=list)
+    peak_contact_force_n: float = 0.0
 
 
 class EdgeNode:
@@ -76,8 +79,10 @@ class EdgeNode:
         self.state = state
         self.robot = robot
         self.done = simpy.Event(env)
+        self._joint_vel = world.task.components()["joint_vel"]
 
     def start(self) -> None:
+        self.state.joint_vel.append(self.world.state()[self._joint_vel])
         call_at(self.env, 0, self._tick)
 
     def deliver(self, chunk: Chunk) -> None:
@@ -150,13 +155,17 @@ class EdgeNode:
             action = self.drift.actuate(decision.entry.action)
             self.state.exec_steps += 1
         else:
-            action = self.hold_action(self.world.state())
+            # the robot's own controller stops from what its sensors read
+            action = self.hold_action(observation)
         while self.pushes and self.pushes[0].at_us <= now:
             push = self.pushes.pop(0)
             self.world.push(push.target, push.impulse_ns)
         self.world.apply(action)
         self.world.step()
         self.state.success, self.state.subgoals_done = self.world.evaluate()
+        self.state.joint_vel.append(self.world.state()[self._joint_vel])
+        force_n = self.world.peak_contact_force_n()
+        self.state.peak_contact_force_n = max(self.state.peak_contact_force_n, force_n)
 
     def _record(self, decision: Decision, now: int, delivered: int) -> None:
         entry = decision.entry

@@ -18,6 +18,7 @@ from spo_des.metrics import Accounting, episode_row
 from spo_des.models.protocols import FloatArray
 from spo_des.network import OutageSchedule, build_link
 from spo_des.resources import EpisodeResources
+from spo_des.safe_stop import make_safe_stop
 from spo_des.seeding import episode_streams
 from spo_des.strategies import Counters, EdgeView, make_strategy
 from spo_des.trace import TickTrace
@@ -45,6 +46,8 @@ class EpisodeResult:
     row: dict[str, Any]
     ticks: pa.Table
     physics_steps: int = 0  # stepSimulation calls, edge world and cloud replica together
+    # executed arm joint velocities (rad/s), before the first tick then after each tick
+    joint_vel: FloatArray | None = None
 
 
 def run_episode(
@@ -61,17 +64,18 @@ def run_episode(
     if resources is None:
         with EpisodeResources() as own:
             return run_episode(scenario, key, weights, own)
-    from spo_des.robot import hold_action
-
     streams = episode_streams(scenario.seed, key.point, key.replicate)
     task = resources.task(scenario.task)
     world = resources.edge_world(scenario)
     policy, world_model = resources.models(scenario)
     steps_before = world.physics_steps + _physics_steps(world_model)
     world.reset(streams["task_init"])
+    begin = getattr(world_model, "begin_episode", None)
+    if begin is not None:
+        begin()
     result = _simulate(
         scenario, key, weights, streams, task, world, policy, world_model,
-        lambda s: hold_action(task, s),
+        make_safe_stop(task, scenario.edge, 1.0 / scenario.control.rate_hz),
     )  # fmt: skip
     result.physics_steps = world.physics_steps + _physics_steps(world_model) - steps_before
     return result
@@ -191,7 +195,7 @@ def _simulate(scenario, key, weights, streams, task, world, policy, world_model,
         epsilon=epsilon,
     )
     table = trace.to_table(point=key.point, strategy=key.strategy, replicate=key.replicate)
-    return EpisodeResult(row, table)
+    return EpisodeResult(row, table, joint_vel=np.asarray(state.joint_vel))
 
 
 def _physics_steps(model: Any) -> int:

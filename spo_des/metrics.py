@@ -44,6 +44,21 @@ def _percentile(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else math.nan
 
 
+def peak_accel_jerk(joint_vel: Any, dt_s: float) -> tuple[float, float]:
+    """Peak |acceleration| (rad/s²) and |jerk| (rad/s³) over ticks and arm joints.
+
+    Finite differences of the executed joint velocities sampled once per tick (not of
+    the substeps in between). The arm starts at rest, so the acceleration before the
+    first tick is taken as zero.
+    """
+    velocities = np.asarray(joint_vel, dtype=np.float64)
+    if len(velocities) < 2:
+        return math.nan, math.nan
+    accel = np.diff(velocities, axis=0) / dt_s
+    jerk = np.diff(accel, axis=0, prepend=np.zeros((1, accel.shape[1]))) / dt_s
+    return float(np.max(np.abs(accel))), float(np.max(np.abs(jerk)))
+
+
 def episode_row(
     *,
     scenario: Any,
@@ -70,6 +85,7 @@ def episode_row(
         + accounting.left_at_end
     )
     staleness = edge.staleness_ms
+    peak_accel, peak_jerk = peak_accel_jerk(edge.joint_vel, dt_s)
     return {
         "scenario": scenario.name,
         "point": key.point,
@@ -110,4 +126,8 @@ def episode_row(
         "pred_merged": counters.merged,
         "pred_lost": accounting.lost,
         "pred_left_at_end": accounting.left_at_end,
+        "safe_stop": scenario.edge.safe_stop,
+        "peak_joint_accel_rad_s2": peak_accel,
+        "peak_joint_jerk_rad_s3": peak_jerk,
+        "peak_contact_force_n": float(edge.peak_contact_force_n),
     }

@@ -56,6 +56,11 @@ EPISODE_SCHEMA = pa.schema(
         pa.field("pred_merged", pa.int64()),  # blended into an action another step carried
         pa.field("pred_lost", pa.int64()),  # lost on the downlink
         pa.field("pred_left_at_end", pa.int64()),  # cached or in flight when the episode ended
+        # safety (docs/strategies.md, SafeStop): the hold mode, then peaks over the episode
+        pa.field("safe_stop", pa.string()),  # zero_velocity | jerk_limited
+        pa.field("peak_joint_accel_rad_s2", pa.float64()),  # finite differences over ticks
+        pa.field("peak_joint_jerk_rad_s3", pa.float64()),  # of the executed joint velocities
+        pa.field("peak_contact_force_n", pa.float64()),  # robot or held object vs the scene
     ]
 )
 

@@ -155,8 +155,7 @@ def test_unsafe_yaml_tag_is_refused(tmp_path: Path) -> None:
         (
             {"task": "stack_blocks", "strategies": {"k20": {"k": 20}}},
             "strategies.k20",
-            f"'k20' is not a strategy kind ({KINDS});"
-            " name the kind with `strategy:`",
+            f"'k20' is not a strategy kind ({KINDS}); name the kind with `strategy:`",
         ),
         (
             {"task": "stack_blocks", "strategies": {"nftc": {"k_max": 3}}},
@@ -174,9 +173,9 @@ def test_unsafe_yaml_tag_is_refused(tmp_path: Path) -> None:
             "expected one of spo; got 'nftc'",
         ),
         (
-            {"task": "stack_blocks", "edge": {"safe_stop": "jerk_limited"}},
+            {"task": "stack_blocks", "edge": {"safe_stop": "emergency_brake"}},
             "edge.safe_stop",
-            "expected one of zero_velocity; got 'jerk_limited'",
+            "expected one of zero_velocity, jerk_limited; got 'emergency_brake'",
         ),
         (
             {"task": "stack_blocks", "name": "a/b"},

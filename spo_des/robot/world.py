@@ -132,6 +132,10 @@ class World:
         self._set_robot(np.asarray(panda.HOME_Q), np.zeros(N_ARM_JOINTS), panda.GRIPPER_OPEN)
         self.task.init_episode(self, rng)
 
+    def restore_clean(self) -> None:
+        """Forget every contact history: a reused world then behaves as a fresh one."""
+        self._restore_clean()
+
     def _restore_clean(self) -> None:
         """Back to the clean snapshot, with no contact manifold of a task object left.
 
@@ -240,6 +244,31 @@ class World:
         for _ in range(self.physics_substeps):
             pb.stepSimulation(physicsClientId=self.client)
         self.physics_steps += self.physics_substeps
+
+    def peak_contact_force_n(self) -> float:
+        """Largest normal force (N) between the robot or a held object and the scene.
+
+        Read from the contact points of the last substep (PyBullet getContactPoints).
+
+        A movable object touching a finger counts as held; its grip contacts are not the
+        scene's, but its contacts with the table or other objects are. The edge samples
+        it after every step, so a peak inside a tick's earlier substeps is not seen.
+        """
+        cid = self.client
+        fingers = set(panda.FINGER_JOINTS)
+        movable = {self.objects[name] for name in self._movable}
+        held = {
+            point[2]
+            for point in pb.getContactPoints(bodyA=self.robot, physicsClientId=cid)
+            if point[3] in fingers and point[2] in movable
+        }
+        ours = {self.robot, *held}
+        peak = 0.0
+        for body in ours:
+            for point in pb.getContactPoints(bodyA=body, physicsClientId=cid):
+                if point[2] not in ours:
+                    peak = max(peak, float(point[9]))
+        return peak
 
     def push(self, target: str, impulse_ns: Sequence[float]) -> None:
         """Instantaneous impulse (N·s): the target's velocity changes by impulse/mass.

@@ -10,12 +10,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from spo_des.scenario.fields import FieldError, Fields, check_string, join
+from spo_des.scenario.fields import FieldError, Fields, check_number, check_string, join
 from spo_des.units import s_to_us
 
 MODEL_KINDS = ("oracle", "learned")
 VERIFY_ALIGNMENTS = ("pre", "post")
-SAFE_STOPS = ("zero_velocity",)
+SAFE_STOPS = ("zero_velocity", "jerk_limited")
+N_ARM_JOINTS = 7
+# Franka Emika Panda joint limits, from the Franka Control Interface documentation
+# ("Robot and interface specifications", joint-space limits q̈_max and q⃛_max).
+PANDA_ACCEL_RAD_S2 = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
+PANDA_JERK_RAD_S3 = (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0)
 
 
 @dataclass(frozen=True)
@@ -71,12 +76,21 @@ class CalibrationConfig:
 
 
 @dataclass(frozen=True)
+class SafeStopLimits:
+    """Per-joint limits of the ``jerk_limited`` SafeStop (arm joints 1-7)."""
+
+    accel_rad_s2: tuple[float, ...] = PANDA_ACCEL_RAD_S2
+    jerk_rad_s3: tuple[float, ...] = PANDA_JERK_RAD_S3
+
+
+@dataclass(frozen=True)
 class EdgeConfig:
     epsilon_base: float | None = None  # None → the task's default
     verify_alignment: str = "pre"
     safe_stop: str = "zero_velocity"
     request_timeout_ms: float = 1000.0
     calibration: CalibrationConfig = CalibrationConfig()
+    safe_stop_limits: SafeStopLimits = SafeStopLimits()
 
 
 @dataclass(frozen=True)
@@ -190,9 +204,32 @@ def parse_edge(fields: Fields) -> EdgeConfig:
         safe_stop=fields.string("safe_stop", "zero_velocity", choices=SAFE_STOPS),
         request_timeout_ms=fields.number("request_timeout_ms", 1000.0, min=0, min_exclusive=True),
         calibration=_parse_calibration(fields.mapping("calibration")),
+        safe_stop_limits=_parse_safe_stop_limits(fields.mapping("safe_stop_limits")),
     )
     fields.finish()
     return config
+
+
+def _parse_safe_stop_limits(fields: Fields) -> SafeStopLimits:
+    config = SafeStopLimits(
+        accel_rad_s2=_per_joint(fields, "accel_rad_s2", PANDA_ACCEL_RAD_S2),
+        jerk_rad_s3=_per_joint(fields, "jerk_rad_s3", PANDA_JERK_RAD_S3),
+    )
+    fields.finish()
+    return config
+
+
+def _per_joint(fields: Fields, name: str, default: tuple[float, ...]) -> tuple[float, ...]:
+    """A positive limit per arm joint: one number for all seven, or a list of seven."""
+    value = fields.value(name, default)
+    path = fields.child(name)
+    if not isinstance(value, (list, tuple)):
+        return (check_number(value, path, min=0, min_exclusive=True),) * N_ARM_JOINTS
+    if len(value) != N_ARM_JOINTS:
+        raise FieldError(path, f"expected a number or a list of {N_ARM_JOINTS}, got {len(value)}")
+    return tuple(
+        check_number(item, join(path, i), min=0, min_exclusive=True) for i, item in enumerate(value)
+    )
 
 
 def _parse_sensor_noise(fields: Fields) -> SensorNoiseConfig:
