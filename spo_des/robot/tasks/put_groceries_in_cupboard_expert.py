@@ -83,8 +83,8 @@ def expert_targets(task: PutGroceriesInCupboard, v: Views) -> Targets:
     inside = task.inside(v)
     current = np.where(held.any(axis=1), held.argmax(axis=1), (~inside).argmax(axis=1))
     sc = Scene.of(task, v, current)
-    holding = held.any(axis=1)
-    finished = inside.all(axis=1)
+    holding: BoolArray = np.asarray(held.any(axis=1))
+    finished: BoolArray = np.asarray(inside.all(axis=1))
     pos, yaw, grip = _pick(task, sc)
     for mask, (p, y, g) in ((holding, _carry(task, sc)), (finished, _retreat(task, sc))):
         pos = np.where(mask[:, None], p, pos)
