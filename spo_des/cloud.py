@@ -66,8 +66,38 @@ def rollout(
     return np.asarray(states), np.asarray(actions)
 
 
+@dataclass(frozen=True)
+class BatchCost:
+    """Batching: requests arriving within ``window_ms`` of a batch's first are served together.
+
+    A batch of n requests takes ``(base_ms + per_request_ms·n + per_step_ms·K_max)·
+    LogNormal(0, spread)``, K_max its longest rollout: the batch's requests run in lock
+    step on one accelerator, so the per-step cost is paid once for the longest.
+    """
+
+    window_ms: float
+    base_ms: float
+    per_request_ms: float
+
+    def sample_us(
+        self,
+        size: int,
+        longest: int,
+        cost: InferenceCost,
+        rng: np.random.Generator,
+        speed_factor: float,
+    ) -> int:
+        mean_ms = self.base_ms + self.per_request_ms * size + cost.per_step_ms * longest
+        factor = float(rng.lognormal(0.0, cost.spread)) if cost.spread > 0 else 1.0
+        return ms_to_us(mean_ms * factor * speed_factor)
+
+
+#: A request waiting for service: its holder (see ``receive``) and its arrival (µs).
+Entry = tuple[list[Request], int]
+
+
 class CloudServer:
-    """Requests queue for one of ``servers`` slots (a simpy.Resource), FIFO."""
+    """Requests queue for one of ``servers`` slots (a simpy.Resource), FIFO, alone or batched."""
 
     def __init__(
         self,
@@ -81,6 +111,7 @@ class CloudServer:
         hold_action: HoldAction,
         predict_last: bool,
         reply: Callable[[Chunk], None],
+        batching: BatchCost | None = None,
     ) -> None:
         self.env = env
         self.slots = simpy.Resource(env, capacity=servers)
@@ -94,7 +125,12 @@ class CloudServer:
         self.busy_us = 0
         self.generated = 0
         self.replaced = 0  # replaceable requests overwritten while they waited
-        self.queue_delays_us: list[int] = []  # slot wait of every request served
+        self.queue_delays_us: list[int] = []  # arrival to service start, per request served
+        self.batch_sizes: list[int] = []  # requests per service (all 1 without batching)
+        self.batching = batching
+        #: A fleet's per-robot reply paths (downlinks); robots not in it use ``reply``.
+        self.replies: dict[int, Callable[[Chunk], None]] = {}
+        self._open: list[Entry] | None = None  # the batch collecting requests, if any
         self._waiting: dict[int, list[Request]] = {}
         self._speed_changes: list[tuple[int, float]] = []
 
@@ -124,35 +160,62 @@ class CloudServer:
                 self.replaced += 1
                 return
             self._waiting[request.robot] = holder = [request]
-            self.env.process(self._serve(holder))
         else:
-            self.env.process(self._serve([request]))
+            holder = [request]
+        entry = (holder, int(self.env.now))
+        if self.batching is None:
+            self.env.process(self._serve([entry]))
+        elif self._open is not None:
+            self._open.append(entry)
+        else:
+            self._open = [entry]
+            self.env.process(self._close_batch())
 
-    def _serve(self, holder: list[Request]) -> Generator[simpy.Event, Any, None]:
-        """Wakes when a slot frees, then after the simulated service time (µs)."""
-        arrived_us = int(self.env.now)
+    def _close_batch(self) -> Generator[simpy.Event, Any, None]:
+        """Wakes ``window_ms`` after a batch's first request; the batch then queues for a slot."""
+        assert self.batching is not None
+        yield self.env.timeout(ms_to_us(self.batching.window_ms))
+        batch, self._open = self._open or [], None
+        self.env.process(self._serve(batch))
+
+    def _service_us(self, requests: list[Request]) -> int:
+        steps = [
+            r.horizon + (0 if r.queued_actions is None else len(r.queued_actions)) for r in requests
+        ]
+        speed = self.speed_factor(int(self.env.now))
+        if self.batching is None:
+            return self.cost.sample_us(steps[0], self.rng, speed)
+        return self.batching.sample_us(len(requests), max(steps), self.cost, self.rng, speed)
+
+    def _serve(self, batch: list[Entry]) -> Generator[simpy.Event, Any, None]:
+        """Wakes when a slot frees, then after the simulated service time (µs) of the batch."""
         with self.slots.request() as slot:
             yield slot
-            request = holder[0]
-            if self._waiting.get(request.robot) is holder:
-                del self._waiting[request.robot]
-            self.queue_delays_us.append(int(self.env.now) - arrived_us)
-            queued = 0 if request.queued_actions is None else len(request.queued_actions)
-            service_us = self.cost.sample_us(
-                request.horizon + queued, self.rng, self.speed_factor(int(self.env.now))
-            )
-            states, actions = rollout(
-                self.policy,
-                self.world_model,
-                self.hold_action,
-                request,
-                predict_last=self.predict_last,
-            )
+            requests = []
+            for holder, arrived_us in batch:
+                request = holder[0]
+                if self._waiting.get(request.robot) is holder:
+                    del self._waiting[request.robot]
+                self.queue_delays_us.append(int(self.env.now) - arrived_us)
+                requests.append(request)
+            self.batch_sizes.append(len(requests))
+            service_us = self._service_us(requests)
+            rollouts = [
+                rollout(
+                    self.policy,
+                    self.world_model,
+                    self.hold_action,
+                    request,
+                    predict_last=self.predict_last,
+                )
+                for request in requests
+            ]
             yield self.env.timeout(service_us)
             self.busy_us += service_us
-        chunk = Chunk(request.request_id, request.obs_time_us, states, actions)
-        chunk.start_tick, chunk.after_hold = request.start_tick, request.from_hold
-        chunk.label = request.label
-        chunk.done_us = int(self.env.now)
-        self.generated += chunk.horizon
-        self.reply(chunk)
+        for request, (states, actions) in zip(requests, rollouts, strict=True):
+            chunk = Chunk(request.request_id, request.obs_time_us, states, actions)
+            chunk.start_tick, chunk.after_hold = request.start_tick, request.from_hold
+            chunk.label = request.label
+            chunk.done_us = int(self.env.now)
+            self.generated += chunk.horizon
+            self.replies.get(request.robot, self.reply)(chunk)

@@ -42,6 +42,7 @@ class EdgeState:
     staleness_ms: list[float] = field(default_factory=list)
     # executed arm joint velocities (rad/s): before the first tick, then after each step
     joint_vel: list[FloatArray] = field(default_factory=list)
+    held: list[bool] = field(default_factory=list)  # per tick: SafeStop held
     peak_contact_force_n: float = 0.0
 
 
@@ -157,6 +158,7 @@ class EdgeNode:
         else:
             # the robot's own controller stops from what its sensors read
             action = self.hold_action(observation)
+        self.state.held.append(decision.entry is None)
         while self.pushes and self.pushes[0].at_us <= now:
             push = self.pushes.pop(0)
             self.world.push(push.target, push.impulse_ns)
@@ -187,6 +189,7 @@ class EdgeNode:
             outage=self.outage_active(now),
             staleness_ms=staleness_ms,
             subgoals_done=self.state.subgoals_done,
+            robot=self.robot,
         )
 
     def _finished(self, now_us: int) -> bool:

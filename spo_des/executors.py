@@ -65,8 +65,11 @@ def execute(job: EpisodeJob, resources: EpisodeResources) -> Outcome:
         result = run_episode(job.scenario, job.key, job.weights, resources)
     except Exception:  # the sweep goes on; the error is recorded with its traceback
         return job.key, None, None, traceback.format_exc()
-    episode = pa.Table.from_pylist([result.row], schema=EPISODE_SCHEMA)
-    return job.key, episode, result.ticks, ""
+    # A fleet episode has one row and one tick table per robot; a lone robot, one.
+    rows = result.rows or [result.row]
+    ticks = pa.concat_tables(result.robot_ticks) if result.robot_ticks else result.ticks
+    episode = pa.Table.from_pylist(rows, schema=EPISODE_SCHEMA)
+    return job.key, episode, ticks, ""
 
 
 def single_threaded() -> None:

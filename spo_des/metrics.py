@@ -44,18 +44,24 @@ def _percentile(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else math.nan
 
 
-def peak_accel_jerk(joint_vel: Any, dt_s: float) -> tuple[float, float]:
+def peak_accel_jerk(joint_vel: Any, dt_s: float, ticks: Any = None) -> tuple[float, float]:
     """Peak |acceleration| (rad/s²) and |jerk| (rad/s³) over ticks and arm joints.
 
     Finite differences of the executed joint velocities sampled once per tick (not of
-    the substeps in between). The arm starts at rest, so the acceleration before the
-    first tick is taken as zero.
+    the substeps in between); tick n's acceleration is (v_n − v_{n−1})/Δt. The arm
+    starts at rest, so the acceleration before the first tick is taken as zero.
+    ``ticks`` (a boolean mask) restricts the peaks to some ticks, e.g. the holds.
     """
     velocities = np.asarray(joint_vel, dtype=np.float64)
     if len(velocities) < 2:
         return math.nan, math.nan
     accel = np.diff(velocities, axis=0) / dt_s
     jerk = np.diff(accel, axis=0, prepend=np.zeros((1, accel.shape[1]))) / dt_s
+    if ticks is not None:
+        mask = np.asarray(ticks, dtype=bool)
+        if not mask.any():
+            return math.nan, math.nan
+        accel, jerk = accel[mask], jerk[mask]
     return float(np.max(np.abs(accel))), float(np.max(np.abs(jerk)))
 
 
@@ -71,6 +77,8 @@ def episode_row(
     outage_us: int,
     rate_hz: float,
     epsilon: float,
+    robot: int = 0,
+    cloud_span_us: int = 0,
 ) -> dict[str, Any]:
     """One row of ``episodes.parquet`` (column order and types: results.EPISODE_SCHEMA)."""
     dt_s = 1.0 / rate_hz
@@ -86,6 +94,7 @@ def episode_row(
     )
     staleness = edge.staleness_ms
     peak_accel, peak_jerk = peak_accel_jerk(edge.joint_vel, dt_s)
+    hold_accel, hold_jerk = peak_accel_jerk(edge.joint_vel, dt_s, edge.held)
     return {
         "scenario": scenario.name,
         "point": key.point,
@@ -130,4 +139,20 @@ def episode_row(
         "peak_joint_accel_rad_s2": peak_accel,
         "peak_joint_jerk_rad_s3": peak_jerk,
         "peak_contact_force_n": float(edge.peak_contact_force_n),
+        "hold_peak_joint_accel_rad_s2": hold_accel,
+        "hold_peak_joint_jerk_rad_s3": hold_jerk,
+        **_cloud_columns(cloud, cloud_span_us),
+        "robot": robot,
+    }
+
+
+def _cloud_columns(cloud: Any, span_us: int) -> dict[str, Any]:
+    """The shared cloud's load over the fleet's episode (the same in every robot's row)."""
+    delays_ms = [delay / 1000.0 for delay in cloud.queue_delays_us]
+    capacity_us = cloud.slots.capacity * span_us
+    return {
+        "cloud_utilisation": cloud.busy_us / capacity_us if capacity_us else math.nan,
+        "queue_delay_p50_ms": _percentile(delays_ms, 50),
+        "queue_delay_p99_ms": _percentile(delays_ms, 99),
+        "mean_batch_size": float(np.mean(cloud.batch_sizes)) if cloud.batch_sizes else math.nan,
     }

@@ -61,6 +61,14 @@ EPISODE_SCHEMA = pa.schema(
         pa.field("peak_joint_accel_rad_s2", pa.float64()),  # finite differences over ticks
         pa.field("peak_joint_jerk_rad_s3", pa.float64()),  # of the executed joint velocities
         pa.field("peak_contact_force_n", pa.float64()),  # robot or held object vs the scene
+        pa.field("hold_peak_joint_accel_rad_s2", pa.float64()),  # the same, hold ticks only
+        pa.field("hold_peak_joint_jerk_rad_s3", pa.float64()),  # NaN if the robot never held
+        # the cloud shared by the fleet (spo_des/fleet.py), over the whole episode
+        pa.field("cloud_utilisation", pa.float64()),  # busy / (servers × episode span)
+        pa.field("queue_delay_p50_ms", pa.float64()),  # request arrival to service start
+        pa.field("queue_delay_p99_ms", pa.float64()),
+        pa.field("mean_batch_size", pa.float64()),  # requests per service
+        pa.field("robot", pa.int32()),  # 0 … cloud.robots − 1
     ]
 )
 
@@ -88,6 +96,7 @@ TICK_SCHEMA = pa.schema(
             "staleness_ms", pa.float64()
         ),  # age of the observation the executed action came from
         pa.field("subgoals_done", pa.int32()),
+        pa.field("robot", pa.int32()),  # which robot of a fleet
     ]
 )
 

@@ -63,6 +63,7 @@ def _ticks(point: int, label: str, replicate: int, rng: np.random.Generator) -> 
         "outage": outage,
         "staleness_ms": np.where(hold, np.nan, RTT_MS[point] + 10 * rng.random(n)),
         "subgoals_done": np.minimum(np.arange(n) // 30, 3),
+        "robot": np.zeros(n, dtype=int),
     }
 
 

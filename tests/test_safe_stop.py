@@ -89,6 +89,7 @@ def test_peak_accel_and_jerk_are_tick_finite_differences():
     velocities = np.array([[0.0, 0.0], [0.1, 0.0], [0.1, -0.2]])
     # accel rows [5, 0], [0, −10]; jerk from rest: [250, 0], [−250, −500]
     assert peak_accel_jerk(velocities, DT_S) == pytest.approx((10.0, 500.0))
+    assert peak_accel_jerk(velocities, DT_S, [True, False]) == pytest.approx((5.0, 250.0))
 
 
 def _document(mode: str, jerk: float | None = None, max_steps: int = 60) -> dict:
@@ -145,6 +146,8 @@ def test_jerk_limited_holds_decelerate_gentler_than_zero_velocity():
         assert row["safe_stop"] == mode
         for column in ("peak_joint_accel_rad_s2", "peak_joint_jerk_rad_s3", "peak_contact_force_n"):
             assert math.isfinite(row[column]) and row[column] >= 0.0
+        assert row["hold_peak_joint_accel_rad_s2"] == pytest.approx(holds[mode], rel=1e-12)
+        assert row["peak_joint_accel_rad_s2"] >= row["hold_peak_joint_accel_rad_s2"]
         assert pa.Table.from_pylist([row], schema=EPISODE_SCHEMA).num_rows == 1
     assert holds["jerk_limited"] <= max(PANDA_ACCEL_RAD_S2) * 1.05 < holds["zero_velocity"]
 

@@ -39,6 +39,14 @@ class ControlConfig:
 
 
 @dataclass(frozen=True)
+class BatchCostConfig:
+    """A batch of n requests: (base_ms + per_request_ms·n + per_step_ms·K_max)·LogNormal."""
+
+    base_ms: float = 10.0
+    per_request_ms: float = 1.0
+
+
+@dataclass(frozen=True)
 class CloudConfig:
     """Inference cost model: service = (base_ms + per_step_ms·K)·LogNormal(0, spread)."""
 
@@ -46,6 +54,13 @@ class CloudConfig:
     base_ms: float = 10.0
     per_step_ms: float = 2.0
     spread: float = 0.0
+    # A fleet served by this cloud (spo_des/fleet.py): robots, each with its own world,
+    # task seed and links; shared_outages puts them in one cell (one outage schedule).
+    robots: int = 1
+    shared_outages: bool = False
+    # Batching: 0 serves each request alone; > 0 collects requests for this long.
+    batch_window_ms: float = 0.0
+    batch_cost: BatchCostConfig = BatchCostConfig()
 
 
 @dataclass(frozen=True)
@@ -144,6 +159,19 @@ def parse_cloud(fields: Fields) -> CloudConfig:
         base_ms=fields.number("base_ms", 10.0, min=0),
         per_step_ms=fields.number("per_step_ms", 2.0, min=0),
         spread=fields.number("spread", 0.0, min=0),
+        robots=fields.integer("robots", 1, min=1),
+        shared_outages=fields.boolean("shared_outages", False),
+        batch_window_ms=fields.number("batch_window_ms", 0.0, min=0),
+        batch_cost=_parse_batch_cost(fields.mapping("batch_cost")),
+    )
+    fields.finish()
+    return config
+
+
+def _parse_batch_cost(fields: Fields) -> BatchCostConfig:
+    config = BatchCostConfig(
+        base_ms=fields.number("base_ms", 10.0, min=0),
+        per_request_ms=fields.number("per_request_ms", 1.0, min=0),
     )
     fields.finish()
     return config

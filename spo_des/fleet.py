@@ -1,0 +1,292 @@
+"""A fleet on one cloud: N robots, each with its own world, task seed, links and strategy.
+
+``cloud.robots`` robots share one ``CloudServer`` (its ``servers`` slots and optional
+batching) and one SimPy environment; everything else is per robot. A single episode is
+a fleet of one, built and run by the same code, so robot 0 of a fleet draws from the
+very streams a lone robot would. ``cloud.shared_outages`` puts the robots in one cell:
+robot 0's outage schedule then gates every robot's links.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import simpy
+
+from spo_des.cache import EdgeCache
+from spo_des.cloud import BatchCost, CloudServer, InferenceCost
+from spo_des.drift import Drift, Push, random_pushes, sensor_std_vector
+from spo_des.edge import EdgeLimits, EdgeNode, EdgeState
+from spo_des.kernel import call_at, new_environment, tick_time_us
+from spo_des.messages import Chunk, Request
+from spo_des.metrics import Accounting, episode_row
+from spo_des.models.protocols import FloatArray
+from spo_des.network import OutageSchedule, build_link
+from spo_des.seeding import COMPONENTS, episode_streams, generator
+from spo_des.strategies import Counters, EdgeView, make_strategy
+from spo_des.trace import TickTrace
+from spo_des.units import ms_to_us, s_to_us
+from spo_des.verifier import Verifier
+
+Streams = dict[str, np.random.Generator]
+
+
+def robot_streams(seed: int, point: int, replicate: int, robot: int) -> Streams:
+    """Robot 0 gets the episode's streams; robot r > 0 its own, keyed by r as well."""
+    if robot == 0:
+        return episode_streams(seed, point, replicate)
+    return {
+        name: generator(seed, point, replicate, index, robot)
+        for index, name in enumerate(COMPONENTS)
+    }
+
+
+@dataclass
+class RobotRun:
+    """One robot's parts, kept to measure it when the fleet's episode ends."""
+
+    robot: int
+    edge: EdgeNode
+    state: EdgeState
+    cache: EdgeCache
+    counters: Counters
+    accounting: Accounting
+    trace: TickTrace
+    outages: OutageSchedule
+    links: dict[str, Any]
+    epsilon: float
+
+
+@dataclass
+class FleetOutcome:
+    rows: list[dict[str, Any]]
+    ticks: list[pa.Table]
+    joint_vel: list[FloatArray]
+
+
+def make_cloud(
+    env: simpy.Environment, scenario: Any, rng: np.random.Generator, models: Any, hold: Any
+) -> CloudServer:
+    """The scenario's cloud; ``models`` is (policy, world model, predict_last)."""
+    cfg = scenario.cloud
+    batching = None
+    if cfg.batch_window_ms > 0:
+        batching = BatchCost(
+            cfg.batch_window_ms, cfg.batch_cost.base_ms, cfg.batch_cost.per_request_ms
+        )
+    policy, world_model, predict_last = models
+    return CloudServer(
+        env,
+        servers=cfg.servers,
+        cost=InferenceCost(cfg.base_ms, cfg.per_step_ms, cfg.spread),
+        rng=rng,
+        policy=policy,
+        world_model=world_model,
+        hold_action=hold,
+        predict_last=predict_last,
+        reply=lambda chunk: None,  # every robot registers its own downlink in cloud.replies
+        batching=batching,
+    )
+
+
+def simulate_fleet(
+    scenario: Any,
+    key: Any,
+    weights: FloatArray,
+    streams: Sequence[Streams],
+    task: Any,
+    worlds: Sequence[Any],
+    models: tuple[Any, Any],
+    hold: Any,
+) -> FleetOutcome:
+    """Run every robot to its own end on one environment and cloud; one row per robot."""
+    env = new_environment()
+    alignment = "pre" if key.kind == "blocking" else scenario.edge.verify_alignment
+    cloud = make_cloud(env, scenario, streams[0]["cloud"], (*models, alignment == "post"), hold)
+    runs: list[RobotRun] = []
+    for robot, (robot_stream, world) in enumerate(zip(streams, worlds, strict=True)):
+        shared = runs[0].outages if runs and scenario.cloud.shared_outages else None
+        runs.append(
+            _build_robot(
+                env, scenario, key, weights, robot_stream, task, world, hold, cloud, shared, robot
+            )
+        )
+    for event in scenario.events:
+        if event.kind == "cloud_speed":
+            cloud.set_speed(s_to_us(event.at_s), event.factor)
+        for run in runs:
+            _apply_link_event(event, run.links)
+    for run in runs:
+        run.edge.start()
+    done = runs[0].edge.done if len(runs) == 1 else simpy.AllOf(env, [r.edge.done for r in runs])
+    env.run(until=done)
+    span_us = int(env.now)
+    rows = [_row(run, scenario, key, task, cloud, span_us) for run in runs]
+    ticks = [
+        run.trace.to_table(point=key.point, strategy=key.strategy, replicate=key.replicate)
+        for run in runs
+    ]
+    return FleetOutcome(rows, ticks, [np.asarray(run.state.joint_vel) for run in runs])
+
+
+def _row(
+    run: RobotRun, scenario: Any, key: Any, task: Any, cloud: CloudServer, span_us: int
+) -> dict[str, Any]:
+    """One robot's episode row, once the whole fleet has ended."""
+    run.accounting.close(run.cache, run.counters)
+    end_us = tick_time_us(run.state.ticks - 1, scenario.control.rate_hz)
+    return episode_row(
+        scenario=scenario,
+        key=key,
+        task=task,
+        edge=run.state,
+        counters=run.counters,
+        accounting=run.accounting,
+        cloud=cloud,
+        outage_us=run.outages.total_us(end_us + 1),
+        rate_hz=scenario.control.rate_hz,
+        epsilon=run.epsilon,
+        robot=run.robot,
+        cloud_span_us=span_us,
+    )
+
+
+def _build_robot(env, scenario, key, weights, streams, task, world, hold, cloud, shared, robot):
+    """Links, strategy, drift and edge node of one robot, wired to the shared cloud."""
+    control, edge_cfg = scenario.control, scenario.edge
+    horizon_us = s_to_us(control.time_limit_s)
+    events = list(scenario.events)
+    outages = shared if shared is not None else _outages(scenario, streams, horizon_us)
+    links = {
+        direction: build_link(
+            getattr(scenario.network, direction),
+            streams[direction],
+            outages,
+            direction=direction,
+            outage_mode=scenario.outages.mode,
+        )
+        for direction in ("uplink", "downlink")
+    }
+    epsilon = edge_cfg.epsilon_base if edge_cfg.epsilon_base is not None else task.epsilon_default
+    cache = EdgeCache("pre" if key.kind == "blocking" else edge_cfg.verify_alignment)
+    counters, state, accounting = Counters(), EdgeState(), Accounting()
+    verifier = Verifier(weights, epsilon, task.components())
+    strategy = _strategy(scenario, key, EdgeView(
+        verifier=verifier,
+        cache=cache,
+        counters=counters,
+        request_timeout_us=ms_to_us(edge_cfg.request_timeout_ms),
+        is_outstanding=lambda: bool(state.outstanding),
+        last_request_us=lambda: state.last_request_us,
+        tick_us=control.tick_us,
+        current_tick=lambda: state.ticks,
+    ))  # fmt: skip
+    edge_holder: list[EdgeNode] = []
+    send_up = _wire(env, links, cloud, accounting, edge_holder, robot)
+    pushes = _pushes(scenario, streams["drift"], events)
+    trace = TickTrace()
+    edge = EdgeNode(
+        env,
+        world=world,
+        strategy=strategy,
+        cache=cache,
+        drift=_drift(scenario, task, streams["drift"]),
+        hold_action=hold,
+        send=send_up,
+        limits=EdgeLimits(control.rate_hz, control.max_steps, horizon_us),
+        pushes=pushes,
+        outage_active=outages.active,
+        trace=trace,
+        state=state,
+        robot=robot,
+    )
+    edge_holder.append(edge)
+    return RobotRun(robot, edge, state, cache, counters, accounting, trace, outages, links, epsilon)
+
+
+def _outages(scenario: Any, streams: Streams, horizon_us: int) -> OutageSchedule:
+    events = scenario.events
+    extra = [(s_to_us(e.at_s), ms_to_us(e.duration_ms)) for e in events if e.kind == "outage"]
+    return OutageSchedule.generate(scenario.outages, streams["outages"], horizon_us, extra)
+
+
+def _wire(
+    env: simpy.Environment,
+    links: dict[str, Any],
+    cloud: CloudServer,
+    accounting: Accounting,
+    edge_holder: list[EdgeNode],
+    robot: int,
+) -> Callable[[Request], None]:
+    """One robot's uplink into the cloud and the cloud's downlink back; returns send_up."""
+
+    def send_down(chunk: Chunk) -> None:
+        accounting.generated_chunks.append(chunk)
+        accounting.bytes_down += chunk.size_bytes()
+        delivery = links["downlink"].transmit(int(env.now), chunk.size_bytes())
+        if delivery is None:
+            accounting.lost += chunk.horizon
+            chunk.discarded += chunk.horizon
+        else:
+            call_at(env, delivery, lambda: edge_holder[0].deliver(chunk), urgent=True)
+
+    def send_up(request: Request) -> None:
+        delivery = links["uplink"].transmit(int(env.now), request.size_bytes())
+        if delivery is not None:
+            call_at(env, delivery, lambda: cloud.receive(request), urgent=True)
+
+    cloud.replies[robot] = send_down
+    return send_up
+
+
+def _drift(scenario: Any, task: Any, rng: np.random.Generator) -> Drift:
+    cfg = scenario.drift
+    sensor_std = sensor_std_vector(
+        task.components(),
+        task.d_s,
+        joint_pos_rad=cfg.sensor_noise.joint_pos_rad,
+        joint_vel_rad_s=cfg.sensor_noise.joint_vel_rad_s,
+        object_pos_m=cfg.sensor_noise.object_pos_m,
+    )
+    return Drift(rng, actuation_noise_rad_s=cfg.actuation_noise_rad_s, sensor_std=sensor_std)
+
+
+def _strategy(scenario: Any, key: Any, view: EdgeView) -> Any:
+    """The episode's strategy, with its parameters from the scenario."""
+    for spec in scenario.strategies:
+        if spec.label == key.strategy:
+            return make_strategy(key.kind, dict(spec.params), view)
+    raise KeyError(f"strategy {key.strategy!r} is not in the scenario")
+
+
+def _pushes(scenario: Any, rng: np.random.Generator, events: list[Any]) -> list[Push]:
+    pushes = [
+        Push(s_to_us(e.at_s), e.target, tuple(float(v) for v in e.impulse_ns))  # type: ignore[arg-type]
+        for e in events
+        if e.kind == "push"
+    ]
+    cfg = scenario.drift.pushes
+    pushes += random_pushes(
+        rng,
+        rate_hz=cfg.rate_hz,
+        impulse_ns=cfg.impulse_ns,
+        targets=list(cfg.targets),
+        horizon_s=scenario.control.time_limit_s,
+    )
+    return pushes
+
+
+def _apply_link_event(event: Any, links: dict[str, Any]) -> None:
+    """Scripted link changes take effect for what is sent from ``at_s`` on."""
+    at_us = s_to_us(event.at_s)
+    targets = ("uplink", "downlink") if getattr(event, "link", "both") == "both" else (event.link,)
+    if event.kind == "link_delay":
+        for name in targets:
+            links[name].set_delay(at_us, event.delay_ms, event.jitter_ms)
+    elif event.kind == "link_bandwidth":
+        for name in targets:
+            links[name].set_bandwidth(at_us, event.bandwidth_mbps)
