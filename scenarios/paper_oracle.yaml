@@ -13,6 +13,10 @@ task: stack_blocks     # swept below
 control:
   rate_hz: 50          # Δt = 20 ms, the paper's control rate
   max_steps: 600       # the paper's step cap (groceries: 3000, in the sweep)
+  # A generous 300 s of simulated time for every task: long enough for blocking to
+  # finish the short tasks, so the table shows how long each strategy takes, not only
+  # whether it beat a clock (docs/paper_comparison.md discusses the paper's caps).
+  time_limit_s: 300
 
 network:
   # The paper emulated its WAN with `tc netem delay 75ms 15ms` on each direction:
@@ -48,14 +52,10 @@ strategies:
   spo_pipelined: {k_min: 2, k_max: 10, beta: 1}   # ours (docs/strategies.md)
 
 sweep:
-  # One sweep point per task, with the paper's step caps. The time limit is the same
-  # generous 300 s of simulated time for all: long enough for blocking to finish the
-  # short tasks, so the table shows how long each strategy takes, not only whether it
-  # beat a clock (docs/paper_comparison.md discusses the paper's caps).
+  # One sweep point per task, with the paper's step caps.
   zip:
     - task: [stack_blocks, insert_onto_square_peg, put_groceries_in_cupboard]
       control.max_steps: [600, 600, 3000]
-      control.time_limit_s: [300, 300, 300]
 
 seed: 0
 replicates: 10

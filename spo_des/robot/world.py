@@ -8,8 +8,10 @@ motors) is a PyBullet motor, so it is solved in every substep of every step.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 import pybullet as pb
@@ -19,6 +21,8 @@ from spo_des.models.protocols import FloatArray
 from spo_des.robot import panda
 from spo_des.robot.geometry import IDENTITY
 from spo_des.robot.task import N_ARM_JOINTS, Task
+
+R = TypeVar("R")
 
 GRAVITY_M_S2 = 9.81
 
@@ -45,6 +49,21 @@ def _signed(quat: Sequence[float], reference: Sequence[float]) -> Sequence[float
     """``geometry.canonical`` for one quaternion, in plain Python: state() runs every tick."""
     dot = sum(a * b for a, b in zip(quat, reference, strict=True))
     return quat if dot >= 0.0 else [-v for v in quat]
+
+
+def _changes_world(method: Callable[..., R]) -> Callable[..., R]:
+    """Mark a World method that changes the simulation: the kept state copy is stale
+    before it runs and after it returns (a task hook inside may read the state)."""
+
+    @functools.wraps(method)
+    def wrapper(self: World, *args: Any, **kwargs: Any) -> R:
+        self._state = None
+        try:
+            return method(self, *args, **kwargs)
+        finally:
+            self._state = None
+
+    return wrapper
 
 
 class World:
@@ -82,6 +101,7 @@ class World:
         self._couple_fingers()
         self.objects: dict[str, int] = {}
         self.gripper_cmd = panda.GRIPPER_OPEN
+        self._state: FloatArray | None = None
         task.build_scene(self)
         self._comp = task.components()
         self._movable = tuple(o.name for o in task.objects if o.movable)
@@ -126,12 +146,14 @@ class World:
         )
         self.objects[name] = body
 
+    @_changes_world
     def reset(self, rng: np.random.Generator) -> None:
         """Home the arm, open the gripper and let the task place its objects from ``rng``."""
         self._restore_clean()
         self._set_robot(np.asarray(panda.HOME_Q), np.zeros(N_ARM_JOINTS), panda.GRIPPER_OPEN)
         self.task.init_episode(self, rng)
 
+    @_changes_world
     def restore_clean(self) -> None:
         """Forget every contact history: a reused world then behaves as a fresh one."""
         self._restore_clean()
@@ -154,6 +176,7 @@ class World:
             group, mask = (1, -1) if name in self._movable else (2, -3)
             pb.setCollisionFilterGroupMask(body, -1, group, mask, physicsClientId=cid)
 
+    @_changes_world
     def place(self, name: str, pose: Sequence[float]) -> None:
         """Put object ``name`` at ``pose`` (x, y, z, qx, qy, qz, qw), at rest."""
         body = self.objects[name]
@@ -162,7 +185,16 @@ class World:
         pb.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=cid)
 
     def state(self) -> FloatArray:
-        """The true state vector (float64, ``d_s``), in the task's layout."""
+        """The true state vector (float64, ``d_s``), in the task's layout.
+
+        Read once per change: the edge asks for it to observe, to build a hold and to
+        evaluate, and every method that changes the world forgets the copy kept.
+        """
+        if self._state is None:
+            self._state = self._read_state()
+        return self._state.copy()
+
+    def _read_state(self) -> FloatArray:
         cid = self.client
         joints = pb.getJointStates(self.robot, panda.ALL_JOINTS, physicsClientId=cid)
         link = pb.getLinkState(
@@ -181,6 +213,7 @@ class World:
                 parts += [*lin, *ang]
         return np.asarray(parts, dtype=np.float64)
 
+    @_changes_world
     def set_state(self, state: FloatArray) -> None:
         """Set every body from ``state``; the end-effector pose follows from the joints.
 
@@ -205,6 +238,7 @@ class World:
                 pb.resetBaseVelocity(body, vel[:3], vel[3:], physicsClientId=cid)
         self.apply(hold_action(self.task, state))
 
+    @_changes_world
     def apply(self, action: FloatArray) -> None:
         """Command the servo for the next ``step``: arm joint velocities, gripper open/close."""
         cid = self.client
@@ -239,6 +273,7 @@ class World:
             pb.resetJointState(self.robot, joint, finger, 0.0, physicsClientId=self.client)
         self.apply(np.concatenate([np.zeros(N_ARM_JOINTS), [gripper_cmd]]))
 
+    @_changes_world
     def step(self) -> None:
         """Advance one control tick: exactly ``physics_substeps`` stepSimulation calls."""
         for _ in range(self.physics_substeps):
@@ -270,6 +305,7 @@ class World:
                     peak = max(peak, float(point[9]))
         return peak
 
+    @_changes_world
     def push(self, target: str, impulse_ns: Sequence[float]) -> None:
         """Instantaneous impulse (N·s): the target's velocity changes by impulse/mass.
 
