@@ -13,7 +13,7 @@ import numpy as np
 
 from spo_des.models.protocols import FloatArray
 from spo_des.robot import panda
-from spo_des.robot.geometry import rotation_error
+from spo_des.robot.geometry import from_euler, rotation_error
 
 
 @dataclass(frozen=True)
@@ -79,3 +79,34 @@ class CartesianController:
     def close(self) -> None:
         """Release the kinematics client."""
         self.kinematics.close()
+
+
+class TopDownGrasper:
+    """The tasks' shared last mile: Cartesian targets → an action, gripper pointing down.
+
+    A task's expert decides, from the state alone, where the gripper should go (position,
+    yaw) and whether it should be closed; this turns that into 7 joint velocities by
+    damped least squares plus the gripper command. The kinematics client opens on the
+    first call, so a task that never runs its expert never loads the IK arm.
+    """
+
+    def __init__(self, gains: CartesianGains | None = None) -> None:
+        self.gains = gains if gains is not None else CartesianGains()
+        self._controller: CartesianController | None = None
+
+    def action(
+        self, views: dict[str, FloatArray], pos: FloatArray, yaw: FloatArray, gripper: FloatArray
+    ) -> FloatArray:
+        """``[N, 8]`` actions reaching ``pos [N, 3]`` at heading ``yaw [N]``."""
+        if self._controller is None:
+            self._controller = CartesianController(self.gains)
+        quat = from_euler(np.full_like(yaw, np.pi), np.zeros_like(yaw), yaw)
+        q = np.concatenate([views["joint_pos"], views["fingers"]], axis=1)
+        dq = self._controller.joint_velocities(q, views["ee_pose"], pos, quat)
+        return np.concatenate([dq, gripper[:, None]], axis=1)
+
+    def close(self) -> None:
+        """Release the kinematics client, if one was opened."""
+        if self._controller is not None:
+            self._controller.close()
+            self._controller = None

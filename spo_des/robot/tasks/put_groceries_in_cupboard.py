@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from spo_des.models.protocols import BoolArray, FloatArray
-from spo_des.robot.control import CartesianController, CartesianGains
+from spo_des.robot.control import CartesianGains, TopDownGrasper
 from spo_des.robot.geometry import from_euler
 from spo_des.robot.task import SceneObject, Task
 from spo_des.robot.tasks.put_groceries_in_cupboard_expert import expert_targets
@@ -103,7 +103,7 @@ class PutGroceriesInCupboard(Task):
     gains = CartesianGains(kp_pos_per_s=7.0, v_max_m_s=0.35)
 
     def __init__(self) -> None:
-        self._controller: CartesianController | None = None
+        self._grasper = TopDownGrasper(self.gains)
         self._item_arrays = _item_arrays()
 
     def build_scene(self, world: World) -> None:
@@ -174,20 +174,12 @@ class PutGroceriesInCupboard(Task):
 
     def expert(self, states: FloatArray) -> FloatArray:
         """Scripted pick-and-place, one item at a time, its phase read off each state."""
-        if self._controller is None:
-            self._controller = CartesianController(self.gains)
         v = self.views(states)
-        pos, yaw, gripper = expert_targets(self, v)
-        quat = from_euler(np.full_like(yaw, np.pi), np.zeros_like(yaw), yaw)
-        q = np.concatenate([v["joint_pos"], v["fingers"]], axis=1)
-        dq = self._controller.joint_velocities(q, v["ee_pose"], pos, quat)
-        return np.concatenate([dq, gripper[:, None]], axis=1)
+        return self._grasper.action(v, *expert_targets(self, v))
 
     def close(self) -> None:
         """Release the expert's kinematics client, if one was opened."""
-        if self._controller is not None:
-            self._controller.close()
-            self._controller = None
+        self._grasper.close()
 
 
 def _item_arrays() -> dict[str, FloatArray]:

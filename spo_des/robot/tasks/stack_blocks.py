@@ -8,7 +8,7 @@ import numpy as np
 import pybullet as pb
 
 from spo_des.models.protocols import BoolArray, FloatArray
-from spo_des.robot.control import CartesianController
+from spo_des.robot.control import TopDownGrasper
 from spo_des.robot.geometry import from_euler
 from spo_des.robot.task import SceneObject, Task
 from spo_des.robot.tasks.stack_blocks_expert import expert_targets
@@ -94,7 +94,7 @@ class StackBlocks(Task):
     release_height_tol_m = 0.003
 
     def __init__(self) -> None:
-        self._controller: CartesianController | None = None
+        self._grasper = TopDownGrasper()
 
     @property
     def base_top_m(self) -> float:
@@ -176,17 +176,9 @@ class StackBlocks(Task):
 
     def expert(self, states: FloatArray) -> FloatArray:
         """Scripted pick-and-place whose phase is read off each state (no memory)."""
-        if self._controller is None:
-            self._controller = CartesianController()
         v = self._views(states)
-        pos, yaw, gripper = expert_targets(self, v)
-        quat = from_euler(np.full_like(yaw, np.pi), np.zeros_like(yaw), yaw)
-        q = np.concatenate([v["joint_pos"], v["fingers"]], axis=1)
-        dq = self._controller.joint_velocities(q, v["ee_pose"], pos, quat)
-        return np.concatenate([dq, gripper[:, None]], axis=1)
+        return self._grasper.action(v, *expert_targets(self, v))
 
     def close(self) -> None:
         """Release the expert's kinematics client, if one was opened."""
-        if self._controller is not None:
-            self._controller.close()
-            self._controller = None
+        self._grasper.close()
