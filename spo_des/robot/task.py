@@ -50,6 +50,19 @@ def _robot_layout() -> list[tuple[str, tuple[str, ...]]]:
     ]
 
 
+#: Variance floors of the robot's own components, the same in every task: about one
+#: physical resolution each (0.01 rad and 0.1 rad/s for the joints, 1 cm for the
+#: end-effector pose, 3 mm and 3 cm/s for the fingers, 0.5 for the ±1 gripper command).
+ROBOT_VARIANCE_FLOOR: dict[str, float] = {
+    "joint_pos": 1e-4,
+    "joint_vel": 1e-2,
+    "fingers": 1e-5,
+    "finger_vel": 1e-3,
+    "ee_pose": 1e-4,
+    "gripper_cmd": 0.25,
+}
+
+
 class Task(ABC):
     """Base of every task; subclasses fill the class attributes and the hooks.
 

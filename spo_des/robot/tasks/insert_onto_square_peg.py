@@ -10,7 +10,7 @@ import pybullet as pb
 from spo_des.models.protocols import BoolArray, FloatArray
 from spo_des.robot.control import TopDownGrasper
 from spo_des.robot.geometry import from_euler, yaw_of, z_axis
-from spo_des.robot.task import SceneObject, Task
+from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, SceneObject, Task
 from spo_des.robot.tasks.insert_onto_square_peg_expert import expert_targets
 
 if TYPE_CHECKING:
@@ -65,12 +65,7 @@ class InsertOntoSquarePeg(Task):
     #: width counts as much as a centimetre does for the cube.
     epsilon_default: ClassVar[float] = 1.0
     variance_floor: ClassVar[dict[str, float]] = {
-        "joint_pos": 1e-4,
-        "joint_vel": 1e-2,
-        "fingers": 1e-5,
-        "finger_vel": 1e-3,
-        "ee_pose": 1e-4,
-        "gripper_cmd": 0.25,
+        **ROBOT_VARIANCE_FLOOR,
         "ring.pose": 2.5e-5,
         "ring.vel": 1e-2,
         **{f"{peg}.pose": 1e-4 for peg in PEGS},

@@ -9,7 +9,7 @@ import numpy as np
 from spo_des.models.protocols import BoolArray, FloatArray
 from spo_des.robot.control import CartesianGains, TopDownGrasper
 from spo_des.robot.geometry import from_euler
-from spo_des.robot.task import SceneObject, Task
+from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, SceneObject, Task
 from spo_des.robot.tasks.put_groceries_in_cupboard_expert import expert_targets
 from spo_des.robot.tasks.put_groceries_in_cupboard_scene import (
     GROCERIES,
@@ -65,12 +65,7 @@ class PutGroceriesInCupboard(Task):
     #: zero unless one is knocked over; a knocked item (≥ 2 cm) alone breaks ε = 1.
     epsilon_default: ClassVar[float] = 1.0
     variance_floor: ClassVar[dict[str, float]] = {
-        "joint_pos": 1e-4,
-        "joint_vel": 1e-2,
-        "fingers": 1e-5,
-        "finger_vel": 1e-3,
-        "ee_pose": 1e-4,
-        "gripper_cmd": 0.25,
+        **ROBOT_VARIANCE_FLOOR,
         **{f"{item.name}.pose": 1e-4 for item in GROCERIES},
         **{f"{item.name}.vel": 1e-2 for item in GROCERIES},
         "cupboard.pose": 1e-4,

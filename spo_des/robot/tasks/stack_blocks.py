@@ -10,7 +10,7 @@ import pybullet as pb
 from spo_des.models.protocols import BoolArray, FloatArray
 from spo_des.robot.control import TopDownGrasper
 from spo_des.robot.geometry import from_euler
-from spo_des.robot.task import SceneObject, Task
+from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, SceneObject, Task
 from spo_des.robot.tasks.stack_blocks_expert import expert_targets
 
 if TYPE_CHECKING:
@@ -53,12 +53,7 @@ class StackBlocks(Task):
     #: The paper's ε_base = 20 belongs to its own normalisation, not to this W.
     epsilon_default: ClassVar[float] = 1.0
     variance_floor: ClassVar[dict[str, float]] = {
-        "joint_pos": 1e-4,
-        "joint_vel": 1e-2,
-        "fingers": 1e-5,
-        "finger_vel": 1e-3,
-        "ee_pose": 1e-4,
-        "gripper_cmd": 0.25,
+        **ROBOT_VARIANCE_FLOOR,
         "block.pose": 1e-4,
         "block.vel": 1e-2,
         "base.pose": 1e-4,
