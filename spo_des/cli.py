@@ -118,7 +118,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from spo_des.executors import make_executor
+    from spo_des.executors import WorkersKeepDying, make_executor
     from spo_des.scenario import load_scenario
     from spo_des.study import default_run_dir, latest_run_dir, run_scenario
 
@@ -154,6 +154,9 @@ def _run(args: argparse.Namespace) -> int:
             report=not args.no_report,
             executor=executor,
         )
+    except WorkersKeepDying as error:
+        print(f"spo-des: error: {error}", file=sys.stderr)
+        return EXIT_FAILURES
     finally:
         bar.close()
     print(f"results: {summary.folder}")
@@ -177,7 +180,7 @@ class _Bar:
 
     The first update sets the bar's start: episodes skipped on resume are shown as
     done but do not count toward the rate, so the ETA reflects this run's speed.
-    Updates arrive one per episode, in bursts when a batch finishes.
+    Updates arrive one per episode (from Dask, in bursts as its batches finish).
     """
 
     def __init__(self, name: str) -> None:

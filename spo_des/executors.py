@@ -1,25 +1,35 @@
 """Where episodes run: this process, local worker processes, or a Dask cluster.
 
-An executor takes batches of jobs and yields one outcome per job as they finish, in
-any order; the runner commits each outcome and joins the parts in key order, so the
-result bytes never depend on which executor ran them or on how many workers it had.
-Jobs are batched so that a worker builds its PyBullet worlds once per batch.
+An executor takes the jobs and yields one outcome per job as they finish, in any
+order; the runner commits each outcome and joins the parts in key order, so the result
+bytes never depend on which executor ran them or on how many workers it had.
 
-Fault injection: ``SPO_DES_FAIL_EPISODE`` (comma-separated episode names such as
-``p001-spo-r000``) makes those episodes raise inside the worker, so the failure path
-can be exercised on a real run; it is read where the episode runs, never elsewhere.
+Building a worker's PyBullet worlds costs about as much as a short episode, so every
+executor lets one set of worlds serve many episodes: this process keeps one for the
+whole run, a local worker process keeps its own until the run ends, and a Dask task
+takes a batch of consecutive jobs (a cluster's workers are not ours to keep state in).
+
+Fault injection, so the failure paths can be exercised on a real run (read where the
+episode runs, never elsewhere; both take comma-separated episode names such as
+``p001-spo-r000``): ``SPO_DES_FAIL_EPISODE`` makes those episodes raise inside the
+worker; ``SPO_DES_KILL_EPISODE`` makes the process running them die by SIGKILL, as
+the out-of-memory killer or a crash in a native library would end it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing
 import os
+import signal
 import sys
 import traceback
+from collections import deque
 from collections.abc import Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from multiprocessing.process import BaseProcess
 from typing import Any, Protocol
 
 import pyarrow as pa
@@ -31,6 +41,12 @@ from spo_des.results import EPISODE_SCHEMA
 log = logging.getLogger(__name__)
 
 FAIL_EPISODE_ENV = "SPO_DES_FAIL_EPISODE"
+#: Local workers dying this many times with no episode returned in between are not
+#: unlucky but broken (they cannot start, say): the run stops instead of respawning.
+MAX_DEATHS_IN_A_ROW = 5
+KILL_EPISODE_ENV = "SPO_DES_KILL_EPISODE"
+#: Dask batches: big enough to amortise building worlds, small enough to balance.
+MAX_BATCH = 5
 EXECUTORS = ("local", "dask")
 #: Math libraries use one thread per worker: workers are the parallelism, and a
 #: thread count that differs between executors could change float summation order.
@@ -48,13 +64,22 @@ class EpisodeJob:
 Outcome = tuple[EpisodeKey, pa.Table | None, pa.Table | None, str]
 
 
+class WorkersKeepDying(RuntimeError):
+    """Local workers die one after the other: something is wrong with every one."""
+
+
 class InjectedFault(RuntimeError):
     """Raised for an episode named in ``SPO_DES_FAIL_EPISODE``."""
 
 
+def _named_in(variable: str, key: EpisodeKey) -> bool:
+    return key.name in {name.strip() for name in os.environ.get(variable, "").split(",")}
+
+
 def _check_injected_fault(key: EpisodeKey) -> None:
-    names = {name.strip() for name in os.environ.get(FAIL_EPISODE_ENV, "").split(",")}
-    if key.name in names:
+    if _named_in(KILL_EPISODE_ENV, key):
+        signal.raise_signal(signal.SIGKILL)
+    if _named_in(FAIL_EPISODE_ENV, key):
         raise InjectedFault(f"fault injected by {FAIL_EPISODE_ENV} for episode {key.name}")
 
 
@@ -88,15 +113,23 @@ def execute_batch(batch: Sequence[EpisodeJob]) -> list[Outcome]:
         return [execute(job, resources) for job in batch]
 
 
+def batches(jobs: Sequence[EpisodeJob], workers: int) -> list[list[EpisodeJob]]:
+    """Consecutive jobs in groups: big enough to amortise building worlds (three URDF
+    loads, once per batch), small enough that every worker gets at least two batches,
+    so the workers stay busy to the end and the progress bar moves."""
+    size = max(1, min(MAX_BATCH, len(jobs) // (2 * max(1, workers))))
+    return [list(jobs[i : i + size]) for i in range(0, len(jobs), size)]
+
+
 class Executor(Protocol):
-    """Runs batches of jobs and yields every job's outcome as soon as it is known."""
+    """Runs jobs and yields every job's outcome as soon as it is known."""
 
     @property
     def workers(self) -> int: ...
 
     def describe(self) -> str: ...
 
-    def run(self, batches: Sequence[Sequence[EpisodeJob]]) -> Iterator[Outcome]: ...
+    def run(self, jobs: Sequence[EpisodeJob]) -> Iterator[Outcome]: ...
 
 
 class InProcess:
@@ -107,16 +140,40 @@ class InProcess:
     def describe(self) -> str:
         return "in-process"
 
-    def run(self, batches: Sequence[Sequence[EpisodeJob]]) -> Iterator[Outcome]:
+    def run(self, jobs: Sequence[EpisodeJob]) -> Iterator[Outcome]:
         single_threaded()
         with EpisodeResources() as resources:
-            for batch in batches:
-                for job in batch:
-                    yield execute(job, resources)
+            for job in jobs:
+                yield execute(job, resources)
+
+
+def serve(connection: Connection) -> None:
+    """A local worker: run each job received on ``connection``, send its outcome back,
+    until told to stop (None) or until the run's process is gone (end of file)."""
+    single_threaded()
+    # End of file or a broken pipe: the run's process is gone (killed), and nobody
+    # would read a result, so the worker ends rather than outlive it.
+    with EpisodeResources() as resources, contextlib.suppress(EOFError, OSError):
+        while (job := connection.recv()) is not None:
+            connection.send(execute(job, resources))
+
+
+@dataclass
+class _Worker:
+    process: BaseProcess
+    connection: Connection
+    job: EpisodeJob | None = None  # the one it is running
 
 
 class LocalProcesses:
-    """A pool of ``workers`` spawned processes on this machine."""
+    """``workers`` spawned processes on this machine, each keeping its worlds for the
+    whole run and given its next episode as soon as it returns one, so the load stays
+    balanced to the last episode.
+
+    A worker that dies (a crash in a native library, the out-of-memory killer) costs
+    only the episode it was running: that one is recorded as a failure, a new worker
+    takes the dead one's place, and the run goes on.
+    """
 
     def __init__(self, workers: int) -> None:
         self._workers = max(1, workers)
@@ -128,15 +185,109 @@ class LocalProcesses:
     def describe(self) -> str:
         return f"local processes ({self._workers})"
 
-    def run(self, batches: Sequence[Sequence[EpisodeJob]]) -> Iterator[Outcome]:
-        context = multiprocessing.get_context("spawn")  # no forked PyBullet state
-        pool = ProcessPoolExecutor(self._workers, mp_context=context, initializer=single_threaded)
+    def run(self, jobs: Sequence[EpisodeJob]) -> Iterator[Outcome]:
+        pool = _Pool(deque(jobs))
         try:
-            futures = [pool.submit(execute_batch, list(batch)) for batch in batches]
-            for future in as_completed(futures):
-                yield from future.result()
+            for _ in range(min(self._workers, len(jobs))):
+                pool.start()
+            while pool.busy():
+                yield from pool.collect()
         finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+            pool.stop()
+
+
+class _Pool:
+    """The local workers of one run and the jobs they have not been given yet."""
+
+    def __init__(self, pending: deque[EpisodeJob]) -> None:
+        self.context = multiprocessing.get_context("spawn")  # no forked PyBullet state
+        self.pending = pending
+        self.workers: list[_Worker] = []
+        self.deaths_in_a_row = 0
+
+    def start(self) -> None:
+        """A new worker, given the next pending job."""
+        ours, theirs = self.context.Pipe()
+        process = self.context.Process(target=serve, args=(theirs,), daemon=True)
+        process.start()
+        theirs.close()  # only the worker holds its end now: its death reads as end of file
+        worker = _Worker(process, ours)
+        self.workers.append(worker)
+        self.give_work(worker)
+
+    def give_work(self, worker: _Worker) -> None:
+        worker.job = self.pending.popleft() if self.pending else None
+        if worker.job is None:
+            return
+        try:
+            worker.connection.send(worker.job)
+        except OSError:  # it died after its last outcome: the job goes back, unrun
+            self.pending.appendleft(worker.job)
+            self.replace(worker)
+
+    def replace(self, worker: _Worker) -> None:
+        self.workers.remove(worker)
+        worker.process.join(timeout=5.0)
+        worker.connection.close()
+        if self.pending:
+            self.start()
+
+    def busy(self) -> list[_Worker]:
+        return [worker for worker in self.workers if worker.job is not None]
+
+    def collect(self) -> Iterator[Outcome]:
+        """Wait until some worker returns an outcome or dies; the outcomes so known."""
+        busy = self.busy()
+        ready = set(wait([w.connection for w in busy] + [w.process.sentinel for w in busy]))
+        for worker in busy:
+            if not ready & {worker.connection, worker.process.sentinel}:
+                continue
+            job = worker.job
+            assert job is not None
+            try:
+                outcome: Outcome = worker.connection.recv()
+            except (EOFError, OSError):
+                outcome = _died(job, worker.process)
+                self.deaths_in_a_row += 1
+                if self.deaths_in_a_row >= MAX_DEATHS_IN_A_ROW:
+                    raise WorkersKeepDying(
+                        f"{self.deaths_in_a_row} local worker processes died in a row without"
+                        f" returning an episode (last: {outcome[3]}); stopping the run. The"
+                        " episodes committed so far are kept (--resume); see the workers'"
+                        " error output above"
+                    ) from None
+                self.replace(worker)
+                yield outcome
+            else:
+                self.deaths_in_a_row = 0
+                self.give_work(worker)
+                yield outcome
+
+    def stop(self) -> None:
+        """Idle workers are told to stop; a busy one (the run was interrupted) is
+        terminated, since nobody will commit what it is running."""
+        for worker in self.workers:
+            if worker.job is not None:
+                worker.process.terminate()
+                continue
+            with contextlib.suppress(OSError):  # already gone
+                worker.connection.send(None)
+        for worker in self.workers:
+            worker.process.join(timeout=5.0)
+            if worker.process.is_alive():
+                worker.process.kill()
+                worker.process.join()
+            worker.connection.close()
+
+
+def _died(job: EpisodeJob, process: BaseProcess) -> Outcome:
+    process.join(timeout=5.0)
+    message = (
+        f"WorkerDied: the worker process (pid {process.pid}) running episode"
+        f" {job.key.name} ended with exit code {process.exitcode} before returning it"
+    )
+    log.warning("%s", message)
+    return job.key, None, None, message
 
 
 class DaskCluster:
@@ -156,7 +307,7 @@ class DaskCluster:
             return f"dask ({self._scheduler})"
         return f"dask LocalCluster ({self._workers} workers)"
 
-    def run(self, batches: Sequence[Sequence[EpisodeJob]]) -> Iterator[Outcome]:
+    def run(self, jobs: Sequence[EpisodeJob]) -> Iterator[Outcome]:
         from distributed import Client, LocalCluster, as_completed
 
         cluster = None
@@ -173,7 +324,8 @@ class DaskCluster:
             client = Client(cluster)
         try:
             # pure=False: two equal batches (a rerun) must still run, not be deduplicated
-            futures = [client.submit(execute_batch, list(b), pure=False) for b in batches]
+            groups = batches(jobs, self._workers)
+            futures = [client.submit(execute_batch, group, pure=False) for group in groups]
             for future in as_completed(futures):
                 yield from future.result()
         finally:

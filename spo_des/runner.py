@@ -10,7 +10,7 @@ the executor, the worker count or the finishing order.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,7 +18,15 @@ from typing import Any
 import pyarrow as pa
 
 from spo_des.episode import EpisodeKey
-from spo_des.executors import EpisodeJob, Executor, Outcome, execute, execute_batch, make_executor
+from spo_des.executors import (
+    EpisodeJob,
+    Executor,
+    Outcome,
+    batches,
+    execute,
+    execute_batch,
+    make_executor,
+)
 from spo_des.results import EPISODE_SCHEMA, FAILURE_SCHEMA, TICK_SCHEMA
 from spo_des.run_folder import RunFolder
 from spo_des.storage import atomic_write_table, read_table
@@ -39,7 +47,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 Progress = Callable[[int, int, int], None]  # (done, failed, total)
-MAX_BATCH = 5
 
 
 @dataclass
@@ -72,14 +79,6 @@ def plan_jobs(scenario: Any, calibrate: Callable[[Any], Any]) -> list[EpisodeJob
     return jobs
 
 
-def batches(jobs: Sequence[EpisodeJob], workers: int) -> list[list[EpisodeJob]]:
-    """Consecutive jobs in groups: big enough to amortise building worlds (three URDF
-    loads, about 0.8 s, once per batch), small enough that every worker gets at least
-    two batches, so the workers stay busy to the end and the progress bar moves."""
-    size = max(1, min(MAX_BATCH, len(jobs) // (2 * max(1, workers))))
-    return [list(jobs[i : i + size]) for i in range(0, len(jobs), size)]
-
-
 def run_jobs(
     folder: RunFolder,
     jobs: list[EpisodeJob],
@@ -103,7 +102,7 @@ def run_jobs(
     log.info("%d of %d episodes to run on %s", len(todo), len(jobs), summary.executor)
     if progress:
         progress(summary.skipped, 0, len(jobs))
-    for outcome in executor.run(batches(todo, executor.workers)):
+    for outcome in executor.run(todo):
         _commit(folder, outcome, summary)
         if progress:
             failed = len(summary.failures)

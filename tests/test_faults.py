@@ -6,6 +6,7 @@ documented fault-injection hook ``SPO_DES_FAIL_EPISODE``, read in the worker.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -16,7 +17,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from spo_des.executors import FAIL_EPISODE_ENV
+from spo_des.executors import FAIL_EPISODE_ENV, KILL_EPISODE_ENV
 from spo_des.scenario import load_scenario
 from spo_des.study import run_scenario
 
@@ -59,7 +60,8 @@ def _command(scenario_file: Path, out: Path, *extra: str) -> list[str]:
 
 
 def _run_cli(command: list[str], env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    environ = {k: v for k, v in os.environ.items() if k != FAIL_EPISODE_ENV} | (env or {})
+    hooks = (FAIL_EPISODE_ENV, KILL_EPISODE_ENV)
+    environ = {k: v for k, v in os.environ.items() if k not in hooks} | (env or {})
     return subprocess.run(command, capture_output=True, text=True, env=environ, timeout=300)
 
 
@@ -143,3 +145,62 @@ def test_a_fault_hook_that_names_no_episode_changes_nothing(scenario_file, refer
     )
     assert result.returncode == 0, result.stderr
     assert _files(out) == reference
+
+
+def test_a_worker_killed_mid_episode_costs_only_that_episode(scenario_file, reference, tmp_path):
+    out = tmp_path / "run"
+    killed = _run_cli(_command(scenario_file, out, "--jobs", "2"), {KILL_EPISODE_ENV: FAILING})
+    assert killed.returncode == 1
+    assert f"1 of {EPISODES} episode(s) failed" in killed.stderr
+    failures = pq.read_table(out / "failures.parquet").to_pylist()
+    assert [(f["point"], f["strategy"], f["replicate"]) for f in failures] == [(1, "spo", 0)]
+    assert failures[0]["error"].startswith("WorkerDied: the worker process")
+    assert f"exit code -{int(signal.SIGKILL)}" in failures[0]["error"]
+    # A new worker took the dead one's place: every other episode ran and is intact.
+    assert len(_committed(out)) == EPISODES - 1
+    again = _run_cli(_command(scenario_file, out, "--jobs", "2", "--resume"))
+    assert again.returncode == 0, again.stderr
+    assert _files(out) == reference
+
+
+def _children(pid: int) -> list[int]:
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    return [int(child) for child in path.read_text().split()] if path.exists() else []
+
+
+def _running(pid: int) -> bool:
+    """Alive and not a zombie (an orphan's zombie may wait for a reaper that never comes)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads /proc (Linux)")
+def test_workers_end_when_the_run_is_killed_alone(scenario_file, tmp_path):
+    """SIGKILL to the run's process only (not its group): its workers must not outlive it."""
+    out = tmp_path / "run"
+    command = _command(scenario_file, out, "--jobs", "2")
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and process.poll() is None:
+            if (out / "parts").is_dir() and _committed(out):
+                break
+            time.sleep(0.05)
+        workers = _children(process.pid)
+        assert len(workers) >= 2  # the two workers (and the resource tracker)
+        process.kill()
+        process.wait()
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and any(_running(pid) for pid in workers):
+            time.sleep(0.1)
+        assert not any(_running(pid) for pid in workers)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
