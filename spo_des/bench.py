@@ -6,8 +6,9 @@ core with its worlds already built (as in a sweep, where a worker reuses them).
 a physics-only loop making the same calls on the same states would cost. Overhead =
 (episode wall − physics) / physics; the expert's own time (the oracle policy, queried
 on every predicted state) is shown apart, since it is a model cost, not the kernel's.
-(c) A short sweep runs on one and on two local worker processes: episodes per second
-and the speedup. (d) The peak resident memory of any worker process.
+(c) A sweep of whole episodes runs on one and on two local worker processes, as
+``spo-des run --jobs N`` runs it: episodes per second, the start-up before the first
+episode returns, and the speedup. (d) The peak resident memory of any worker process.
 Figures are measured in this one run on a shared machine: compare ratios.
 """
 
@@ -23,6 +24,7 @@ import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -41,11 +43,11 @@ SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 SCENARIO = SCENARIOS / "paper_oracle.yaml"
 SWEEP = SCENARIOS / "handover.yaml"
 SWEEP_OVERRIDES = [
-    "control.max_steps=100",
-    "replicates=4",
+    "control.max_steps=250",  # about the expert's length on stack_blocks: whole episodes
+    "replicates=8",
     "strategies={blocking: {}, nftc: {k: 10}, spo: {}}",
     "report.baselines=[blocking]",
-]  # 12 episodes
+]  # 24 episodes
 TARGETS = {"overhead": 0.15, "speedup": 1.7, "rss_mb": 500.0}
 
 
@@ -157,18 +159,56 @@ def _children_cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def sweep_throughput(workers: int, jobs: list[Any]) -> tuple[float, float, float]:
-    """(episodes per second, worker CPU seconds per episode, peak worker RSS in MB) of
-    the jobs on ``workers`` processes; CPU per episode shows what a busy machine hides."""
+@dataclass
+class SweepFigures:
+    wall_s: float
+    episodes: int
+    start_s: float  # until the first episode came back: worker start-up, worlds, one episode
+    steady: float  # episodes per second from the first episode's return to the last's
+    cpu_per_episode: float  # worker CPU seconds: what a busy machine's wall time hides
+    peak_rss_mb: float
+
+    @property
+    def rate(self) -> float:
+        return self.episodes / self.wall_s
+
+
+class _Clocked:
+    """An executor whose outcomes are time-stamped as they come back."""
+
+    def __init__(self, executor: LocalProcesses) -> None:
+        self._executor = executor
+        self.workers = executor.workers
+        self.returned: list[float] = []
+
+    def describe(self) -> str:
+        return self._executor.describe()
+
+    def run(self, jobs: Sequence[Any]) -> Iterator[Any]:
+        for outcome in self._executor.run(jobs):
+            self.returned.append(time.perf_counter())
+            yield outcome
+
+
+def sweep_throughput(workers: int, jobs: list[Any]) -> SweepFigures:
+    """The jobs run as ``spo-des run --jobs workers`` would run them."""
     cpu_before = _children_cpu_s()
+    executor = _Clocked(LocalProcesses(workers))
     with tempfile.TemporaryDirectory() as folder:
         start = time.perf_counter()
-        summary = run_jobs(RunFolder(Path(folder)), jobs, executor=LocalProcesses(workers))
+        summary = run_jobs(RunFolder(Path(folder)), jobs, executor=executor)
         wall = time.perf_counter() - start
     if summary.failures:
         raise RuntimeError(f"bench sweep failed: {summary.failures}")
-    cpu = (_children_cpu_s() - cpu_before) / len(jobs)
-    return len(jobs) / wall, cpu, _children_peak_rss_mb()
+    first, last = executor.returned[0], executor.returned[-1]
+    return SweepFigures(
+        wall_s=wall,
+        episodes=len(jobs),
+        start_s=first - start,
+        steady=(len(jobs) - 1) / (last - first),
+        cpu_per_episode=(_children_cpu_s() - cpu_before) / len(jobs),
+        peak_rss_mb=_children_peak_rss_mb(),
+    )
 
 
 def _print_strategies(scenario: Any, weights: Any) -> list[float]:
@@ -203,14 +243,24 @@ def _print_strategies(scenario: Any, weights: Any) -> list[float]:
 def _print_sweep() -> None:
     scenario = load_scenario(SWEEP, SWEEP_OVERRIDES)
     jobs = plan_jobs(scenario, Calibrator())
-    print(f"\n(c, d) sweep: {scenario.name} with {len(jobs)} episodes of ≤ 100 steps")
-    one, cpu_one, rss_one = sweep_throughput(1, jobs)
-    two, cpu_two, rss_two = sweep_throughput(2, jobs)
-    print(f"  1 worker : {one:6.2f} episodes/s, {cpu_one:.2f} worker CPU s/episode")
-    print(f"  2 workers: {two:6.2f} episodes/s, {cpu_two:.2f} worker CPU s/episode,"
-          f" speedup {two / one:.2f}×"
-          f" (target ≥ {TARGETS['speedup']}× on 2 cores)")  # fmt: skip
-    print(f"  peak RSS per worker: {max(rss_one, rss_two):.0f} MB"
+    print(f"\n(c, d) sweep: {scenario.name}, {len(jobs)} episodes of ≤ 250 steps, as `spo-des run`")
+    print(f"{'workers':<9}{'wall s':>8}{'episodes/s':>12}{'start s':>9}{'steady/s':>10}"
+          f"{'CPU s/episode':>15}")  # fmt: skip
+    figures = {}
+    for workers in (1, 2):
+        f = figures[workers] = sweep_throughput(workers, jobs)
+        print(f"{workers:<9}{f.wall_s:>8.2f}{f.rate:>12.2f}{f.start_s:>9.2f}{f.steady:>10.2f}"
+              f"{f.cpu_per_episode:>15.2f}")  # fmt: skip
+    one, two = figures[1], figures[2]
+    print(
+        f"  speedup 2 vs 1 worker: {two.rate / one.rate:.2f}× over the whole sweep,"
+        f" {two.steady / one.steady:.2f}× once started (target ≥ {TARGETS['speedup']}×)"
+    )
+    print(
+        "  start = until the first episode returns (spawn, imports, worlds, one episode);"
+        " steady = episodes/s after it"
+    )
+    print(f"  peak RSS per worker: {max(one.peak_rss_mb, two.peak_rss_mb):.0f} MB"
           f" (target ≤ {TARGETS['rss_mb']:.0f} MB)")  # fmt: skip
 
 
