@@ -37,6 +37,17 @@ def test_state_names_are_unique_and_cover_the_vector(world: World) -> None:
         assert (f"{obj.name}.vel" in comps) == obj.movable
 
 
+def test_row_names_the_state_as_lists_of_floats(world: World) -> None:
+    world.reset(np.random.default_rng(2))
+    state = world.state()
+    row = world.task.row(state)
+    comps = world.task.components()
+    assert list(row) == list(comps)
+    for comp, sl in comps.items():
+        assert row[comp] == state[sl].tolist()
+        assert all(type(x) is float for x in row[comp])
+
+
 def test_floor_and_epsilon_cover_every_component(world: World) -> None:
     task = world.task
     floor = task.variance_floor_vector()

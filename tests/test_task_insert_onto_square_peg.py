@@ -90,5 +90,4 @@ def test_success_detector(world: World, task: InsertOntoSquarePeg) -> None:
     # hole and the outside instead of the wall; the two on the other axis still see it.
     beside = _ring_at(task, state, "target_peg", seated, dx=task.ring_wall_m)
     assert task.evaluate(beside)[0] is False
-    v = {k: beside[None, sl] for k, sl in task.components().items()}
-    assert task.sensors(v)[0].tolist() == [False, False, True, True]
+    assert task.sensors(task.row(beside)) == [False, False, True, True]

@@ -32,7 +32,7 @@ def _shelved(task: PutGroceriesInCupboard, state: np.ndarray, count: int) -> np.
     comps = task.components()
     out = state.copy()
     cup = state[comps["cupboard.pose"]]
-    slots = task.item_arrays()["slot"]
+    slots = [item.slot for item in task.item_constants()]
     for item, slot in list(zip(GROCERIES, slots, strict=True))[:count]:
         z = task.cupboard_geometry.shelf_top_m + item.half_extents_m[2]
         out[comps[f"{item.name}.pose"]] = [cup[0] + slot[0], cup[1] + slot[1], z, 0, 0, 0, 1]
@@ -103,7 +103,7 @@ def test_items_stand_in_a_shuffled_row_with_gaps(
     orders = set()
     for seed in range(6):
         world.reset(np.random.default_rng(seed))
-        ys = task.views(world.state()[None, :])["items"][0, :, 1]
+        ys = np.array([pose[1] for pose in task.item_poses(task.row(world.state()))])
         orders.add(tuple(np.argsort(ys)))
         assert np.all(np.abs(ys) < task.row_half_length_m)
     assert len(orders) == 6

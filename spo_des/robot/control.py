@@ -1,12 +1,14 @@
 """Cartesian targets to joint velocities: damped least squares on the Panda's Jacobian.
 
 Experts decide *where* the gripper should go from the state; this module decides how
-the joints move to get there, batched over states. It is stateless apart from its
+the joints move to get there, one state at a time. It is stateless apart from its
 kinematics-only PyBullet client, so it keeps the expert a pure function of the state.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +16,10 @@ import numpy as np
 from spo_des.models.protocols import FloatArray
 from spo_des.robot import panda
 from spo_des.robot.geometry import from_euler, rotation_error
+from spo_des.robot.task import ACTION_SIZE, Row
+
+#: Where an expert sends the gripper: position (m, 3 values), heading (rad), command (±1).
+Target = tuple[Sequence[float], float, float]
 
 
 @dataclass(frozen=True)
@@ -30,14 +36,15 @@ class CartesianGains:
     vel_limit_fraction: float = 0.9
 
 
-def _cap(v: FloatArray, v_max: float) -> FloatArray:
-    """Scale rows of ``v`` down so that none is longer than ``v_max``."""
-    norm = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v * np.minimum(1.0, v_max / np.maximum(norm, 1e-12))
+def _cap(v: Sequence[float], v_max: float) -> list[float]:
+    """``v`` (3 values) scaled down, if need be, so that it is no longer than ``v_max``."""
+    x, y, z = v
+    scale = min(1.0, v_max / max(math.sqrt(x * x + y * y + z * z), 1e-12))
+    return [x * scale, y * scale, z * scale]
 
 
 class CartesianController:
-    """Maps gripper pose targets to the 7 joint velocities that approach them."""
+    """Maps a gripper pose target to the 7 joint velocities that approach it."""
 
     def __init__(self, gains: CartesianGains = CartesianGains()) -> None:
         self.gains = gains
@@ -49,23 +56,21 @@ class CartesianController:
 
     def joint_velocities(
         self,
-        q: FloatArray,
-        ee_pose: FloatArray,
-        target_pos: FloatArray,
-        target_quat: FloatArray,
+        q: Sequence[float],
+        ee_pose: Sequence[float],
+        target_pos: Sequence[float],
+        target_quat: Sequence[float],
     ) -> FloatArray:
-        """``q[N, 9]``, ``ee_pose[N, 7]``, targets ``[N, 3]``/``[N, 4]`` → ``dq[N, 7]``."""
+        """``q`` (7 arm + 2 finger positions), ``ee_pose`` (7), targets (3, 4) → ``dq[7]``."""
         g = self.gains
-        v = _cap(g.kp_pos_per_s * (target_pos - ee_pose[:, :3]), g.v_max_m_s)
-        w = _cap(g.kp_rot_per_s * rotation_error(target_quat, ee_pose[:, 3:]), g.w_max_rad_s)
-        twist = np.concatenate([v, w], axis=1)
-        out = np.empty((q.shape[0], panda.N_ARM))
-        for i in range(q.shape[0]):
-            out[i] = self._dls(q[i], twist[i])
-        return out
+        pos_error = [t - e for t, e in zip(target_pos, ee_pose[:3], strict=True)]
+        rot_error = rotation_error(target_quat, ee_pose[3:])
+        v = _cap([g.kp_pos_per_s * e for e in pos_error], g.v_max_m_s)
+        w = _cap([g.kp_rot_per_s * e for e in rot_error], g.w_max_rad_s)
+        return self._dls(q, np.array(v + w))
 
-    def _dls(self, q: FloatArray, twist: FloatArray) -> FloatArray:
-        """One row: DLS solution plus a null-space pull towards the home posture."""
+    def _dls(self, q: Sequence[float], twist: FloatArray) -> FloatArray:
+        """DLS solution plus a null-space pull towards the home posture."""
         g = self.gains
         jac = self.kinematics.jacobian(q)
         # J⁺ = Jᵀ(JJᵀ + λ²I)⁻¹, and (JJᵀ + λ²I) is symmetric, so J⁺ = solve(·, J)ᵀ.
@@ -94,16 +99,20 @@ class TopDownGrasper:
         self.gains = gains if gains is not None else CartesianGains()
         self._controller: CartesianController | None = None
 
-    def action(
-        self, views: dict[str, FloatArray], pos: FloatArray, yaw: FloatArray, gripper: FloatArray
-    ) -> FloatArray:
-        """``[N, 8]`` actions reaching ``pos [N, 3]`` at heading ``yaw [N]``."""
+    def act(self, rows: Iterable[Row], decide: Callable[[Row], Target]) -> FloatArray:
+        """``[N, 8]``: for each state row, the action towards the target ``decide`` reads off it."""
+        actions = [self.action(v, decide(v)) for v in rows]
+        return np.array(actions, dtype=np.float64).reshape(len(actions), ACTION_SIZE)
+
+    def action(self, v: Row, target: Target) -> FloatArray:
+        """The 8-value action (joint velocities, gripper command) that approaches ``target``."""
         if self._controller is None:
             self._controller = CartesianController(self.gains)
-        quat = from_euler(np.full_like(yaw, np.pi), np.zeros_like(yaw), yaw)
-        q = np.concatenate([views["joint_pos"], views["fingers"]], axis=1)
-        dq = self._controller.joint_velocities(q, views["ee_pose"], pos, quat)
-        return np.concatenate([dq, gripper[:, None]], axis=1)
+        pos, yaw, gripper = target
+        quat = from_euler(math.pi, 0.0, yaw)
+        q = v["joint_pos"] + v["fingers"]
+        dq = self._controller.joint_velocities(q, v["ee_pose"], pos, quat)
+        return np.append(dq, gripper)
 
     def close(self) -> None:
         """Release the kinematics client, if one was opened."""

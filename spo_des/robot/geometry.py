@@ -1,21 +1,35 @@
-"""Batched quaternion helpers (PyBullet's x, y, z, w order) for the expert and the state.
+"""Quaternion helpers (PyBullet's x, y, z, w order) for the experts and the success tests.
 
-Written in plain numpy over the last axis so that the expert can work on ``N`` states
-at once without a per-row library call.
+They take one quaternion as a sequence of floats and use plain ``math``: the experts and
+the success tests judge one state at a time, every tick, and on four values a numpy call
+costs more than the arithmetic.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 
-from spo_des.models.protocols import FloatArray
+Quat = tuple[float, float, float, float]
+Vec3 = tuple[float, float, float]
 
-IDENTITY = (0.0, 0.0, 0.0, 1.0)
+IDENTITY: Quat = (0.0, 0.0, 0.0, 1.0)
 
 
-def canonical(q: FloatArray, reference: Sequence[float] = IDENTITY) -> FloatArray:
+def atan2(y: float, x: float) -> float:
+    """numpy's arctan2 on two floats, the one exception to plain ``math`` here.
+
+    On AVX-512 machines numpy's arctan2 and libm's differ in the last bit for a few
+    percent of inputs, and a contact-rich episode amplifies that into a different
+    trajectory; numpy's keeps episodes byte-identical to those of the batched experts
+    that produced the recorded results (``math.atan2`` would save about 1.5 µs a call).
+    """
+    return float(np.arctan2(y, x))
+
+
+def canonical(q: Sequence[float], reference: Sequence[float] = IDENTITY) -> Quat:
     """Of ``q`` and ``−q`` (one rotation), the one on ``reference``'s side.
 
     The state must hold one sign, and the sign must not flip while the body moves
@@ -23,70 +37,70 @@ def canonical(q: FloatArray, reference: Sequence[float] = IDENTITY) -> FloatArra
     body stays well within a half turn of, not a fixed ``w ≥ 0`` rule: a gripper that
     points down sits exactly on the ``w = 0`` boundary.
     """
-    dot = np.sum(q * np.asarray(reference), axis=-1, keepdims=True)
-    return np.where(dot < 0.0, -q, q)
+    x, y, z, w = q
+    rx, ry, rz, rw = reference
+    if x * rx + y * ry + z * rz + w * rw < 0.0:
+        return (-x, -y, -z, -w)
+    return (x, y, z, w)
 
 
-def conjugate(q: FloatArray) -> FloatArray:
+def conjugate(q: Sequence[float]) -> Quat:
     """Inverse rotation of a unit quaternion."""
-    return q * np.array([-1.0, -1.0, -1.0, 1.0])
+    x, y, z, w = q
+    return (-x, -y, -z, w)
 
 
-def multiply(a: FloatArray, b: FloatArray) -> FloatArray:
+def multiply(a: Sequence[float], b: Sequence[float]) -> Quat:
     """Hamilton product ``a ⊗ b`` (apply ``b`` first, then ``a``)."""
-    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
     )
 
 
-def from_euler(roll: FloatArray, pitch: FloatArray, yaw: FloatArray) -> FloatArray:
+def from_euler(roll: float, pitch: float, yaw: float) -> Quat:
     """Quaternion of fixed-axis x-y-z Euler angles (PyBullet's getQuaternionFromEuler)."""
-    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
-    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
-    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
-    return np.stack(
-        [
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-            cr * cp * cy + sr * sp * sy,
-        ],
-        axis=-1,
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
     )
 
 
-def yaw_of(q: FloatArray) -> FloatArray:
+def yaw_of(q: Sequence[float]) -> float:
     """Rotation about world z of the body's x axis (heading), valid for any tilt."""
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    x, y, z, w = q
+    return atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
-def z_axis(q: FloatArray) -> FloatArray:
+def z_axis(q: Sequence[float]) -> Vec3:
     """World direction of the body's local z axis."""
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack(
-        [2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)], axis=-1
-    )
+    x, y, z, w = q
+    return (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
 
 
-def rotation_error(target: FloatArray, current: FloatArray) -> FloatArray:
+def rotation_error(target: Sequence[float], current: Sequence[float]) -> Vec3:
     """Axis·angle (world frame) that turns ``current`` into ``target``."""
-    d = canonical(multiply(target, conjugate(current)))
-    vec = d[..., :3]
-    sin_half = np.linalg.norm(vec, axis=-1, keepdims=True)
-    angle = 2.0 * np.arctan2(sin_half, d[..., 3:4])
-    scale = np.where(sin_half > 1e-12, angle / np.maximum(sin_half, 1e-12), 2.0)
-    return vec * scale
+    x, y, z, w = canonical(multiply(target, conjugate(current)))
+    sin_half = math.sqrt(x * x + y * y + z * z)
+    scale = 2.0 * atan2(sin_half, w) / sin_half if sin_half > 1e-12 else 2.0
+    return (x * scale, y * scale, z * scale)
 
 
-def wrap_quarter_turn(angle: FloatArray) -> FloatArray:
+def wrap_quarter_turn(angle: float) -> float:
     """``angle`` folded into [−π/4, π/4): a square block looks the same every 90°."""
-    return (angle + np.pi / 4) % (np.pi / 2) - np.pi / 4
+    return (angle + math.pi / 4) % (math.pi / 2) - math.pi / 4
+
+
+def distance_xy(a: Sequence[float], b: Sequence[float]) -> float:
+    """Horizontal distance between two points (their first two coordinates)."""
+    dx, dy = a[0] - b[0], a[1] - b[1]
+    return math.sqrt(dx * dx + dy * dy)

@@ -6,6 +6,8 @@ half a metre in front of the base.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pybullet as pb
 import pybullet_data
@@ -41,7 +43,7 @@ GRIPPER_CLOSED = -1.0
 EE_MASS_KG = 1.01
 
 
-def jacobian(client: int, robot: int, q: FloatArray) -> FloatArray:
+def jacobian(client: int, robot: int, q: Sequence[float]) -> FloatArray:
     """6×7 end-effector Jacobian (linear rows first) at joint positions ``q`` (9 values).
 
     calculateJacobian takes the joint positions as arguments and does not read the
@@ -51,7 +53,7 @@ def jacobian(client: int, robot: int, q: FloatArray) -> FloatArray:
     lin, ang = pb.calculateJacobian(
         robot, EE_LINK, [0.0, 0.0, 0.0], list(q), zeros, zeros, physicsClientId=client
     )
-    return np.vstack([np.asarray(lin)[:, :7], np.asarray(ang)[:, :7]])
+    return np.array([row[:N_ARM] for row in lin + ang])
 
 
 class Kinematics:
@@ -64,7 +66,7 @@ class Kinematics:
             "franka_panda/panda.urdf", useFixedBase=True, physicsClientId=self.client
         )
 
-    def jacobian(self, q: FloatArray) -> FloatArray:
+    def jacobian(self, q: Sequence[float]) -> FloatArray:
         """6×7 Jacobian at ``q`` (7 arm + 2 finger positions)."""
         return jacobian(self.client, self.robot, q)
 

@@ -29,6 +29,10 @@ POSE_SUFFIXES = ("x", "y", "z", "qx", "qy", "qz", "qw")
 VEL_SUFFIXES = ("vx", "vy", "vz", "wx", "wy", "wz")
 
 
+#: One state vector by component name, each a list of floats (see ``Task.row``).
+Row = dict[str, list[float]]
+
+
 @dataclass(frozen=True)
 class SceneObject:
     """A named rigid body of a task; only ``movable`` ones carry a velocity in the state."""
@@ -96,11 +100,24 @@ class Task(ABC):
 
     def components(self) -> dict[str, slice]:
         """Named groups of the state vector, so a report can say which broke the tube."""
+        return dict(self._slices())
+
+    def row(self, state: FloatArray) -> Row:
+        """``state[d_s]`` as named lists of floats, what the experts and success tests read.
+
+        They judge one state at a time, and on a handful of values plain float arithmetic
+        costs a fraction of numpy's per-call overhead.
+        """
+        values = state.tolist()
+        return {comp: values[sl] for comp, sl in self._slices().items()}
+
+    def _slices(self) -> dict[str, slice]:
+        """The components, built once per instance and shared: callers must not change it."""
         cached: dict[str, slice] | None = self.__dict__.get("_components")
         if cached is None:
             cached = self._build_components()
             self.__dict__["_components"] = cached
-        return dict(cached)
+        return cached
 
     def _build_components(self) -> dict[str, slice]:
         """The layout as slices (computed once per instance: the expert asks every tick)."""

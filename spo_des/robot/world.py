@@ -19,7 +19,7 @@ import pybullet_data
 
 from spo_des.models.protocols import FloatArray
 from spo_des.robot import panda
-from spo_des.robot.geometry import IDENTITY
+from spo_des.robot.geometry import IDENTITY, canonical
 from spo_des.robot.task import N_ARM_JOINTS, Task
 
 R = TypeVar("R")
@@ -43,12 +43,6 @@ def hold_action(task: Task, state: FloatArray) -> FloatArray:
     """The ``zero_velocity`` SafeStop: arm still, gripper keeps its commanded state."""
     gripper = state[task.components()["gripper_cmd"]]
     return np.concatenate([np.zeros(N_ARM_JOINTS), gripper])
-
-
-def _signed(quat: Sequence[float], reference: Sequence[float]) -> Sequence[float]:
-    """``geometry.canonical`` for one quaternion, in plain Python: state() runs every tick."""
-    dot = sum(a * b for a, b in zip(quat, reference, strict=True))
-    return quat if dot >= 0.0 else [-v for v in quat]
 
 
 def _changes_world(method: Callable[..., R]) -> Callable[..., R]:
@@ -106,6 +100,16 @@ class World:
         self._comp = task.components()
         self._movable = tuple(o.name for o in task.objects if o.movable)
         self._names = tuple(o.name for o in task.objects)
+        #: (body, pose slice, velocity slice or None) per task object, in state order.
+        self._bodies = tuple(
+            (
+                self.objects[name],
+                self._comp[f"{name}.pose"],
+                self._comp[f"{name}.vel"] if name in self._movable else None,
+            )
+            for name in self._names
+        )
+        self._movable_bodies = frozenset(body for body, _, vel in self._bodies if vel is not None)
         self._set_robot(np.asarray(panda.HOME_Q), np.zeros(N_ARM_JOINTS), panda.GRIPPER_OPEN)
         # Every reset and set_state starts from this snapshot, so no contact cache or
         # solver warm start survives from an earlier episode or an earlier query.
@@ -202,16 +206,17 @@ class World:
         )
         q = [j[0] for j in joints]
         dq = [j[1] for j in joints]
-        ee_q = _signed(link[5], panda.EE_DOWN_QUAT)
+        ee_q = canonical(link[5], panda.EE_DOWN_QUAT)
         parts: list[float] = [*q[:7], *dq[:7], *q[7:], *dq[7:], *link[4], *ee_q, self.gripper_cmd]
-        for name in self._names:
-            body = self.objects[name]
+        for body, _, vel in self._bodies:
             pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
-            parts += [*pos, *_signed(orn, IDENTITY)]
-            if name in self._movable:
+            parts += pos
+            parts += canonical(orn, IDENTITY)
+            if vel is not None:
                 lin, ang = pb.getBaseVelocity(body, physicsClientId=cid)
-                parts += [*lin, *ang]
-        return np.asarray(parts, dtype=np.float64)
+                parts += lin
+                parts += ang
+        return np.array(parts, dtype=np.float64)
 
     @_changes_world
     def set_state(self, state: FloatArray) -> None:
@@ -222,27 +227,40 @@ class World:
         """
         c = self._comp
         cid = self.client
+        # PyBullet reads a list of floats several times faster than a numpy array.
+        values = state.tolist()
         pb.restoreState(self._clean, physicsClientId=cid)
-        arm_q, arm_dq = state[c["joint_pos"]], state[c["joint_vel"]]
-        fingers, finger_vel = state[c["fingers"]], state[c["finger_vel"]]
-        q = np.concatenate([arm_q, fingers])
-        dq = np.concatenate([arm_dq, finger_vel])
-        for joint, pos, vel in zip(panda.ALL_JOINTS, q, dq, strict=True):
-            pb.resetJointState(self.robot, joint, pos, vel, physicsClientId=cid)
-        for name in self._names:
-            body = self.objects[name]
-            pose = state[c[f"{name}.pose"]]
+        q = values[c["joint_pos"]] + values[c["fingers"]]
+        dq = values[c["joint_vel"]] + values[c["finger_vel"]]
+        self._reset_joints(q, dq)
+        for body, pose_slice, vel_slice in self._bodies:
+            pose = values[pose_slice]
             pb.resetBasePositionAndOrientation(body, pose[:3], pose[3:], physicsClientId=cid)
-            if name in self._movable:
-                vel = state[c[f"{name}.vel"]]
+            if vel_slice is not None:
+                vel = values[vel_slice]
                 pb.resetBaseVelocity(body, vel[:3], vel[3:], physicsClientId=cid)
-        self.apply(hold_action(self.task, state))
+        self._command([0.0] * N_ARM_JOINTS, values[c["gripper_cmd"].start])  # hold_action
+
+    def _reset_joints(self, q: Sequence[float], dq: Sequence[float]) -> None:
+        """Every joint of ``panda.ALL_JOINTS`` to its position and velocity.
+
+        One resetJointState per joint, not one resetJointStatesMultiDof: the joints end
+        in the same state either way, but the arm passes through other intermediate
+        poses on the way, which changes the broadphase's pair history, and with it how
+        the groceries' resting cans (compound shapes) jitter in later ticks.
+        """
+        for joint, pos, vel in zip(panda.ALL_JOINTS, q, dq, strict=True):
+            pb.resetJointState(self.robot, joint, pos, vel, physicsClientId=self.client)
 
     @_changes_world
     def apply(self, action: FloatArray) -> None:
         """Command the servo for the next ``step``: arm joint velocities, gripper open/close."""
-        cid = self.client
         velocities = np.clip(action[:N_ARM_JOINTS], -panda.ARM_VEL_LIMIT, panda.ARM_VEL_LIMIT)
+        self._command(velocities.tolist(), float(action[N_ARM_JOINTS]))
+
+    def _command(self, velocities: list[float], gripper: float) -> None:
+        """Arm joint velocities (already within the limits) and the gripper's sign."""
+        cid = self.client
         pb.setJointMotorControlArray(
             self.robot,
             panda.ARM_JOINTS,
@@ -251,7 +269,7 @@ class World:
             forces=panda.ARM_FORCE_LIMIT,
             physicsClientId=cid,
         )
-        self.gripper_cmd = panda.GRIPPER_OPEN if action[N_ARM_JOINTS] > 0 else panda.GRIPPER_CLOSED
+        self.gripper_cmd = panda.GRIPPER_OPEN if gripper > 0 else panda.GRIPPER_CLOSED
         target = panda.FINGER_OPEN_M if self.gripper_cmd > 0 else panda.FINGER_CLOSED_M
         for joint in panda.FINGER_JOINTS:
             pb.setJointMotorControl2(
@@ -267,11 +285,8 @@ class World:
     def _set_robot(self, q: FloatArray, dq: FloatArray, gripper_cmd: float) -> None:
         """Arm at ``q``/``dq``, fingers at the gripper command's target, servo holding."""
         finger = panda.FINGER_OPEN_M if gripper_cmd > 0 else panda.FINGER_CLOSED_M
-        for joint, pos, vel in zip(panda.ARM_JOINTS, q, dq, strict=True):
-            pb.resetJointState(self.robot, joint, pos, vel, physicsClientId=self.client)
-        for joint in panda.FINGER_JOINTS:
-            pb.resetJointState(self.robot, joint, finger, 0.0, physicsClientId=self.client)
-        self.apply(np.concatenate([np.zeros(N_ARM_JOINTS), [gripper_cmd]]))
+        self._reset_joints([*q, finger, finger], [*dq, 0.0, 0.0])
+        self._command([0.0] * N_ARM_JOINTS, gripper_cmd)
 
     @_changes_world
     def step(self) -> None:
@@ -290,12 +305,10 @@ class World:
         it after every step, so a peak inside a tick's earlier substeps is not seen.
         """
         cid = self.client
-        fingers = set(panda.FINGER_JOINTS)
-        movable = {self.objects[name] for name in self._movable}
         held = {
             point[2]
             for point in pb.getContactPoints(bodyA=self.robot, physicsClientId=cid)
-            if point[3] in fingers and point[2] in movable
+            if point[3] in panda.FINGER_JOINTS and point[2] in self._movable_bodies
         }
         ours = {self.robot, *held}
         peak = 0.0
@@ -317,12 +330,11 @@ class World:
         cid = self.client
         if target == "arm":
             joints = pb.getJointStates(self.robot, panda.ALL_JOINTS, physicsClientId=cid)
-            q = np.array([j[0] for j in joints])
+            q = [j[0] for j in joints]
             dq = np.array([j[1] for j in joints])
             jac = panda.jacobian(cid, self.robot, q)[:3]
             dq[:N_ARM_JOINTS] += np.linalg.pinv(jac) @ (impulse / panda.EE_MASS_KG)
-            for joint, pos, vel in zip(panda.ALL_JOINTS, q, dq, strict=True):
-                pb.resetJointState(self.robot, joint, pos, vel, physicsClientId=cid)
+            self._reset_joints(q, dq.tolist())
             return
         if target not in self._movable:
             raise ValueError(f"push target {target!r}: expected 'arm' or one of {self._movable}")

@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 import pybullet as pb
 
-from spo_des.models.protocols import BoolArray, FloatArray
+from spo_des.models.protocols import FloatArray
 from spo_des.robot.control import TopDownGrasper
-from spo_des.robot.geometry import from_euler, yaw_of, z_axis
-from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, SceneObject, Task
-from spo_des.robot.tasks.insert_onto_square_peg_expert import expert_targets
+from spo_des.robot.geometry import distance_xy, from_euler, wrap_quarter_turn, yaw_of, z_axis
+from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, Row, SceneObject, Task
+from spo_des.robot.tasks.insert_onto_square_peg_expert import expert_target
 
 if TYPE_CHECKING:
     from spo_des.robot.world import World
@@ -192,69 +193,64 @@ class InsertOntoSquarePeg(Task):
     @staticmethod
     def _pose(xy: FloatArray, z: float, yaw: float) -> list[float]:
         """Upright pose at ``xy``, height ``z``, heading ``yaw``."""
-        quat = from_euler(np.array(0.0), np.array(0.0), np.array(yaw))
-        return [float(xy[0]), float(xy[1]), z, *(float(v) for v in quat)]
+        return [float(xy[0]), float(xy[1]), z, *from_euler(0.0, 0.0, float(yaw))]
 
-    def _views(self, states: FloatArray) -> dict[str, FloatArray]:
-        """Named column views of ``states[N, d_s]``."""
-        return {comp: states[:, sl] for comp, sl in self.components().items()}
-
-    def held(self, v: dict[str, FloatArray]) -> BoolArray:
+    def held(self, v: Row) -> bool:
         """Fingers closed across the ring's outside, the ring centred between the pads."""
-        rel = v["ring.pose"][:, :3] - v["ee_pose"][:, :3]
-        between = (np.linalg.norm(rel[:, :2], axis=1) < 0.015) & (np.abs(rel[:, 2]) < 0.02)
-        gap = v["fingers"].sum(axis=1) - self.finger_gap_offset_m
+        ring, ee = v["ring.pose"], v["ee_pose"]
+        between = distance_xy(ring, ee) < 0.015 and abs(ring[2] - ee[2]) < 0.02
+        gap = sum(v["fingers"]) - self.finger_gap_offset_m
         width = 2 * self.ring_outer_half_m
-        squeezing = (gap < width + 0.004) & (gap > width - 0.01)
-        return between & squeezing & (v["gripper_cmd"][:, 0] < 0)
+        squeezing = width - 0.01 < gap < width + 0.004
+        return between and squeezing and v["gripper_cmd"][0] < 0
 
-    def sensors(self, v: dict[str, FloatArray]) -> BoolArray:
-        """``[N, 4]``: does the ring's wall cover each point beside the target peg's faces?"""
+    def sensors(self, v: Row) -> list[bool]:
+        """Four flags: does the ring's wall cover each point beside the target peg's faces?"""
         peg, ring = v["target_peg.pose"], v["ring.pose"]
         r = (self.hole_half_m + self.ring_outer_half_m) / 2
-        local = np.array([[r, 0.0], [-r, 0.0], [0.0, r], [0.0, -r]])
-        peg_yaw, ring_yaw = yaw_of(peg[:, 3:]), yaw_of(ring[:, 3:])
-        # Sensor points in the world, then in the ring's frame.
-        cp, sp = np.cos(peg_yaw)[:, None], np.sin(peg_yaw)[:, None]
-        wx = peg[:, :1] + cp * local[:, 0] - sp * local[:, 1]
-        wy = peg[:, 1:2] + sp * local[:, 0] + cp * local[:, 1]
-        dx, dy = wx - ring[:, :1], wy - ring[:, 1:2]
-        cr, sr = np.cos(ring_yaw)[:, None], np.sin(ring_yaw)[:, None]
-        rx, ry = np.abs(cr * dx + sr * dy), np.abs(-sr * dx + cr * dy)
+        peg_yaw, ring_yaw = yaw_of(peg[3:]), yaw_of(ring[3:])
+        cp, sp = math.cos(peg_yaw), math.sin(peg_yaw)
+        cr, sr = math.cos(ring_yaw), math.sin(ring_yaw)
         outer = self.ring_outer_half_m
-        return (rx <= outer) & (ry <= outer) & (np.maximum(rx, ry) >= self.hole_half_m)
+        out = []
+        for lx, ly in ((r, 0.0), (-r, 0.0), (0.0, r), (0.0, -r)):
+            # The sensor point in the world, then in the ring's frame.
+            dx = peg[0] + cp * lx - sp * ly - ring[0]
+            dy = peg[1] + sp * lx + cp * ly - ring[1]
+            rx, ry = abs(cr * dx + sr * dy), abs(-sr * dx + cr * dy)
+            out.append(rx <= outer and ry <= outer and max(rx, ry) >= self.hole_half_m)
+        return out
 
-    def inserted(self, v: dict[str, FloatArray]) -> BoolArray:
+    def inserted(self, v: Row) -> bool:
         """Level, past the insertion depth, and seen by all four sensors."""
-        level = z_axis(v["ring.pose"][:, 3:])[:, 2] > np.cos(self.level_tol_rad)
-        bottom = v["ring.pose"][:, 2] - self.ring_height_m / 2
-        deep = bottom <= self.peg_top_m - self.insert_depth_m
-        return level & deep & self.sensors(v).all(axis=1)
+        ring = v["ring.pose"]
+        level = z_axis(ring[3:])[2] > math.cos(self.level_tol_rad)
+        deep = ring[2] - self.ring_height_m / 2 <= self.peg_top_m - self.insert_depth_m
+        return level and deep and all(self.sensors(v))
 
-    def around_target(self, v: dict[str, FloatArray]) -> BoolArray:
+    def around_target(self, v: Row) -> bool:
         """The ring's bottom below the target's top with the peg inside the hole."""
-        bottom = v["ring.pose"][:, 2] - self.ring_height_m / 2
-        return (bottom < self.peg_top_m) & self.sensors(v).all(axis=1)
+        bottom = v["ring.pose"][2] - self.ring_height_m / 2
+        return bottom < self.peg_top_m and all(self.sensors(v))
 
     def evaluate(self, state: FloatArray) -> tuple[bool, int]:
         """Success and the furthest sub-goal stage (see the class docstring)."""
-        v = self._views(state[None, :])
-        if bool(self.inserted(v)[0]):
+        v = self.row(state)
+        if self.inserted(v):
             return True, 3
-        held = bool(self.held(v)[0])
-        ring, peg = v["ring.pose"][0], v["target_peg.pose"][0]
-        centred = float(np.linalg.norm(ring[:2] - peg[:2])) < self.aligned_tol_m
-        turn = float(yaw_of(peg[3:]) - yaw_of(ring[3:]))
-        square = abs((turn + np.pi / 4) % (np.pi / 2) - np.pi / 4) < self.yaw_tol_rad
-        if held and ((centred and square) or bool(self.around_target(v)[0])):
+        held = self.held(v)
+        ring, peg = v["ring.pose"], v["target_peg.pose"]
+        centred = distance_xy(ring, peg) < self.aligned_tol_m
+        turn = yaw_of(peg[3:]) - yaw_of(ring[3:])
+        square = abs(wrap_quarter_turn(turn)) < self.yaw_tol_rad
+        if held and ((centred and square) or self.around_target(v)):
             return False, 2
         lifted = ring[2] - self.ring_height_m / 2 > 0.01
         return False, int(held or lifted)
 
     def expert(self, states: FloatArray) -> FloatArray:
         """Scripted pick-align-insert whose phase is read off each state (no memory)."""
-        v = self._views(states)
-        return self._grasper.action(v, *expert_targets(self, v))
+        return self._grasper.act(map(self.row, states), lambda v: expert_target(self, v))
 
     def close(self) -> None:
         """Release the expert's kinematics client, if one was opened."""

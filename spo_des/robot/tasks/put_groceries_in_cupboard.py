@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
 import numpy as np
 
-from spo_des.models.protocols import BoolArray, FloatArray
+from spo_des.models.protocols import FloatArray
 from spo_des.robot.control import CartesianGains, TopDownGrasper
-from spo_des.robot.geometry import from_euler
-from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, SceneObject, Task
-from spo_des.robot.tasks.put_groceries_in_cupboard_expert import expert_targets
+from spo_des.robot.geometry import distance_xy, from_euler
+from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, Row, SceneObject, Task
+from spo_des.robot.tasks.put_groceries_in_cupboard_expert import expert_target
 from spo_des.robot.tasks.put_groceries_in_cupboard_scene import (
     GROCERIES,
     Cupboard,
@@ -21,6 +21,19 @@ from spo_des.robot.tasks.put_groceries_in_cupboard_scene import (
 
 if TYPE_CHECKING:
     from spo_des.robot.world import World
+
+
+class ItemConstants(NamedTuple):
+    """What the success test and the expert need to know about one item."""
+
+    #: Half the width across the narrow side, the one the gripper closes across.
+    half_w: float
+    half_h: float
+    #: Height of the grasp point above the item's bottom.
+    grasp: float
+    #: Centre of the item's slot on the shelf, in the cupboard's frame.
+    slot: tuple[float, float]
+    round_: bool
 
 
 class PutGroceriesInCupboard(Task):
@@ -99,7 +112,8 @@ class PutGroceriesInCupboard(Task):
 
     def __init__(self) -> None:
         self._grasper = TopDownGrasper(self.gains)
-        self._item_arrays = _item_arrays()
+        self._items = _item_constants()
+        self._pose_names = tuple(f"{item.name}.pose" for item in GROCERIES)
 
     def build_scene(self, world: World) -> None:
         """Seven primitive-shape items and the cupboard as one multi-shape static body."""
@@ -125,64 +139,73 @@ class PutGroceriesInCupboard(Task):
             min_gap_m=self.min_gap_m,
         )
         for item, (x, y, yaw) in zip(GROCERIES, layout, strict=True):
-            quat = from_euler(np.array(0.0), np.array(0.0), np.array(yaw))
-            world.place(item.name, [x, y, item.half_extents_m[2], *(float(v) for v in quat)])
+            world.place(item.name, [x, y, item.half_extents_m[2], *from_euler(0.0, 0.0, yaw)])
 
-    def views(self, states: FloatArray) -> dict[str, FloatArray]:
-        """Named column views of ``states[N, d_s]``, plus ``items``: poses ``[N, 7, 7]``."""
-        comps = self.components()
-        out = {comp: states[:, sl] for comp, sl in comps.items()}
-        out["items"] = np.stack([out[f"{item.name}.pose"] for item in GROCERIES], axis=1)
-        return out
+    def item_poses(self, v: Row) -> list[list[float]]:
+        """The items' poses (7 values each) in ``GROCERIES`` order."""
+        return [v[name] for name in self._pose_names]
 
-    def between_pads(self, v: dict[str, FloatArray]) -> BoolArray:
-        """``[N, 7]``: item centred between the finger pads, within its own height."""
-        rel = v["items"][:, :, :3] - v["ee_pose"][:, None, :3]
-        half_h = self._item_arrays["half_h"]
-        return (np.linalg.norm(rel[:, :, :2], axis=2) < 0.015) & (np.abs(rel[:, :, 2]) < half_h)
+    def between_pads(self, v: Row) -> list[bool]:
+        """Per item: centred between the finger pads, within its own height."""
+        ee = v["ee_pose"]
+        return [
+            distance_xy(pose, ee) < 0.015 and abs(pose[2] - ee[2]) < item.half_h
+            for pose, item in zip(self.item_poses(v), self._items, strict=True)
+        ]
 
-    def held(self, v: dict[str, FloatArray]) -> BoolArray:
-        """``[N, 7]``: fingers commanded closed and squeezing the item between the pads."""
-        gap = (v["fingers"].sum(axis=1) - self.finger_gap_offset_m)[:, None]
-        width = 2 * self._item_arrays["half_w"]
-        squeezing = (gap < width + 0.004) & (gap > width - 0.01)
-        return self.between_pads(v) & squeezing & (v["gripper_cmd"][:, :1] < 0)
+    def held(self, v: Row) -> list[bool]:
+        """Per item: fingers commanded closed and squeezing the item between the pads."""
+        gap = sum(v["fingers"]) - self.finger_gap_offset_m
+        closed = v["gripper_cmd"][0] < 0
+        return [
+            between and closed and 2 * item.half_w - 0.01 < gap < 2 * item.half_w + 0.004
+            for between, item in zip(self.between_pads(v), self._items, strict=True)
+        ]
 
-    def inside(self, v: dict[str, FloatArray]) -> BoolArray:
-        """``[N, 7]``: item centre in the cupboard's inner volume and not held."""
-        rel = v["items"][:, :, :3] - v["cupboard.pose"][:, None, :3]
-        return self.cupboard_geometry.contains(rel) & ~self.held(v)
+    def inside(self, v: Row) -> list[bool]:
+        """Per item: its centre in the cupboard's inner volume, and not held."""
+        cup = v["cupboard.pose"]
+        return [
+            not held and self._in_cupboard(pose, cup)
+            for pose, held in zip(self.item_poses(v), self.held(v), strict=True)
+        ]
+
+    def _in_cupboard(self, pose: list[float], cupboard: list[float]) -> bool:
+        """The centre of ``pose`` inside the inner volume of the cupboard at ``cupboard``."""
+        rel = [p - c for p, c in zip(pose[:3], cupboard[:3], strict=True)]
+        return self.cupboard_geometry.contains(rel)
 
     def evaluate(self, state: FloatArray) -> tuple[bool, int]:
         """(all inside and released, number of items inside)."""
-        v = self.views(state[None, :])
-        inside = self.inside(v)[0]
-        gap = float(v["fingers"][0].sum()) - self.finger_gap_offset_m
-        widths = 2 * self._item_arrays["half_w"][self.between_pads(v)[0]]
-        apart = gap > float(np.max(widths, initial=0.0)) + self.release_gap_m
-        released = float(v["gripper_cmd"][0, 0]) > 0 and apart
-        return bool(inside.all() and released), int(inside.sum())
+        v = self.row(state)
+        inside = self.inside(v)
+        gap = sum(v["fingers"]) - self.finger_gap_offset_m
+        between = self.between_pads(v)
+        widths = [2 * item.half_w for item, b in zip(self._items, between, strict=True) if b]
+        apart = gap > max([0.0, *widths]) + self.release_gap_m
+        released = v["gripper_cmd"][0] > 0 and apart
+        return all(inside) and released, sum(inside)
 
-    def item_arrays(self) -> dict[str, FloatArray]:
-        """Per-item constants as arrays in ``GROCERIES`` order (see ``_item_arrays``)."""
-        return self._item_arrays
+    def item_constants(self) -> tuple[ItemConstants, ...]:
+        """Per-item constants in ``GROCERIES`` order (see ``_item_constants``)."""
+        return self._items
 
     def expert(self, states: FloatArray) -> FloatArray:
         """Scripted pick-and-place, one item at a time, its phase read off each state."""
-        v = self.views(states)
-        return self._grasper.action(v, *expert_targets(self, v))
+        return self._grasper.act(map(self.row, states), lambda v: expert_target(self, v))
 
     def close(self) -> None:
         """Release the expert's kinematics client, if one was opened."""
         self._grasper.close()
 
 
-def _item_arrays() -> dict[str, FloatArray]:
-    """Half width (grasp axis), half height, grasp height above the bottom, slot, shape."""
+def _item_constants() -> tuple[ItemConstants, ...]:
+    """Each item's half width (grasp axis) and height, grasp height, slot and shape."""
     task = PutGroceriesInCupboard
-    half_w = np.array([g.half_extents_m[0] for g in GROCERIES])
-    half_h = np.array([g.half_extents_m[2] for g in GROCERIES])
-    grasp = np.maximum(half_h, 2 * half_h - task.grasp_below_top_m)
-    slots = task.cupboard_geometry.slots([g.half_extents_m[1] for g in GROCERIES])
-    round_ = np.array([g.shape == "can" for g in GROCERIES])
-    return {"half_w": half_w, "half_h": half_h, "grasp": grasp, "slot": slots, "round": round_}
+    slots = task.cupboard_geometry.slots([g.half_extents_m[1] for g in GROCERIES]).tolist()
+    out = []
+    for item, (slot_x, slot_y) in zip(GROCERIES, slots, strict=True):
+        half_w, _, half_h = item.half_extents_m
+        grasp = max(half_h, 2 * half_h - task.grasp_below_top_m)
+        out.append(ItemConstants(half_w, half_h, grasp, (slot_x, slot_y), item.shape == "can"))
+    return tuple(out)

@@ -6,13 +6,14 @@ success test and the expert.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 import pybullet as pb
 
-from spo_des.models.protocols import BoolArray, FloatArray
+from spo_des.models.protocols import FloatArray
 
 
 @dataclass(frozen=True)
@@ -57,15 +58,13 @@ class Cupboard:
     slot_x_m: float = 0.055
     slot_gap_m: float = 0.03
 
-    def contains(self, rel: FloatArray) -> BoolArray:
-        """``rel[..., 3]`` (points in the cupboard's frame) inside the inner volume."""
-        x, y, z = rel[..., 0], rel[..., 1], rel[..., 2]
+    def contains(self, rel: Sequence[float]) -> bool:
+        """``rel`` (a point in the cupboard's frame, 3 values) inside the inner volume."""
+        x, y, z = rel
         return (
-            (x >= 0.0)
-            & (x <= self.inner_depth_m)
-            & (np.abs(y) <= self.inner_width_m / 2)
-            & (z > 0.0)
-            & (z < self.height_m)
+            0.0 <= x <= self.inner_depth_m
+            and abs(y) <= self.inner_width_m / 2
+            and 0.0 < z < self.height_m
         )
 
     def slots(self, half_lengths_m: list[float]) -> FloatArray:

@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 import pybullet as pb
 
-from spo_des.models.protocols import BoolArray, FloatArray
+from spo_des.models.protocols import FloatArray
 from spo_des.robot.control import TopDownGrasper
-from spo_des.robot.geometry import from_euler
-from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, SceneObject, Task
-from spo_des.robot.tasks.stack_blocks_expert import expert_targets
+from spo_des.robot.geometry import distance_xy, from_euler
+from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, Row, SceneObject, Task
+from spo_des.robot.tasks.stack_blocks_expert import expert_target
 
 if TYPE_CHECKING:
     from spo_des.robot.world import World
@@ -127,38 +128,35 @@ class StackBlocks(Task):
     @staticmethod
     def _pose(xy: FloatArray, z: float, yaw: float) -> list[float]:
         """Upright pose at ``xy``, height ``z``, heading ``yaw``."""
-        quat = from_euler(np.array(0.0), np.array(0.0), np.array(yaw))
-        return [float(xy[0]), float(xy[1]), z, *(float(v) for v in quat)]
+        return [float(xy[0]), float(xy[1]), z, *from_euler(0.0, 0.0, float(yaw))]
 
-    def _views(self, states: FloatArray) -> dict[str, FloatArray]:
-        """Named column views of ``states[N, d_s]``."""
-        return {comp: states[:, sl] for comp, sl in self.components().items()}
-
-    def _on_base(self, v: dict[str, FloatArray]) -> BoolArray:
+    def on_base(self, v: Row) -> bool:
         """Cube centred over the base, its bottom on the base's top."""
         block, base = v["block.pose"], v["base.pose"]
-        xy_ok = np.linalg.norm(block[:, :2] - base[:, :2], axis=1) < self.place_tol_xy_m
-        bottom = block[:, 2] - self.block_size_m / 2
-        return xy_ok & (np.abs(bottom - self.base_top_m) < self.place_tol_z_m)
+        bottom = block[2] - self.block_size_m / 2
+        return (
+            distance_xy(block, base) < self.place_tol_xy_m
+            and abs(bottom - self.base_top_m) < self.place_tol_z_m
+        )
 
-    def _held(self, v: dict[str, FloatArray]) -> BoolArray:
+    def held(self, v: Row) -> bool:
         """Fingers closed on the cube, with the cube between the pads."""
-        rel = v["block.pose"][:, :3] - v["ee_pose"][:, :3]
-        between = (np.linalg.norm(rel[:, :2], axis=1) < 0.015) & (np.abs(rel[:, 2]) < 0.02)
-        gap = v["fingers"].sum(axis=1) - self.finger_gap_offset_m
-        squeezing = (gap < self.block_size_m + 0.004) & (gap > self.block_size_m - 0.01)
-        return between & squeezing & (v["gripper_cmd"][:, 0] < 0)
+        block, ee = v["block.pose"], v["ee_pose"]
+        between = distance_xy(block, ee) < 0.015 and abs(block[2] - ee[2]) < 0.02
+        gap = sum(v["fingers"]) - self.finger_gap_offset_m
+        squeezing = self.block_size_m - 0.01 < gap < self.block_size_m + 0.004
+        return between and squeezing and v["gripper_cmd"][0] < 0
 
     def evaluate(self, state: FloatArray) -> tuple[bool, int]:
         """Success and the furthest sub-goal stage (see the class docstring)."""
-        v = self._views(state[None, :])
-        block = v["block.pose"][0]
-        resting = np.linalg.norm(v["block.vel"][0, :3]) < self.rest_speed_m_s
-        placed = bool(self._on_base(v)[0]) and bool(resting)
-        gap = float(v["fingers"][0].sum()) - self.finger_gap_offset_m
-        tips_z = float(v["ee_pose"][0, 2]) - self.fingertip_depth_m
+        v = self.row(state)
+        block = v["block.pose"]
+        resting = math.hypot(*v["block.vel"][:3]) < self.rest_speed_m_s
+        placed = self.on_base(v) and resting
+        gap = sum(v["fingers"]) - self.finger_gap_offset_m
+        tips_z = v["ee_pose"][2] - self.fingertip_depth_m
         released = (
-            float(v["gripper_cmd"][0, 0]) > 0
+            v["gripper_cmd"][0] > 0
             and gap > self.block_size_m + self.release_gap_m
             and tips_z > block[2] + self.block_size_m / 2
         )
@@ -167,12 +165,11 @@ class StackBlocks(Task):
         if placed:
             return False, 2
         lifted = block[2] - self.block_size_m / 2 > 0.01
-        return False, int(bool(self._held(v)[0]) or lifted)
+        return False, int(self.held(v) or lifted)
 
     def expert(self, states: FloatArray) -> FloatArray:
         """Scripted pick-and-place whose phase is read off each state (no memory)."""
-        v = self._views(states)
-        return self._grasper.action(v, *expert_targets(self, v))
+        return self._grasper.act(map(self.row, states), lambda v: expert_target(self, v))
 
     def close(self) -> None:
         """Release the expert's kinematics client, if one was opened."""
