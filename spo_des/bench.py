@@ -52,18 +52,24 @@ TARGETS = {"overhead": 0.15, "speedup": 1.7, "rss_mb": 500.0}
 
 
 class Stopwatch:
-    """Accumulated wall time of the calls wrapped by :meth:`wrap`."""
+    """Accumulated wall time of the calls wrapped by :meth:`wrap`; a wrapped call made
+    inside another one of the same stopwatch (``evaluate`` reading ``state``) is part
+    of the outer call's time, not counted twice."""
 
     def __init__(self) -> None:
         self.seconds = 0.0
+        self._depth = 0
 
     def wrap(self, function: Callable[..., Any]) -> Callable[..., Any]:
         def timed(*args: Any, **kwargs: Any) -> Any:
+            self._depth += 1
             start = time.perf_counter()
             try:
                 return function(*args, **kwargs)
             finally:
-                self.seconds += time.perf_counter() - start
+                self._depth -= 1
+                if self._depth == 0:
+                    self.seconds += time.perf_counter() - start
 
         return timed
 
