@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
+import multiprocessing
 import os
 import pstats
 import resource
@@ -143,13 +144,28 @@ def bench_strategy(scenario: Any, weights: Any, label: str, kind: str) -> dict[s
     }
 
 
+#: The World methods that are robot-side work but not physics: PyBullet queries and
+#: resets, motor commands, the task's geometry.
+ROBOT_METHODS = (
+    "state",
+    "evaluate",
+    "set_state",
+    "apply",
+    "peak_contact_force_n",
+    "push",
+    "reset",
+    "restore_clean",
+)
+
+
 def _time_robot(holders: list[Any]) -> Stopwatch:
-    """Time the robot-side bookkeeping of the edge world and the cloud's replica:
-    reading the state vector and evaluating the task (PyBullet queries, geometry)."""
+    """Time the robot-side work of the edge world and the cloud's replica other than
+    stepSimulation: reading and setting the state vector, motor commands, contact
+    queries, evaluating the task."""
     watch = Stopwatch()
     for holder in holders:
         world = getattr(holder, "world", holder)
-        for name in ("state", "evaluate"):
+        for name in ROBOT_METHODS:
             if hasattr(world, name):
                 setattr(world, name, watch.wrap(getattr(world, name)))
     return watch
@@ -217,6 +233,45 @@ def sweep_throughput(workers: int, jobs: list[Any]) -> SweepFigures:
     )
 
 
+CEILING_STEPS = 12_000  # stepSimulation calls per loop, about 1.5 s alone
+
+
+def _stepping_loop(barrier: Any, results: Any, steps: int) -> None:
+    """A bare PyBullet loop on the stack_blocks cell: no kernel, no Python around it."""
+    from spo_des.robot import World, make_task
+
+    task = make_task("stack_blocks")
+    world = World(task, control_dt_s=0.02, physics_substeps=5)
+    world.reset(generator(0, 0))
+    barrier.wait()  # the loops of one measurement start together
+    start = time.perf_counter()
+    for _ in range(steps):
+        pb.stepSimulation(physicsClientId=world.client)
+    results.put(time.perf_counter() - start)
+    world.close()
+    task.close()
+
+
+def machine_ceiling(steps: int = CEILING_STEPS) -> float:
+    """Two bare stepping loops at once against one alone: the speedup this machine's
+    cores give PyBullet itself (shared caches, memory bandwidth and the host's
+    scheduling take their share), the most any sweep of it can reach."""
+    context = multiprocessing.get_context("spawn")
+    seconds = {}
+    for count in (1, 2):
+        barrier, results = context.Barrier(count), context.Queue()
+        loops = [
+            context.Process(target=_stepping_loop, args=(barrier, results, steps))
+            for _ in range(count)
+        ]
+        for loop in loops:
+            loop.start()
+        seconds[count] = max(results.get() for _ in loops)
+        for loop in loops:
+            loop.join()
+    return 2.0 * seconds[1] / seconds[2]
+
+
 def _print_strategies(scenario: Any, weights: Any) -> list[float]:
     print(
         f"(a, b) scenario {scenario.name}: task {scenario.task}, {scenario.control.rate_hz:g} Hz,"
@@ -240,8 +295,10 @@ def _print_strategies(scenario: Any, weights: Any) -> list[float]:
         )
     print(
         "  overhead = (wall − physics)/physics, target ≤ "
-        f"{TARGETS['overhead']:.0%}; kernel = the same without the expert's and the robot's"
-        " bookkeeping time (state reads, task evaluation)"
+        f"{TARGETS['overhead']:.0%}; robot = World calls other than stepSimulation (state"
+        " reads and resets, motor commands, contact queries, task evaluation); kernel ="
+        " (wall − physics − expert − robot)/physics: the event loop, network, cloud, edge,"
+        " strategies and trace"
     )
     return kernels
 
@@ -258,9 +315,14 @@ def _print_sweep() -> None:
         print(f"{workers:<9}{f.wall_s:>8.2f}{f.rate:>12.2f}{f.start_s:>9.2f}{f.steady:>10.2f}"
               f"{f.cpu_per_episode:>15.2f}")  # fmt: skip
     one, two = figures[1], figures[2]
+    ceiling = machine_ceiling()
     print(
         f"  speedup 2 vs 1 worker: {two.rate / one.rate:.2f}× over the whole sweep,"
         f" {two.steady / one.steady:.2f}× once started (target ≥ {TARGETS['speedup']}×)"
+    )
+    print(
+        f"  machine ceiling: two bare stepSimulation loops at once run {ceiling:.2f}× as"
+        f" fast as one alone ({CEILING_STEPS} steps each, no simulator around them)"
     )
     print(
         "  start = until the first episode returns (spawn, imports, worlds, one episode);"

@@ -12,18 +12,31 @@ _TRACE_COLUMNS = [f.name for f in TICK_SCHEMA if f.name not in ("point", "strate
 
 
 class TickTrace:
-    """Appends one row per control tick; ``t_s`` is derived from the integer µs time."""
+    """Keeps one row per control tick (its keyword arguments, as given) and makes the
+    columns once, at the end; ``t_s`` is derived from the integer µs time."""
 
     def __init__(self) -> None:
-        self.columns: dict[str, list[Any]] = {name: [] for name in _TRACE_COLUMNS}
+        self._rows: list[dict[str, Any]] = []
+        self._times_us: list[int] = []
 
     def append(self, *, t_us: int, **values: Any) -> None:
-        self.columns["t_s"].append(t_us / 1_000_000)
-        for name, value in values.items():
-            self.columns[name].append(value)
+        self._times_us.append(t_us)
+        self._rows.append(values)
 
     def __len__(self) -> int:
-        return len(self.columns["tick"])
+        return len(self._rows)
+
+    @property
+    def columns(self) -> dict[str, list[Any]]:
+        """Column name → one value per tick, in the schema's order."""
+        return {
+            name: (
+                [t / 1_000_000 for t in self._times_us]
+                if name == "t_s"
+                else [row[name] for row in self._rows]
+            )
+            for name in _TRACE_COLUMNS
+        }
 
     def to_table(self, *, point: int, strategy: str, replicate: int) -> pa.Table:
         n = len(self)

@@ -25,6 +25,7 @@ from spo_des.robot.task import N_ARM_JOINTS, Task
 R = TypeVar("R")
 
 GRAVITY_M_S2 = 9.81
+_ARM_VEL_LIMIT = panda.ARM_VEL_LIMIT.tolist()
 
 
 @dataclass(frozen=True)
@@ -95,6 +96,7 @@ class World:
         self._couple_fingers()
         self.objects: dict[str, int] = {}
         self.gripper_cmd = panda.GRIPPER_OPEN
+        self._finger_target: float | None = None  # what the finger motors were last given
         self._state: FloatArray | None = None
         task.build_scene(self)
         self._comp = task.components()
@@ -176,6 +178,7 @@ class World:
         """
         cid = self.client
         pb.restoreState(self._clean, physicsClientId=cid)
+        self._finger_target = None
         for name, body in self.objects.items():
             group, mask = (1, -1) if name in self._movable else (2, -3)
             pb.setCollisionFilterGroupMask(body, -1, group, mask, physicsClientId=cid)
@@ -230,6 +233,7 @@ class World:
         # PyBullet reads a list of floats several times faster than a numpy array.
         values = state.tolist()
         pb.restoreState(self._clean, physicsClientId=cid)
+        self._finger_target = None
         q = values[c["joint_pos"]] + values[c["fingers"]]
         dq = values[c["joint_vel"]] + values[c["finger_vel"]]
         self._reset_joints(q, dq)
@@ -255,8 +259,11 @@ class World:
     @_changes_world
     def apply(self, action: FloatArray) -> None:
         """Command the servo for the next ``step``: arm joint velocities, gripper open/close."""
-        velocities = np.clip(action[:N_ARM_JOINTS], -panda.ARM_VEL_LIMIT, panda.ARM_VEL_LIMIT)
-        self._command(velocities.tolist(), float(action[N_ARM_JOINTS]))
+        velocities = [
+            min(max(v, -limit), limit)  # np.clip's result, without its per-call cost
+            for v, limit in zip(action[:N_ARM_JOINTS].tolist(), _ARM_VEL_LIMIT, strict=True)
+        ]
+        self._command(velocities, float(action[N_ARM_JOINTS]))
 
     def _command(self, velocities: list[float], gripper: float) -> None:
         """Arm joint velocities (already within the limits) and the gripper's sign."""
@@ -271,6 +278,9 @@ class World:
         )
         self.gripper_cmd = panda.GRIPPER_OPEN if gripper > 0 else panda.GRIPPER_CLOSED
         target = panda.FINGER_OPEN_M if self.gripper_cmd > 0 else panda.FINGER_CLOSED_M
+        if target == self._finger_target:
+            return  # the finger motors already hold this target (forgotten on restoreState)
+        self._finger_target = target
         for joint in panda.FINGER_JOINTS:
             pb.setJointMotorControl2(
                 self.robot,
