@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pybullet as pb
 
 from spo_des.episode import EpisodeKey, run_episode
@@ -252,10 +253,15 @@ def _stepping_loop(barrier: Any, results: Any, steps: int) -> None:
     task.close()
 
 
-def machine_ceiling(steps: int = CEILING_STEPS) -> float:
+def machine_ceiling(steps: int = CEILING_STEPS, repeats: int = 3) -> float:
     """Two bare stepping loops at once against one alone: the speedup this machine's
     cores give PyBullet itself (shared caches, memory bandwidth and the host's
-    scheduling take their share), the most any sweep of it can reach."""
+    scheduling take their share), the most any sweep of it can reach. The median of
+    ``repeats`` measurements: on a shared machine one varies by a third."""
+    return float(np.median([_ceiling_once(steps) for _ in range(repeats)]))
+
+
+def _ceiling_once(steps: int) -> float:
     context = multiprocessing.get_context("spawn")
     seconds = {}
     for count in (1, 2):
@@ -322,7 +328,8 @@ def _print_sweep() -> None:
     )
     print(
         f"  machine ceiling: two bare stepSimulation loops at once run {ceiling:.2f}× as"
-        f" fast as one alone ({CEILING_STEPS} steps each, no simulator around them)"
+        f" fast as one alone ({CEILING_STEPS} steps each, no simulator around them; median"
+        " of 3)"
     )
     print(
         "  start = until the first episode returns (spawn, imports, worlds, one episode);"
