@@ -12,6 +12,7 @@ from spo_des.scenario.errors import ScenarioError
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILURES = 1
+EXIT_INTERRUPTED = 130  # the shell's code for a process ended by Ctrl-C
 SCENARIO_DIR = Path("scenarios")
 
 
@@ -157,6 +158,14 @@ def _run(args: argparse.Namespace) -> int:
     except WorkersKeepDying as error:
         print(f"spo-des: error: {error}", file=sys.stderr)
         return EXIT_FAILURES
+    except KeyboardInterrupt:
+        bar.close()
+        print(
+            f"spo-des: interrupted; the episodes committed so far are kept in {out}:"
+            f" continue with `spo-des run {args.scenario} --out {out} --resume`",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
     finally:
         bar.close()
     print(f"results: {summary.folder}")

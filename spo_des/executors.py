@@ -151,6 +151,9 @@ def serve(connection: Connection) -> None:
     """A local worker: run each job received on ``connection``, send its outcome back,
     until told to stop (None) or until the run's process is gone (end of file)."""
     single_threaded()
+    # Ctrl-C reaches every process of the terminal's group: the run handles it (it
+    # terminates its workers), so a worker does not print a traceback of its own.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     # End of file or a broken pipe: the run's process is gone (killed), and nobody
     # would read a result, so the worker ends rather than outlive it.
     with EpisodeResources() as resources, contextlib.suppress(EOFError, OSError):

@@ -204,3 +204,32 @@ def test_workers_end_when_the_run_is_killed_alone(scenario_file, tmp_path):
         process.wait()
         with contextlib.suppress(ProcessLookupError):
             os.killpg(process.pid, signal.SIGKILL)
+
+
+def test_ctrl_c_stops_the_run_cleanly_and_resume_completes_it(scenario_file, reference, tmp_path):
+    """SIGINT to the whole group, as a terminal's Ctrl-C sends it: one message, no
+    traceback from the run or its workers, no worker left, and --resume finishes."""
+    out = tmp_path / "run"
+    command = _command(scenario_file, out, "--jobs", "2")
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                               text=True, start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and process.poll() is None:
+            if (out / "parts").is_dir() and _committed(out):
+                break
+            time.sleep(0.05)
+        workers = _children(process.pid)
+        os.killpg(process.pid, signal.SIGINT)
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    assert process.returncode == 130, stderr
+    assert "spo-des: interrupted; the episodes committed so far are kept" in stderr
+    assert "Traceback" not in stderr
+    assert not any(_running(pid) for pid in workers)
+    resumed = _run_cli(_command(scenario_file, out, "--jobs", "2", "--resume"))
+    assert resumed.returncode == 0, resumed.stderr
+    assert _files(out) == reference
