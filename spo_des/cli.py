@@ -189,7 +189,7 @@ class _Bar:
 
     The first update sets the bar's start: episodes skipped on resume are shown as
     done but do not count toward the rate, so the ETA reflects this run's speed.
-    Updates arrive one per episode (from Dask, in bursts as its batches finish).
+    Updates arrive one per episode.
     """
 
     def __init__(self, name: str) -> None:

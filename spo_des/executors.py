@@ -6,8 +6,9 @@ bytes never depend on which executor ran them or on how many workers it had.
 
 Building a worker's PyBullet worlds costs about as much as a short episode, so every
 executor lets one set of worlds serve many episodes: this process keeps one for the
-whole run, a local worker process keeps its own until the run ends, and a Dask task
-takes a batch of consecutive jobs (a cluster's workers are not ours to keep state in).
+whole run, a local worker process keeps its own until the run ends, and a Dask worker
+keeps one per thread in a worker plugin registered for the run
+(``spo_des.dask_worker``). Every executor hands out one episode at a time.
 
 Fault injection, so the failure paths can be exercised on a real run (read where the
 episode runs, never elsewhere; both take comma-separated episode names such as
@@ -25,6 +26,7 @@ import os
 import signal
 import sys
 import traceback
+import uuid
 from collections import deque
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -45,8 +47,6 @@ FAIL_EPISODE_ENV = "SPO_DES_FAIL_EPISODE"
 #: unlucky but broken (they cannot start, say): the run stops instead of respawning.
 MAX_DEATHS_IN_A_ROW = 5
 KILL_EPISODE_ENV = "SPO_DES_KILL_EPISODE"
-#: Dask batches: big enough to amortise building worlds, small enough to balance.
-MAX_BATCH = 5
 EXECUTORS = ("local", "dask")
 #: Math libraries use one thread per worker: workers are the parallelism, and a
 #: thread count that differs between executors could change float summation order.
@@ -104,21 +104,6 @@ def single_threaded() -> None:
     torch = sys.modules.get("torch")
     if torch is not None:
         torch.set_num_threads(1)
-
-
-def execute_batch(batch: Sequence[EpisodeJob]) -> list[Outcome]:
-    """Run a few jobs in one worker, sharing its PyBullet worlds between them."""
-    single_threaded()
-    with EpisodeResources() as resources:
-        return [execute(job, resources) for job in batch]
-
-
-def batches(jobs: Sequence[EpisodeJob], workers: int) -> list[list[EpisodeJob]]:
-    """Consecutive jobs in groups: big enough to amortise building worlds (three URDF
-    loads, once per batch), small enough that every worker gets at least two batches,
-    so the workers stay busy to the end and the progress bar moves."""
-    size = max(1, min(MAX_BATCH, len(jobs) // (2 * max(1, workers))))
-    return [list(jobs[i : i + size]) for i in range(0, len(jobs), size)]
 
 
 class Executor(Protocol):
@@ -325,13 +310,23 @@ class DaskCluster:
                 silence_logs=logging.WARNING,
             )
             client = Client(cluster)
+        # A name of this run's own: runs sharing a cluster keep their worlds apart.
+        name = f"spo-des-worlds-{uuid.uuid4().hex}"
         try:
-            # pure=False: two equal batches (a rerun) must still run, not be deduplicated
-            groups = batches(jobs, self._workers)
-            futures = [client.submit(execute_batch, group, pure=False) for group in groups]
+            from spo_des.dask_worker import EpisodeResourcesPlugin, run_job
+
+            client.register_plugin(EpisodeResourcesPlugin(name), name=name)
+            # pure=False: two equal jobs (a rerun) must still run, not be deduplicated
+            futures = {client.submit(run_job, job, name, pure=False): job for job in jobs}
             for future in as_completed(futures):
-                yield from future.result()
+                try:
+                    outcome: Outcome = future.result()
+                except Exception:  # the task never returned (its worker died, say)
+                    outcome = (futures[future].key, None, None, traceback.format_exc())
+                yield outcome
         finally:
+            with contextlib.suppress(Exception):  # the cluster may be gone already
+                client.unregister_worker_plugin(name)
             client.close()
             if cluster is not None:
                 cluster.close()

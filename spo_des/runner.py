@@ -18,15 +18,7 @@ from typing import Any
 import pyarrow as pa
 
 from spo_des.episode import EpisodeKey
-from spo_des.executors import (
-    EpisodeJob,
-    Executor,
-    Outcome,
-    batches,
-    execute,
-    execute_batch,
-    make_executor,
-)
+from spo_des.executors import EpisodeJob, Executor, Outcome, execute, make_executor
 from spo_des.results import EPISODE_SCHEMA, FAILURE_SCHEMA, TICK_SCHEMA
 from spo_des.run_folder import RunFolder
 from spo_des.storage import atomic_write_table, read_table
@@ -36,9 +28,7 @@ __all__ = [
     "Outcome",
     "Progress",
     "RunSummary",
-    "batches",
     "execute",
-    "execute_batch",
     "join_parts",
     "plan_jobs",
     "run_jobs",

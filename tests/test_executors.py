@@ -6,9 +6,15 @@ import pyarrow.parquet as pq
 import pytest
 from helpers import scenario
 
-from spo_des.executors import DaskCluster, InProcess, LocalProcesses, make_executor
+from spo_des.executors import (
+    KILL_EPISODE_ENV,
+    DaskCluster,
+    InProcess,
+    LocalProcesses,
+    make_executor,
+)
 from spo_des.run_folder import RunFolder
-from spo_des.runner import batches, plan_jobs, run_jobs
+from spo_des.runner import plan_jobs, run_jobs
 from spo_des.study import Calibrator
 
 # 2 sweep points × 2 strategies × 1 replicate: 4 short episodes with jitter and outages.
@@ -75,14 +81,22 @@ def test_a_dask_local_cluster_gives_the_same_bytes(jobs, reference, tmp_path):
     assert _run(tmp_path, jobs, DaskCluster(2)) == reference
 
 
-def test_batches_keep_every_job_once_and_in_order(jobs):
-    many = jobs * 11  # 44 jobs
-    for workers in (1, 2, 8):
-        groups = batches(many, workers)
-        assert [job for group in groups for job in group] == many
-    assert [len(g) for g in batches(many, 2)] == [5] * 8 + [4]
-    assert [len(g) for g in batches(many, 8)] == [2] * 22
-    assert [len(g) for g in batches(jobs, 2)] == [1] * 4
+def test_a_dask_worker_killed_mid_episode_costs_only_that_episode(
+    jobs, reference, tmp_path, monkeypatch
+):
+    """Dask retries the task on another worker, which dies too; the episode is then
+    recorded as failed and the other three are intact."""
+    monkeypatch.setenv(KILL_EPISODE_ENV, "p001-spo-r000")
+    folder = RunFolder(tmp_path)
+    folder.scenario_name = "executors"
+    summary = run_jobs(folder, jobs, executor=DaskCluster(2))
+    assert summary.ran == 3
+    assert [name for name, _ in summary.failures] == ["p001-spo-r000"]
+    assert "KilledWorker" in summary.failures[0][1]
+    (tmp_path / "ref.parquet").write_bytes(reference["episodes.parquet"])
+    expected = [r for r in pq.read_table(tmp_path / "ref.parquet").to_pylist()
+                if (r["point"], r["strategy"]) != (1, "spo")]  # fmt: skip
+    assert pq.read_table(tmp_path / "episodes.parquet").to_pylist() == expected
 
 
 def test_make_executor_picks_by_name_and_count():
