@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -13,6 +14,7 @@ from spo_des.scenario.errors import ScenarioError
 EXIT_BAD_INPUT = 2
 EXIT_FAILURES = 1
 EXIT_INTERRUPTED = 130  # the shell's code for a process ended by Ctrl-C
+EXIT_TERMINATED = 143  # … and by SIGTERM
 SCENARIO_DIR = Path("scenarios")
 
 
@@ -145,6 +147,9 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     executor = make_executor(args.executor, args.jobs, args.scheduler)
     bar = _Bar(scenario.name)
+    # A batch system's time limit sends SIGTERM: end as Ctrl-C does (workers stopped,
+    # committed episodes kept, the resume command printed), with SIGTERM's status.
+    signal.signal(signal.SIGTERM, _terminated)
     try:
         summary = run_scenario(
             scenario,
@@ -158,15 +163,16 @@ def _run(args: argparse.Namespace) -> int:
     except WorkersKeepDying as error:
         print(f"spo-des: error: {error}", file=sys.stderr)
         return EXIT_FAILURES
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Terminated) as stop:
         bar.close()
         print(
             f"spo-des: interrupted; the episodes committed so far are kept in {out}:"
             f" continue with `spo-des run {args.scenario} --out {out} --resume`",
             file=sys.stderr,
         )
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if isinstance(stop, Terminated) else EXIT_INTERRUPTED
     finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
         bar.close()
     print(f"results: {summary.folder}")
     if not args.no_report:
@@ -182,6 +188,14 @@ def _run(args: argparse.Namespace) -> int:
             print(f"  {name}: {last_line}", file=sys.stderr)
         return EXIT_FAILURES
     return 0
+
+
+class Terminated(Exception):
+    """The run received SIGTERM."""
+
+
+def _terminated(signum: int, frame: object) -> None:
+    raise Terminated
 
 
 class _Bar:

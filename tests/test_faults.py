@@ -233,3 +233,28 @@ def test_ctrl_c_stops_the_run_cleanly_and_resume_completes_it(scenario_file, ref
     resumed = _run_cli(_command(scenario_file, out, "--jobs", "2", "--resume"))
     assert resumed.returncode == 0, resumed.stderr
     assert _files(out) == reference
+
+
+def test_sigterm_to_the_run_ends_it_like_ctrl_c(scenario_file, tmp_path):
+    """A batch system's time limit: SIGTERM to the run's process alone."""
+    out = tmp_path / "run"
+    command = _command(scenario_file, out, "--jobs", "2")
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                               text=True, start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and process.poll() is None:
+            if (out / "parts").is_dir() and _committed(out):
+                break
+            time.sleep(0.05)
+        workers = _children(process.pid)
+        process.terminate()
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    assert process.returncode == 143, stderr
+    assert "spo-des: interrupted; the episodes committed so far are kept" in stderr
+    assert "Traceback" not in stderr
+    assert not any(_running(pid) for pid in workers)
