@@ -1,11 +1,14 @@
 """``make bench``: real-time factor, overhead over bare physics, sweep throughput, memory.
 
 (a) For each strategy on ``stack_blocks`` with the oracle, one episode runs on one
-core with its worlds already built (as in a sweep, where a worker reuses them).
-(b) Every stepSimulation call of that episode is timed where it is made: the physics
-a physics-only loop making the same calls on the same states would cost. Overhead =
-(episode wall − physics) / physics; the expert's own time (the oracle policy, queried
-on every predicted state) is shown apart, since it is a model cost, not the kernel's.
+core with its worlds already built and one episode run before (as in a sweep, where a
+worker reuses them); of two timed runs, the one with the least wall time is kept.
+(b) Every physics step of that episode is timed where it is made (``World.step``, the
+only caller of stepSimulation, for the edge world and the oracle's replica): the
+physics a physics-only loop making the same calls on the same states would cost.
+Overhead = (episode wall − physics) / physics; the expert's own time (the oracle
+policy, queried on every predicted state, a model cost rather than the kernel's) and
+the robot's other PyBullet work are shown apart.
 (c) A sweep of whole episodes runs on one and on two local worker processes, as
 ``spo-des run --jobs N`` runs it: episodes per second, the start-up before the first
 episode returns, and the speedup. (d) The peak resident memory of any worker process.
@@ -106,43 +109,17 @@ class TimedResources(EpisodeResources):
 
 
 @contextmanager
-def timed_physics() -> Iterator[Stopwatch]:
-    """Time every ``pybullet.stepSimulation`` call made inside the block."""
-    watch, original = Stopwatch(), pb.stepSimulation
-    pb.stepSimulation = watch.wrap(original)
+def _timed(worlds: list[Any], names: Sequence[str]) -> Iterator[Stopwatch]:
+    """Time the calls of the named methods of these worlds made inside the block."""
+    watch = Stopwatch()
+    wrapped = [(w, name) for w in worlds for name in names if hasattr(w, name)]
+    for world, name in wrapped:
+        setattr(world, name, watch.wrap(getattr(world, name)))
     try:
         yield watch
     finally:
-        pb.stepSimulation = original
-
-
-def bench_strategy(scenario: Any, weights: Any, label: str, kind: str) -> dict[str, float]:
-    key = EpisodeKey(0, "", label, kind, 0)
-    with TimedResources() as resources:
-        # Built and used once before timing, as a sweep's worker has them after its
-        # first episode (the expert builds its IK arm on first use).
-        world, (policy, world_model) = resources.edge_world(scenario), resources.models(scenario)
-        world.reset(generator(0, 0))
-        policy.act(world.state()[None, :])
-        resources.expert.seconds = 0.0
-        robot = _time_robot([world, world_model])
-        with timed_physics() as physics:
-            start = time.perf_counter()
-            result = run_episode(scenario, key, weights, resources)
-            wall = time.perf_counter() - start
-        expert = resources.expert.seconds
-    sim_s = float(result.row["sim_time_s"])
-    return {
-        "sim_s": sim_s,
-        "wall_s": wall,
-        "rtf": sim_s / wall,
-        "steps": result.physics_steps,
-        "physics_s": physics.seconds,
-        "expert_s": expert,
-        "robot_s": robot.seconds,
-        "overhead": (wall - physics.seconds) / physics.seconds,
-        "kernel": (wall - physics.seconds - expert - robot.seconds) / physics.seconds,
-    }
+        for world, name in wrapped:
+            delattr(world, name)  # the class's method again
 
 
 #: The World methods that are robot-side work but not physics: PyBullet queries and
@@ -159,17 +136,44 @@ ROBOT_METHODS = (
 )
 
 
-def _time_robot(holders: list[Any]) -> Stopwatch:
-    """Time the robot-side work of the edge world and the cloud's replica other than
-    stepSimulation: reading and setting the state vector, motor commands, contact
-    queries, evaluating the task."""
-    watch = Stopwatch()
-    for holder in holders:
-        world = getattr(holder, "world", holder)
-        for name in ROBOT_METHODS:
-            if hasattr(world, name):
-                setattr(world, name, watch.wrap(getattr(world, name)))
-    return watch
+#: Timed runs per strategy; the one with the least wall time is kept (the machine is
+#: shared, and a run's figures are only compared with each other).
+REPEATS = 2
+
+
+def bench_strategy(scenario: Any, weights: Any, label: str, kind: str) -> dict[str, float]:
+    key = EpisodeKey(0, "", label, kind, 0)
+    with TimedResources() as resources:
+        # A sweep's worker has its worlds built and has run episodes before.
+        world, (policy, world_model) = resources.edge_world(scenario), resources.models(scenario)
+        world.reset(generator(0, 0))
+        policy.act(world.state()[None, :])
+        run_episode(scenario, key, weights, resources)
+        # ``World.step`` is the only caller of stepSimulation: timing it per tick
+        # (a loop of ``physics_substeps`` calls) costs the timers less than timing
+        # every call, and leaves a few µs of loop per tick on the physics side.
+        worlds = [getattr(holder, "world", holder) for holder in (world, world_model)]
+        runs = []
+        for _ in range(REPEATS):
+            resources.expert.seconds = 0.0
+            with _timed(worlds, ("step",)) as physics, _timed(worlds, ROBOT_METHODS) as robot:
+                start = time.perf_counter()
+                result = run_episode(scenario, key, weights, resources)
+                wall = time.perf_counter() - start
+            runs.append((wall, physics.seconds, resources.expert.seconds, robot.seconds))
+    wall, physics_s, expert, robot_s = min(runs)
+    sim_s = float(result.row["sim_time_s"])
+    return {
+        "sim_s": sim_s,
+        "wall_s": wall,
+        "rtf": sim_s / wall,
+        "steps": result.physics_steps,
+        "physics_s": physics_s,
+        "expert_s": expert,
+        "robot_s": robot_s,
+        "overhead": (wall - physics_s) / physics_s,
+        "kernel": (wall - physics_s - expert - robot_s) / physics_s,
+    }
 
 
 def _children_peak_rss_mb() -> float:
