@@ -43,10 +43,10 @@ from spo_des.results import EPISODE_SCHEMA
 log = logging.getLogger(__name__)
 
 FAIL_EPISODE_ENV = "SPO_DES_FAIL_EPISODE"
+KILL_EPISODE_ENV = "SPO_DES_KILL_EPISODE"
 #: Local workers dying this many times with no episode returned in between are not
 #: unlucky but broken (they cannot start, say): the run stops instead of respawning.
 MAX_DEATHS_IN_A_ROW = 5
-KILL_EPISODE_ENV = "SPO_DES_KILL_EPISODE"
 EXECUTORS = ("local", "dask")
 #: Math libraries use one thread per worker: workers are the parallelism, and a
 #: thread count that differs between executors could change float summation order.
