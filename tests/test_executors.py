@@ -8,9 +8,11 @@ from helpers import scenario
 
 from spo_des.executors import (
     KILL_EPISODE_ENV,
+    MAX_DEATHS_IN_A_ROW,
     DaskCluster,
     InProcess,
     LocalProcesses,
+    WorkersKeepDying,
     make_executor,
 )
 from spo_des.run_folder import RunFolder
@@ -97,6 +99,18 @@ def test_a_dask_worker_killed_mid_episode_costs_only_that_episode(
     expected = [r for r in pq.read_table(tmp_path / "ref.parquet").to_pylist()
                 if (r["point"], r["strategy"]) != (1, "spo")]  # fmt: skip
     assert pq.read_table(tmp_path / "episodes.parquet").to_pylist() == expected
+
+
+def test_local_workers_that_keep_dying_stop_the_run(jobs, monkeypatch):
+    """Every episode kills its worker: after a few deaths in a row the run stops with
+    a clear error instead of respawning workers for every remaining episode."""
+    monkeypatch.setenv(KILL_EPISODE_ENV, ",".join(job.key.name for job in jobs))
+    outcomes = []
+    with pytest.raises(WorkersKeepDying, match=f"{MAX_DEATHS_IN_A_ROW} local worker processes"):
+        for outcome in LocalProcesses(1).run(jobs * 2):  # 8 jobs, all fatal
+            outcomes.append(outcome)
+    assert len(outcomes) == MAX_DEATHS_IN_A_ROW - 1
+    assert all(error.startswith("WorkerDied:") for *_, error in outcomes)
 
 
 def test_make_executor_picks_by_name_and_count():
