@@ -39,6 +39,9 @@ GRIP_FORCE_N = 20.0
 FINGER_COUPLING_FORCE_N = 50.0
 GRIPPER_OPEN = 1.0
 GRIPPER_CLOSED = -1.0
+#: The finger pads' gap is the sum of the two finger positions minus this (measured:
+#: closed on the 4.5 cm cube, the fingers sit at 2 × 0.0236 m).
+PAD_GAP_OFFSET_M = 0.0022
 #: Hand plus both fingers: the mass an impulse on the end-effector is taken to move.
 EE_MASS_KG = 1.01
 

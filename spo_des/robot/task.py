@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from spo_des.models.protocols import FloatArray
+from spo_des.robot import panda
 
 if TYPE_CHECKING:
     from spo_des.robot.world import World
@@ -97,6 +98,16 @@ class Task(ABC):
     def state_names(self) -> tuple[str, ...]:
         """One name per scalar of the state vector."""
         return tuple(n for _, names in self.layout() for n in names)
+
+    @staticmethod
+    def pad_gap(v: Row) -> float:
+        """The gap between the finger pads (m) in the state row ``v``."""
+        return sum(v["fingers"]) - panda.PAD_GAP_OFFSET_M
+
+    @staticmethod
+    def gripper_closed(v: Row) -> bool:
+        """The gripper is commanded closed in the state row ``v``."""
+        return v["gripper_cmd"][0] < 0
 
     def components(self) -> dict[str, slice]:
         """Named groups of the state vector, so a report can say which broke the tube."""

@@ -94,8 +94,6 @@ class InsertOntoSquarePeg(Task):
     insert_depth_m = 0.02
     level_tol_rad = 0.15
     aligned_tol_m = 0.003
-    #: Gap between the finger pads is the finger sum minus this (as for StackBlocks).
-    finger_gap_offset_m = 0.0022
     release_gap_m = 0.01
 
     hover_m = 0.08
@@ -199,10 +197,10 @@ class InsertOntoSquarePeg(Task):
         """Fingers closed across the ring's outside, the ring centred between the pads."""
         ring, ee = v["ring.pose"], v["ee_pose"]
         between = distance_xy(ring, ee) < 0.015 and abs(ring[2] - ee[2]) < 0.02
-        gap = sum(v["fingers"]) - self.finger_gap_offset_m
+        gap = self.pad_gap(v)
         width = 2 * self.ring_outer_half_m
         squeezing = width - 0.01 < gap < width + 0.004
-        return between and squeezing and v["gripper_cmd"][0] < 0
+        return between and squeezing and self.gripper_closed(v)
 
     def sensors(self, v: Row) -> list[bool]:
         """Four flags: does the ring's wall cover each point beside the target peg's faces?"""

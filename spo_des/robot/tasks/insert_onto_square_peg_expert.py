@@ -40,8 +40,8 @@ class Scene(NamedTuple):
             ee_yaw=yaw_of(ee[3:]),
             ring_yaw=yaw_of(ring[3:]),
             peg_yaw=yaw_of(peg[3:]),
-            gap=sum(v["fingers"]) - task.finger_gap_offset_m,
-            closed=v["gripper_cmd"][0] < 0,
+            gap=task.pad_gap(v),
+            closed=task.gripper_closed(v),
         )
 
 

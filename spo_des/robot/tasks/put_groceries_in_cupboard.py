@@ -93,8 +93,6 @@ class PutGroceriesInCupboard(Task):
     yaw_jitter_rad = 0.12
     min_gap_m = 0.03
 
-    #: Gap between the finger pads is the finger sum minus this (as for StackBlocks).
-    finger_gap_offset_m = 0.0022
     release_gap_m = 0.01
     #: Tall items are grasped this far below their top; short ones at their centre.
     grasp_below_top_m = 0.025
@@ -155,8 +153,8 @@ class PutGroceriesInCupboard(Task):
 
     def held(self, v: Row) -> list[bool]:
         """Per item: fingers commanded closed and squeezing the item between the pads."""
-        gap = sum(v["fingers"]) - self.finger_gap_offset_m
-        closed = v["gripper_cmd"][0] < 0
+        gap = self.pad_gap(v)
+        closed = self.gripper_closed(v)
         return [
             between and closed and 2 * item.half_w - 0.01 < gap < 2 * item.half_w + 0.004
             for between, item in zip(self.between_pads(v), self._items, strict=True)
@@ -179,7 +177,7 @@ class PutGroceriesInCupboard(Task):
         """(all inside and released, number of items inside)."""
         v = self.row(state)
         inside = self.inside(v)
-        gap = sum(v["fingers"]) - self.finger_gap_offset_m
+        gap = self.pad_gap(v)
         between = self.between_pads(v)
         widths = [2 * item.half_w for item, b in zip(self._items, between, strict=True) if b]
         apart = gap > max([0.0, *widths]) + self.release_gap_m

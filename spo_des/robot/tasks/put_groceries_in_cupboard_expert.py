@@ -62,8 +62,8 @@ class Scene(NamedTuple):
             round_=constants.round_,
             slot=[cup[0] + constants.slot[0], cup[1] + constants.slot[1]],
             front_x=cup[0],
-            gap=sum(v["fingers"]) - task.finger_gap_offset_m,
-            closed=v["gripper_cmd"][0] < 0,
+            gap=task.pad_gap(v),
+            closed=task.gripper_closed(v),
         )
 
     def fully_open(self) -> bool:

@@ -73,9 +73,6 @@ class StackBlocks(Task):
     place_tol_z_m = 0.006
     rest_speed_m_s = 0.03
     release_gap_m = 0.01
-    #: The finger pads' gap is the sum of the two finger positions minus this
-    #: (measured: closed on the 4.5 cm cube, the fingers sit at 2 × 0.0236 m).
-    finger_gap_offset_m = 0.0022
     #: The fingertips reach this far below the grasp point.
     fingertip_depth_m = 0.0115
 
@@ -143,9 +140,9 @@ class StackBlocks(Task):
         """Fingers closed on the cube, with the cube between the pads."""
         block, ee = v["block.pose"], v["ee_pose"]
         between = distance_xy(block, ee) < 0.015 and abs(block[2] - ee[2]) < 0.02
-        gap = sum(v["fingers"]) - self.finger_gap_offset_m
+        gap = self.pad_gap(v)
         squeezing = self.block_size_m - 0.01 < gap < self.block_size_m + 0.004
-        return between and squeezing and v["gripper_cmd"][0] < 0
+        return between and squeezing and self.gripper_closed(v)
 
     def evaluate(self, state: FloatArray) -> tuple[bool, int]:
         """Success and the furthest sub-goal stage (see the class docstring)."""
@@ -153,7 +150,7 @@ class StackBlocks(Task):
         block = v["block.pose"]
         resting = math.hypot(*v["block.vel"][:3]) < self.rest_speed_m_s
         placed = self.on_base(v) and resting
-        gap = sum(v["fingers"]) - self.finger_gap_offset_m
+        gap = self.pad_gap(v)
         tips_z = v["ee_pose"][2] - self.fingertip_depth_m
         released = (
             v["gripper_cmd"][0] > 0

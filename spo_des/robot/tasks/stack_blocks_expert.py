@@ -41,8 +41,8 @@ class Scene(NamedTuple):
             ee_yaw=yaw_of(ee[3:]),
             block_yaw=yaw_of(block[3:]),
             base_yaw=yaw_of(base[3:]),
-            gap=sum(v["fingers"]) - task.finger_gap_offset_m,
-            closed=v["gripper_cmd"][0] < 0,
+            gap=task.pad_gap(v),
+            closed=task.gripper_closed(v),
         )
 
 
