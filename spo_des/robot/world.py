@@ -164,6 +164,11 @@ class World:
         """Forget every contact history: a reused world then behaves as a fresh one."""
         self._restore_clean()
 
+    def _restore_snapshot(self) -> None:
+        """The clean snapshot's bodies and motors; the finger target kept is stale."""
+        pb.restoreState(self._clean, physicsClientId=self.client)
+        self._finger_target = None
+
     def _restore_clean(self) -> None:
         """Back to the clean snapshot, with no contact manifold of a task object left.
 
@@ -177,8 +182,7 @@ class World:
         then carries the same contact history as the edge and predicts it exactly.
         """
         cid = self.client
-        pb.restoreState(self._clean, physicsClientId=cid)
-        self._finger_target = None
+        self._restore_snapshot()
         for name, body in self.objects.items():
             group, mask = (1, -1) if name in self._movable else (2, -3)
             pb.setCollisionFilterGroupMask(body, -1, group, mask, physicsClientId=cid)
@@ -232,8 +236,7 @@ class World:
         cid = self.client
         # PyBullet reads a list of floats several times faster than a numpy array.
         values = state.tolist()
-        pb.restoreState(self._clean, physicsClientId=cid)
-        self._finger_target = None
+        self._restore_snapshot()
         q = values[c["joint_pos"]] + values[c["fingers"]]
         dq = values[c["joint_vel"]] + values[c["finger_vel"]]
         self._reset_joints(q, dq)
