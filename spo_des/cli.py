@@ -150,6 +150,7 @@ def _run(args: argparse.Namespace) -> int:
     # A batch system's time limit sends SIGTERM: end as Ctrl-C does (workers stopped,
     # committed episodes kept, the resume command printed), with SIGTERM's status.
     signal.signal(signal.SIGTERM, _terminated)
+    stopped: tuple[str, int] | None = None  # (message, exit status), once the bar is closed
     try:
         summary = run_scenario(
             scenario,
@@ -161,19 +162,19 @@ def _run(args: argparse.Namespace) -> int:
             executor=executor,
         )
     except WorkersKeepDying as error:
-        print(f"spo-des: error: {error}", file=sys.stderr)
-        return EXIT_FAILURES
+        stopped = f"spo-des: error: {error}", EXIT_FAILURES
     except (KeyboardInterrupt, Terminated) as stop:
-        bar.close()
-        print(
+        message = (
             f"spo-des: interrupted; the episodes committed so far are kept in {out}:"
-            f" continue with `spo-des run {args.scenario} --out {out} --resume`",
-            file=sys.stderr,
+            f" continue with `spo-des run {args.scenario} --out {out} --resume`"
         )
-        return EXIT_TERMINATED if isinstance(stop, Terminated) else EXIT_INTERRUPTED
+        stopped = message, EXIT_TERMINATED if isinstance(stop, Terminated) else EXIT_INTERRUPTED
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         bar.close()
+    if stopped is not None:
+        print(stopped[0], file=sys.stderr)
+        return stopped[1]
     print(f"results: {summary.folder}")
     if not args.no_report:
         print(f"summary: {summary.folder / 'report' / 'summary.md'}")

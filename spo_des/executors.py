@@ -214,8 +214,9 @@ class _Pool:
             self.replace(worker)
 
     def replace(self, worker: _Worker) -> None:
+        """A dead worker's place to a new one, if there is work left."""
         self.workers.remove(worker)
-        worker.process.join(timeout=5.0)
+        worker.process.join(timeout=5.0)  # at once: it is dead
         worker.connection.close()
         if self.pending:
             self.start()
@@ -235,7 +236,7 @@ class _Pool:
             try:
                 outcome: Outcome = worker.connection.recv()
             except (EOFError, OSError):
-                outcome = _died(job, worker.process)
+                outcome = _died(job, worker.process)  # reaps it: its exit code is known
                 self.deaths_in_a_row += 1
                 if self.deaths_in_a_row >= MAX_DEATHS_IN_A_ROW:
                     raise WorkersKeepDying(
