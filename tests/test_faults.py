@@ -12,7 +12,9 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pyarrow.parquet as pq
 import pytest
@@ -75,20 +77,29 @@ def _files(out: Path) -> dict[str, bytes]:
     return {name: (out / name).read_bytes() for name in RESULTS}
 
 
-def _kill_after_parts(command: list[str], out: Path, parts: int) -> None:
-    """Start the run in its own process group; SIGKILL the group once ``parts`` are in."""
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                               start_new_session=True)  # fmt: skip
+@contextlib.contextmanager
+def _started(command: list[str], out: Path, parts: int, **popen: Any) -> Iterator[subprocess.Popen]:
+    """The run started in its own process group, once ``parts`` episodes are committed
+    (or it has ended); whatever of the group is left is killed on the way out."""
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, start_new_session=True,
+                               **({"stderr": subprocess.DEVNULL} | popen))  # fmt: skip
     try:
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline and process.poll() is None:
             if (out / "parts").is_dir() and len(_committed(out)) >= parts:
                 break
             time.sleep(0.05)
+        yield process
     finally:
-        if process.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
             os.killpg(process.pid, signal.SIGKILL)
         process.wait()
+
+
+def _kill_after_parts(command: list[str], out: Path, parts: int) -> None:
+    """SIGKILL the run's whole group once ``parts`` are in."""
+    with _started(command, out, parts) as process:
+        os.killpg(process.pid, signal.SIGKILL)
 
 
 def test_resume_after_sigkill_gives_the_bytes_of_an_uninterrupted_run(
@@ -163,6 +174,10 @@ def test_a_worker_killed_mid_episode_costs_only_that_episode(scenario_file, refe
     assert _files(out) == reference
 
 
+#: The tests that find a run's workers read /proc (Linux).
+needs_proc = pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads /proc")
+
+
 def _children(pid: int) -> list[int]:
     path = Path(f"/proc/{pid}/task/{pid}/children")
     return [int(child) for child in path.read_text().split()] if path.exists() else []
@@ -177,84 +192,65 @@ def _running(pid: int) -> bool:
     return state != "Z"
 
 
-@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads /proc (Linux)")
+def _all_end(pids: list[int], within_s: float = 60.0) -> bool:
+    """Every one of these processes ends within ``within_s`` (an orphan such as the
+    resource tracker takes a moment to notice that the run is gone)."""
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline and any(_running(pid) for pid in pids):
+        time.sleep(0.1)
+    return not any(_running(pid) for pid in pids)
+
+
+@needs_proc
 def test_workers_end_when_the_run_is_killed_alone(scenario_file, tmp_path):
     """SIGKILL to the run's process only (not its group): its workers must not outlive it."""
     out = tmp_path / "run"
-    command = _command(scenario_file, out, "--jobs", "2")
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                               start_new_session=True)  # fmt: skip
-    try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline and process.poll() is None:
-            if (out / "parts").is_dir() and _committed(out):
-                break
-            time.sleep(0.05)
+    with _started(_command(scenario_file, out, "--jobs", "2"), out, parts=1) as process:
         workers = _children(process.pid)
         assert len(workers) >= 2  # the two workers (and the resource tracker)
         process.kill()
         process.wait()
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and any(_running(pid) for pid in workers):
-            time.sleep(0.1)
-        assert not any(_running(pid) for pid in workers)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-        process.wait()
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(process.pid, signal.SIGKILL)
+        assert _all_end(workers)
 
 
+def _stop_run(
+    scenario_file: Path, out: Path, signum: int, *, group: bool
+) -> tuple[str, list[int], subprocess.Popen]:
+    """Send ``signum`` to a two-worker run (to its whole group, as a terminal does, or to
+    its process alone) once an episode is in; (its stderr, its workers, the process)."""
+    command = _command(scenario_file, out, "--jobs", "2")
+    with _started(command, out, parts=1, stderr=subprocess.PIPE, text=True) as process:
+        workers = _children(process.pid)
+        assert len(workers) >= 2  # the two workers (and the resource tracker)
+        if group:
+            os.killpg(process.pid, signum)
+        else:
+            process.send_signal(signum)
+        _, stderr = process.communicate(timeout=60)
+    return stderr, workers, process
+
+
+@needs_proc
 def test_ctrl_c_stops_the_run_cleanly_and_resume_completes_it(scenario_file, reference, tmp_path):
     """SIGINT to the whole group, as a terminal's Ctrl-C sends it: one message, no
     traceback from the run or its workers, no worker left, and --resume finishes."""
     out = tmp_path / "run"
-    command = _command(scenario_file, out, "--jobs", "2")
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                               text=True, start_new_session=True)  # fmt: skip
-    try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline and process.poll() is None:
-            if (out / "parts").is_dir() and _committed(out):
-                break
-            time.sleep(0.05)
-        workers = _children(process.pid)
-        os.killpg(process.pid, signal.SIGINT)
-        _, stderr = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait()
+    stderr, workers, process = _stop_run(scenario_file, out, signal.SIGINT, group=True)
     assert process.returncode == 130, stderr
     assert "spo-des: interrupted; the episodes committed so far are kept" in stderr
     assert "Traceback" not in stderr
-    assert not any(_running(pid) for pid in workers)
+    assert _all_end(workers)
     resumed = _run_cli(_command(scenario_file, out, "--jobs", "2", "--resume"))
     assert resumed.returncode == 0, resumed.stderr
     assert _files(out) == reference
 
 
+@needs_proc
 def test_sigterm_to_the_run_ends_it_like_ctrl_c(scenario_file, tmp_path):
     """A batch system's time limit: SIGTERM to the run's process alone."""
     out = tmp_path / "run"
-    command = _command(scenario_file, out, "--jobs", "2")
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                               text=True, start_new_session=True)  # fmt: skip
-    try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline and process.poll() is None:
-            if (out / "parts").is_dir() and _committed(out):
-                break
-            time.sleep(0.05)
-        workers = _children(process.pid)
-        process.terminate()
-        _, stderr = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait()
+    stderr, workers, process = _stop_run(scenario_file, out, signal.SIGTERM, group=False)
     assert process.returncode == 143, stderr
     assert "spo-des: interrupted; the episodes committed so far are kept" in stderr
     assert "Traceback" not in stderr
-    assert not any(_running(pid) for pid in workers)
+    assert _all_end(workers)
