@@ -12,6 +12,7 @@ the robot's other PyBullet work are shown apart.
 (c) A sweep of whole episodes runs on one and on two local worker processes, as
 ``spo-des run --jobs N`` runs it: episodes per second, the start-up before the first
 episode returns, and the speedup. (d) The peak resident memory of any worker process.
+(e) The cost of one call of each World method.
 Figures are measured in this one run on a shared machine: compare ratios.
 """
 
@@ -257,12 +258,12 @@ def _stepping_loop(barrier: Any, results: Any, steps: int) -> None:
     task.close()
 
 
-def machine_ceiling(steps: int = CEILING_STEPS, repeats: int = 3) -> float:
+def machine_ceiling(steps: int = CEILING_STEPS, repeats: int = 3) -> list[float]:
     """Two bare stepping loops at once against one alone: the speedup this machine's
     cores give PyBullet itself (shared caches, memory bandwidth and the host's
-    scheduling take their share), the most any sweep of it can reach. The median of
-    ``repeats`` measurements: on a shared machine one varies by a third."""
-    return float(np.median([_ceiling_once(steps) for _ in range(repeats)]))
+    scheduling take their share), the most any sweep of it can reach. ``repeats``
+    measurements: on a shared machine one varies by a third."""
+    return [_ceiling_once(steps) for _ in range(repeats)]
 
 
 def _ceiling_once(steps: int) -> float:
@@ -325,7 +326,8 @@ def _print_sweep() -> None:
         print(f"{workers:<9}{f.wall_s:>8.2f}{f.rate:>12.2f}{f.start_s:>9.2f}{f.steady:>10.2f}"
               f"{f.cpu_per_episode:>15.2f}")  # fmt: skip
     one, two = figures[1], figures[2]
-    ceiling = machine_ceiling()
+    ceilings = machine_ceiling()
+    ceiling = float(np.median(ceilings))
     print(
         f"  speedup 2 vs 1 worker: {two.rate / one.rate:.2f}× over the whole sweep,"
         f" {two.steady / one.steady:.2f}× once started (target ≥ {TARGETS['speedup']}×)"
@@ -333,7 +335,7 @@ def _print_sweep() -> None:
     print(
         f"  machine ceiling: two bare stepSimulation loops at once run {ceiling:.2f}× as"
         f" fast as one alone ({CEILING_STEPS} steps each, no simulator around them; median"
-        " of 3)"
+        f" of {', '.join(f'{c:.2f}' for c in ceilings)})"
     )
     print(
         "  start = until the first episode returns (spawn, imports, worlds, one episode);"
@@ -358,6 +360,50 @@ def _profile(scenario: Any, weights: Any, label: str) -> None:
     print("\n".join(out.getvalue().splitlines()[6:]))
 
 
+def _per_call_us(call: Callable[[], Any], calls: int) -> float:
+    call()
+    start = time.perf_counter()
+    for _ in range(calls):
+        call()
+    return (time.perf_counter() - start) / calls * 1e6
+
+
+def _print_calls() -> None:
+    """(e) What one call of each World method costs on the stack_blocks cell at reset."""
+    from spo_des.robot import World, make_task
+
+    task = make_task("stack_blocks")
+    world = World(task, control_dt_s=0.02, physics_substeps=5)
+    try:
+        world.reset(generator(0, 0))
+        state = world.state()
+        action = task.expert(state[None, :])[0]
+
+        def fresh_state() -> Any:
+            world.apply(action)  # forgets the kept copy, as a step does
+            return world.state()
+
+        costs = {
+            "World.state(), kept copy": _per_call_us(world.state, 2000),
+            "World.set_state()": _per_call_us(lambda: world.set_state(state), 2000),
+            "World.evaluate() (state kept)": _per_call_us(world.evaluate, 2000),
+            "World.apply()": _per_call_us(lambda: world.apply(action), 2000),
+            "World.peak_contact_force_n()": _per_call_us(world.peak_contact_force_n, 2000),
+            "the expert, one state": _per_call_us(lambda: task.expert(state[None, :]), 2000),
+            "stepSimulation, at rest": _per_call_us(
+                lambda: pb.stepSimulation(physicsClientId=world.client), 500
+            ),
+        }
+        read = _per_call_us(fresh_state, 2000) - costs["World.apply()"]
+        costs["World.state(), read from PyBullet"] = read
+    finally:
+        world.close()
+        task.close()
+    print("\n(e) cost per call, stack_blocks cell at reset (µs)")
+    for name, us in costs.items():
+        print(f"  {name:<36}{us:8.1f}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m spo_des.bench", description=__doc__)
     parser.add_argument("--scenario", type=Path, default=SCENARIO)
@@ -368,6 +414,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     weights = Calibrator()(scenario)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (a shared machine)")
     _print_strategies(scenario, weights)
+    _print_calls()
     if not args.no_sweep:
         _print_sweep()
         print(f"load average {os.getloadavg()[0]:.1f} at the end")
