@@ -60,8 +60,10 @@ class OracleWorldModel:
         return out
 
     def begin_episode(self) -> None:
-        """Start the replica's contact history afresh, so a prediction never depends on
-        the episodes this worker ran before (see ``World._restore_clean``)."""
+        """A replica as freshly built, so a prediction never depends on the episodes
+        this worker ran before (``World.make_fresh``; docs/design.md, "Every episode
+        starts from a fresh world")."""
+        self.world.make_fresh()
         self.world.restore_clean()
 
     def close(self) -> None:

@@ -134,6 +134,7 @@ ROBOT_METHODS = (
     "push",
     "reset",
     "restore_clean",
+    "make_fresh",
 )
 
 

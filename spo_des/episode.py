@@ -66,6 +66,7 @@ def run_episode(
     try:
         steps_before = sum(w.physics_steps for w in worlds) + _physics_steps(world_model)
         for world, robot_stream in zip(worlds, streams, strict=True):
+            world.make_fresh()  # no Bullet state carried over from an earlier episode
             world.reset(robot_stream["task_init"])
         begin = getattr(world_model, "begin_episode", None)
         if begin is not None:

@@ -1,9 +1,9 @@
-"""PyBullet worlds and cloud models reused across the episodes one worker runs.
+"""PyBullet worlds and cloud models kept across the episodes one worker runs.
 
-Building a World loads the Panda URDF (about 0.3 s), as long as a short episode's
-physics. Every ``World.reset`` and ``set_state`` starts from the clean snapshot taken
-when the world was built, so a reused world gives the same bytes as a fresh one (the
-resume test relies on this: it reruns one episode alone).
+The objects are kept; their physics is not. ``run_episode`` makes the edge world
+fresh at the start of every episode and the oracle's replica makes itself fresh in
+``begin_episode`` (``World.make_fresh``), so an episode gives the same bytes whatever
+ran before it in the worker (docs/design.md, "Every episode starts from a fresh world").
 """
 
 from __future__ import annotations

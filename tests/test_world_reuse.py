@@ -1,8 +1,15 @@
-"""A reused world and replica give the same episode as fresh ones, on a contact-rich task."""
+"""An episode gives the same bytes whatever ran before it in the same worker, on every task.
+
+The worker's worlds and models are kept across episodes (``EpisodeResources``); what
+an earlier episode leaves in Bullet must not reach a later one. Groceries is the
+sensitive case: its resting compound shapes keep contact history that the clean
+snapshot alone did not remove (docs/design.md, "Every episode starts from a fresh world").
+"""
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+import pytest
 from helpers import scenario
 
 from spo_des.episode import EpisodeKey, run_episode
@@ -10,24 +17,52 @@ from spo_des.resources import EpisodeResources
 from spo_des.results import EPISODE_SCHEMA
 from spo_des.robot import make_task
 
-DOCUMENT = {
-    "task": "insert_onto_square_peg",
-    "control": {"max_steps": 120},
-    "network": {"rtt_ms": 60, "jitter_ms": 5},
-    "strategies": {"nftc": {"k": 10}},
-    "replicates": 2,
+#: Long enough for each task's first grasp, so contacts are made and broken.
+STEPS = {"stack_blocks": 120, "insert_onto_square_peg": 120, "put_groceries_in_cupboard": 250}
+OTHER_TASK = {
+    "stack_blocks": "insert_onto_square_peg",
+    "insert_onto_square_peg": "put_groceries_in_cupboard",
+    "put_groceries_in_cupboard": "stack_blocks",
 }
 
 
-def test_an_episode_after_another_equals_the_same_episode_alone():
-    scn = scenario(DOCUMENT)
-    weights = np.ones(make_task(scn.task).d_s)
-    keys = [EpisodeKey(0, "", "nftc", "nftc", r) for r in (0, 1)]
+def _scenario(task):
+    return scenario(
+        {
+            "task": task,
+            "control": {"max_steps": STEPS[task]},
+            "network": {"rtt_ms": 60, "jitter_ms": 5},
+            "strategies": {"nftc": {"k": 10}, "spo": {}},
+            "replicates": 2,
+        }
+    )
+
+
+def _episode(task, label, replicate, resources=None):
+    scn = _scenario(task)
+    weights = np.ones(make_task(task).d_s)
+    return run_episode(scn, EpisodeKey(0, "", label, label, replicate), weights, resources)
+
+
+@pytest.mark.parametrize("task", sorted(STEPS))
+def test_an_episode_gives_the_same_bytes_fresh_and_after_other_episodes(task):
+    alone = _episode(task, "spo", 0)
     with EpisodeResources() as shared:
-        after = [run_episode(scn, key, weights, shared) for key in keys][1]
-    alone = run_episode(scn, keys[1], weights)
+        _episode(OTHER_TASK[task], "nftc", 0, shared)
+        _episode(task, "nftc", 1, shared)  # the same worlds, another strategy and scene
+        after = _episode(task, "spo", 0, shared)
     assert _bytes(after.ticks) == _bytes(alone.ticks)
     assert _bytes(_row(after)) == _bytes(_row(alone))
+
+
+def test_a_world_untouched_since_it_was_built_is_not_rebuilt():
+    with EpisodeResources() as shared:
+        world = shared.edge_world(_scenario("stack_blocks"))
+        world.make_fresh()
+        assert world.rebuilds == 0
+        _episode("stack_blocks", "nftc", 0, shared)
+        _episode("stack_blocks", "nftc", 1, shared)
+        assert world.rebuilds == 1  # the second episode's start
 
 
 def _row(result):

@@ -48,11 +48,13 @@ def hold_action(task: Task, state: FloatArray) -> FloatArray:
 
 def _changes_world(method: Callable[..., R]) -> Callable[..., R]:
     """Mark a World method that changes the simulation: the kept state copy is stale
-    before it runs and after it returns (a task hook inside may read the state)."""
+    before it runs and after it returns (a task hook inside may read the state), and
+    the world is no longer as it was built (``make_fresh``)."""
 
     @functools.wraps(method)
     def wrapper(self: World, *args: Any, **kwargs: Any) -> R:
         self._state = None
+        self._pristine = False
         try:
             return method(self, *args, **kwargs)
         finally:
@@ -65,10 +67,9 @@ class World:
     """A simulated robot cell; the state vector is everything that determines its future.
 
     The finger coupling that the URDF declares as a mimic joint (ignored by PyBullet)
-    is realised by giving both fingers the same position target and force limit rather
-    than a gear constraint: the constraint would add solver state that the state vector
-    cannot carry, while identical targets squeeze a block from both sides with equal
-    force and leave each finger fully described by its own position and velocity.
+    is realised by a ``JOINT_GEAR`` constraint between the two fingers (ratio −1) and,
+    on top, the same position target and force limit for both finger motors, so a
+    block is squeezed from both sides with equal force.
     """
 
     def __init__(
@@ -84,12 +85,18 @@ class World:
         self.d_a = task.d_a
         self.physics_substeps = physics_substeps
         self.physics_steps = 0
+        self.rebuilds = 0  # scenes built again by make_fresh
         self.dynamics = dynamics
+        self._control_dt_s = control_dt_s
         self.client = pb.connect(pb.DIRECT)
+        self._build()
+
+    def _build(self) -> None:
+        """Load the scene into this world's (empty) client and take the clean snapshot."""
         cid = self.client
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=cid)
         pb.setGravity(0.0, 0.0, -GRAVITY_M_S2, physicsClientId=cid)
-        pb.setTimeStep(control_dt_s / physics_substeps, physicsClientId=cid)
+        pb.setTimeStep(self._control_dt_s / self.physics_substeps, physicsClientId=cid)
         pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=cid)
         self.plane = pb.loadURDF("plane.urdf", physicsClientId=cid)
         self.robot = pb.loadURDF("franka_panda/panda.urdf", useFixedBase=True, physicsClientId=cid)
@@ -98,6 +105,7 @@ class World:
         self.gripper_cmd = panda.GRIPPER_OPEN
         self._finger_target: float | None = None  # what the finger motors were last given
         self._state: FloatArray | None = None
+        task = self.task
         task.build_scene(self)
         self._comp = task.components()
         self._movable = tuple(o.name for o in task.objects if o.movable)
@@ -114,8 +122,26 @@ class World:
         self._movable_bodies = frozenset(body for body, _, vel in self._bodies if vel is not None)
         self._set_robot(np.asarray(panda.HOME_Q), np.zeros(N_ARM_JOINTS), panda.GRIPPER_OPEN)
         # Every reset and set_state starts from this snapshot, so no contact cache or
-        # solver warm start survives from an earlier episode or an earlier query.
+        # solver warm start survives from an earlier query within an episode.
         self._clean = pb.saveState(physicsClientId=cid)
+        self._pristine = True  # nothing has been stepped since the scene was built
+
+    def make_fresh(self) -> None:
+        """Rebuild the scene in an emptied client, unless nothing changed it since it was built.
+
+        The clean snapshot does not reach everything Bullet keeps between steps (the
+        broadphase's pair history and tree, per-pair collision algorithms of compound
+        shapes, the solver's warm start of the robot's motors), and on the contact-rich
+        groceries scene an episode run after another on the same world drifted in the
+        last digits and then by whole ticks. ``resetSimulation`` empties the client, so
+        a rebuilt world is the one a fresh process would build (docs/design.md,
+        "Every episode starts from a fresh world").
+        """
+        if self._pristine:
+            return
+        pb.resetSimulation(physicsClientId=self.client)
+        self._build()
+        self.rebuilds += 1
 
     def _couple_fingers(self) -> None:
         """Gear the two fingers together (ratio −1 in PyBullet's sign convention)."""
