@@ -48,3 +48,29 @@ def test_resume_skips_committed_episodes_and_gives_the_same_bytes(reference, tmp
     assert (first.ran, again.ran, again.skipped) == (6, 1, 5)
     files = {n: (tmp_path / n).read_bytes() for n in ("episodes.parquet", "ticks.parquet")}
     assert files == reference
+
+
+#: All three tasks (groceries long enough to grasp: its contacts are the sensitive
+#: case) and two strategies: one worker runs every episode after others of every task,
+#: two workers in another order. tests/test_world_reuse.py compares single episodes.
+MIXED = [
+    "sweep={zip: [{task: [stack_blocks, insert_onto_square_peg, put_groceries_in_cupboard],"
+    " control.max_steps: [60, 60, 250]}]}",
+    "replicates=1",
+    "strategies={nftc: {k: 10}, spo: {k_min: 2, k_max: 10, beta: 1}}",
+    "edge.calibration.episodes=1",
+]
+
+
+def test_every_task_gives_the_same_bytes_with_one_worker_and_two(tmp_path):
+    def run(out, jobs):
+        return _run_file(out, jobs, "paper_oracle.yaml", MIXED)
+
+    assert run(tmp_path / "one", 1) == run(tmp_path / "two", 2)
+
+
+def _run_file(out, jobs, name, overrides):
+    scn = load_scenario(ROOT / "scenarios" / name, overrides)
+    summary = run_scenario(scn, out, jobs=jobs, report=False)
+    assert summary.failures == []
+    return {n: (out / n).read_bytes() for n in ("episodes.parquet", "ticks.parquet")}
