@@ -8,12 +8,15 @@ time: a packet sent later but arriving earlier fills the gap before that booking
 
 from __future__ import annotations
 
-from bisect import bisect_left, insort
+from bisect import bisect_left
 from typing import Protocol
 
+from spo_des.network.calendar import Calendar
 from spo_des.units import US_PER_MS
 
 MAHIMAHI_OPPORTUNITY_BYTES = 1500
+# A trace server's bookings are pruned once there are more than this many.
+_PRUNE_AT = 1024
 
 
 class Server(Protocol):
@@ -37,28 +40,18 @@ class RateServer:
     def __init__(self, bandwidth_mbps: float, after: RateServer | None = None) -> None:
         """``after``: a server whose queue this one continues (a bandwidth change)."""
         self.bandwidth_mbps = bandwidth_mbps
-        # (start_us, end_us), sorted; shared with ``after`` so both book one calendar.
-        self._booked: list[tuple[float, float]] = [] if after is None else after._booked
+        # Shared with ``after`` so that both book one calendar.
+        self._calendar = Calendar() if after is None else after._calendar
 
     def serve(self, arrival_us: int, size_bytes: int) -> int:
         """The time (µs) the last bit leaves, for a packet reaching the queue at arrival."""
         duration = size_bytes * 8.0 / self.bandwidth_mbps  # bit / (Mbit/s) = µs
-        start = float(arrival_us)
-        for booked_start, booked_end in self._booked:
-            if booked_end <= start:
-                continue
-            if booked_start >= start + duration:
-                break
-            start = booked_end
-        insort(self._booked, (start, start + duration))
+        start = self._calendar.book(float(arrival_us), duration)
         return round(start + duration)
 
     def forget_before(self, t_us: int) -> None:
         """Drop bookings that end before t: no later packet can arrive before t."""
-        keep = 0
-        while keep < len(self._booked) and self._booked[keep][1] <= t_us:
-            keep += 1
-        del self._booked[:keep]
+        self._calendar.forget_before(t_us)
 
 
 class TraceServer:
@@ -75,6 +68,7 @@ class TraceServer:
         self._period_us = self._stamps_us[-1]
         self._used: dict[int, int] = {}  # opportunity index → bytes already booked
         self._full: dict[int, int] = {}  # full opportunity → a later one to try next
+        self._prune_above = _PRUNE_AT
 
     def opportunity_us(self, index: int) -> int:
         cycle, slot = divmod(index, len(self._stamps_us))
@@ -92,29 +86,43 @@ class TraceServer:
     def serve(self, arrival_us: int, size_bytes: int) -> int:
         index = self.first_at_or_after(arrival_us)
         remaining = max(size_bytes, 1)
+        used, full = self._used, self._full
         while True:
-            index = self._next_open(index)
-            take = min(MAHIMAHI_OPPORTUNITY_BYTES - self._used.get(index, 0), remaining)
-            self._used[index] = self._used.get(index, 0) + take
+            if index in full:
+                index = self._next_open(index)
+            booked = used.get(index, 0)
+            take = min(MAHIMAHI_OPPORTUNITY_BYTES - booked, remaining)
             remaining -= take
-            if self._used[index] == MAHIMAHI_OPPORTUNITY_BYTES:
-                self._full[index] = index + 1
+            if booked + take == MAHIMAHI_OPPORTUNITY_BYTES:
+                full[index] = index + 1
+            used[index] = booked + take
             if remaining == 0:
                 return self.opportunity_us(index)
             index += 1
 
     def _next_open(self, index: int) -> int:
-        """The first opportunity at or after index with bytes left (skipping full runs)."""
+        """The first opportunity at or after index with bytes left (skipping full runs);
+        the runs walked are shortened to point there (path compression)."""
+        full = self._full
         path = []
-        while index in self._full:
+        while index in full:
             path.append(index)
-            index = self._full[index]
-        for full in path:
-            self._full[full] = index
+            index = full[index]
+        for skipped in path:
+            full[skipped] = index
         return index
 
     def forget_before(self, t_us: int) -> None:
+        """Drop opportunities before t (no later packet arrives before t, and the links
+        of ``_full`` only point forward, so none is read again).
+
+        Only memory is at stake, so the dicts are rebuilt when they have doubled since
+        the last time: a backlog of opportunities booked ahead, none of which can be
+        dropped, must not be copied on every packet.
+        """
+        if len(self._used) <= self._prune_above:
+            return
         floor = self.first_at_or_after(t_us)
-        if len(self._used) > 1024:
-            self._used = {i: used for i, used in self._used.items() if i >= floor}
-            self._full = {i: nxt for i, nxt in self._full.items() if i >= floor}
+        self._used = {i: used for i, used in self._used.items() if i >= floor}
+        self._full = {i: nxt for i, nxt in self._full.items() if i >= floor}
+        self._prune_above = max(_PRUNE_AT, 2 * len(self._used))
