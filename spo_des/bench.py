@@ -12,7 +12,8 @@ the robot's other PyBullet work are shown apart.
 (c) A sweep of whole episodes runs on one and on two local worker processes, as
 ``spo-des run --jobs N`` runs it: episodes per second, the start-up before the first
 episode returns, and the speedup. (d) The peak resident memory of any worker process.
-(e) The cost of one call of each World method.
+(e) The cost of one call of each World method. (f) 100,000 packets through a
+backlogged trace-driven link (``--only-network`` runs (f) alone).
 Figures are measured in this one run on a shared machine: compare ratios.
 """
 
@@ -36,6 +37,7 @@ from typing import Any
 import numpy as np
 import pybullet as pb
 
+from spo_des.bench_network import print_trace_backlog
 from spo_des.episode import EpisodeKey, run_episode
 from spo_des.executors import LocalProcesses
 from spo_des.resources import EpisodeResources
@@ -409,12 +411,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--scenario", type=Path, default=SCENARIO)
     parser.add_argument("--profile", default="", help="strategy to profile (default: none)")
     parser.add_argument("--no-sweep", action="store_true", help="skip (c) and (d)")
+    parser.add_argument("--only-network", action="store_true", help="run (f) alone")
     args = parser.parse_args(argv)
+    if args.only_network:
+        print_trace_backlog()
+        return 0
     scenario = load_scenario(args.scenario)
     weights = Calibrator()(scenario)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (a shared machine)")
     _print_strategies(scenario, weights)
     _print_calls()
+    print_trace_backlog()
     if not args.no_sweep:
         _print_sweep()
         print(f"load average {os.getloadavg()[0]:.1f} at the end")
