@@ -11,9 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
+from spo_des.scenario.files import open_regular
+
 
 def _records(path: str | Path) -> Iterator[tuple[int, list[str]]]:
-    with open(path, encoding="utf-8") as handle:
+    with open_regular(path) as handle:
         for number, line in enumerate(handle, start=1):
             words = line.split("#", 1)[0].split()
             if words:

@@ -12,8 +12,7 @@ import re
 from collections.abc import Sequence
 from typing import Any
 
-import yaml
-
+from spo_des.scenario.document import parse_yaml
 from spo_des.scenario.errors import OVERRIDE_SOURCE, Origin, Origins, ScenarioError
 from spo_des.scenario.fields import describe, join
 
@@ -84,10 +83,10 @@ def parse_override(text: str) -> tuple[str, Any]:
     path, raw = text.split("=", 1)
     path = path.strip()
     try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError as error:
-        problem = getattr(error, "problem", None) or str(error)
-        raise ScenarioError(OVERRIDE_SOURCE, path, None, f"value is not YAML: {problem}") from None
+        value, _ = parse_yaml(raw, OVERRIDE_SOURCE)  # the scenario file's rules and limits
+    except ScenarioError as error:
+        message = error.message.removeprefix("YAML syntax error: ")
+        raise ScenarioError(OVERRIDE_SOURCE, path, None, f"value is not YAML: {message}") from None
     return path, value
 
 
