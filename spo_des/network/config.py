@@ -8,7 +8,6 @@ lets a sweep move ``network.rtt_ms`` while a link keeps, say, its own loss.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,6 +21,7 @@ from spo_des.network.outage_config import (
     parse_outages,
 )
 from spo_des.scenario.fields import FieldError, Fields, check_string
+from spo_des.scenario.files import resolve_file
 
 __all__ = [
     "DELAY_DISTRIBUTIONS",
@@ -108,7 +108,7 @@ def _read_delay(fields: Fields, base_dir: Path, out: dict[str, Any]) -> None:
     if fields.has("correlation"):
         out["correlation"] = fields.number("correlation", min=0, max=1)
     if fields.has("samples_file"):
-        out["samples_file"] = _resolve(fields, "samples_file", base_dir, read_samples_ms)
+        out["samples_file"] = resolve_file(fields, "samples_file", base_dir, read_samples_ms)
         out.setdefault("distribution", "empirical")
     fields.finish()
 
@@ -122,20 +122,6 @@ def _read_loss(fields: Fields, out: dict[str, Any]) -> None:
     if "loss_model" not in out and "p" in out:
         out["loss_model"] = "random"
     fields.finish()
-
-
-def _resolve(fields: Fields, name: str, base_dir: Path, reader: Callable[[str], object]) -> str:
-    """A file path relative to the scenario's folder, read once now so errors show on load."""
-    path = Path(fields.string(name)).expanduser()
-    if not path.is_absolute():
-        path = base_dir / path
-    if not path.is_file():
-        raise FieldError(fields.child(name), f"no such file: {path}")
-    try:
-        reader(str(path))
-    except ValueError as error:
-        raise FieldError(fields.child(name), str(error)) from None
-    return str(path)
 
 
 def _read_link_fields(fields: Fields, base_dir: Path) -> dict[str, Any]:
@@ -156,9 +142,9 @@ def _read_link_fields(fields: Fields, base_dir: Path) -> dict[str, Any]:
     if fields.has("bandwidth_mbps"):
         out["bandwidth_mbps"] = fields.optional_number("bandwidth_mbps", min=1e-9)
     if fields.has("trace_file"):
-        out["trace_file"] = _resolve(fields, "trace_file", base_dir, read_mahimahi)
+        out["trace_file"] = resolve_file(fields, "trace_file", base_dir, read_mahimahi)
     if fields.has("header_bytes"):
-        out["header_bytes"] = fields.integer("header_bytes", min=0)
+        out["header_bytes"] = fields.integer("header_bytes", min=0, max=65_535)
     fields.finish()
     return out
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 from typing import Any
 
-from spo_des.scenario.fields import FieldError
+from spo_des.scenario.fields import MAX_MAGNITUDE, FieldError
 
 # tc's get_time(): a bare number is microseconds.
 _TIME_UNITS_US = {
@@ -68,7 +68,10 @@ def _split_number(token: str, path: str, what: str) -> tuple[float, str]:
     match = _NUMBER.match(token)
     if match is None:
         raise FieldError(path, f"bad token {token!r}: expected {what}")
-    return float(match.group(1)), match.group(2)
+    value = float(match.group(1))
+    if not value <= MAX_MAGNITUDE:  # 1e999 reads as inf
+        raise FieldError(path, f"bad token {token!r}: numbers must be ≤ {MAX_MAGNITUDE:g}")
+    return value, match.group(2)
 
 
 def parse_time_ms(token: str, path: str) -> float:

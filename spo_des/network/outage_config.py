@@ -11,7 +11,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from spo_des.network.files import read_outage_trace
 from spo_des.scenario.fields import FieldError, Fields, check_number, describe, join
+from spo_des.scenario.files import resolve_file
 
 OUTAGE_MODES = ("buffer", "drop")
 OUTAGE_KINDS = ("list", "periodic", "poisson", "markov", "trace")
@@ -95,12 +97,12 @@ def _parse_source(fields: Fields, base_dir: Path) -> OutageSourceConfig:
     elif kind == "periodic":
         config = OutageSourceConfig(
             kind,
-            period_s=fields.number("period_s", min=0, min_exclusive=True),
+            period_s=fields.number("period_s", min=1e-3),
             duration_ms=fields.number("duration_ms", min=0),
             offset_s=fields.number("offset_s", 0.0, min=0),
         )
     elif kind == "poisson":
-        rate = fields.number("rate_hz", min=0)
+        rate = fields.number("rate_hz", min=0, max=1_000)
         if fields.has("duration_ms"):
             duration = DurationConfig("constant", value_ms=fields.number("duration_ms", min=0))
         else:
@@ -109,22 +111,15 @@ def _parse_source(fields: Fields, base_dir: Path) -> OutageSourceConfig:
     elif kind == "markov":
         config = OutageSourceConfig(
             kind,
-            mean_good_s=fields.number("mean_good_s", min=0, min_exclusive=True),
+            mean_good_s=fields.number("mean_good_s", min=1e-3),
             mean_bad_ms=fields.number("mean_bad_ms", min=0, min_exclusive=True),
         )
     else:
-        config = OutageSourceConfig(kind, trace_file=_resolve_file(fields, "file", base_dir))
+        config = OutageSourceConfig(
+            kind, trace_file=resolve_file(fields, "file", base_dir, read_outage_trace)
+        )
     fields.finish()
     return config
-
-
-def _resolve_file(fields: Fields, name: str, base_dir: Path) -> str:
-    path = Path(fields.string(name)).expanduser()
-    if not path.is_absolute():
-        path = base_dir / path
-    if not path.is_file():
-        raise FieldError(fields.child(name), f"no such file: {path}")
-    return str(path)
 
 
 def parse_outages(fields: Fields, *, base_dir: Path) -> OutagesConfig:

@@ -144,6 +144,14 @@ class Fields:
             raise FieldError(self.child(unknown[0]), f"unknown field{hint}")
 
 
+#: The largest magnitude of any number in a scenario. No field needs more (times are
+#: seconds or milliseconds of an episode, rates Mbit/s), and a cap here keeps every
+#: later conversion (to integer µs, to int64 columns) far from overflow.
+MAX_MAGNITUDE = 1e9
+#: The largest integer any integer field accepts unless it says otherwise (int64).
+MAX_INTEGER = 2**63 - 1
+
+
 def check_number(
     value: object,
     path: str,
@@ -153,10 +161,16 @@ def check_number(
     min_exclusive: bool = False,
 ) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise FieldError(path, f"expected a number, got {describe(value)}")
+        raise FieldError(path, f"expected a number, got {describe(value)}{_quoted_hint(value)}")
+    if isinstance(value, int) and abs(value) > MAX_MAGNITUDE:  # before float() overflows
+        raise FieldError(
+            path, f"expected a number of magnitude ≤ {MAX_MAGNITUDE:g}, got {_short(value)}"
+        )
     number = float(value)
     if number != number or number in (float("inf"), float("-inf")):
         raise FieldError(path, f"expected a finite number, got {value!r}")
+    if abs(number) > MAX_MAGNITUDE:
+        raise FieldError(path, f"expected a number of magnitude ≤ {MAX_MAGNITUDE:g}, got {value!r}")
     if min is not None and (number < min or (min_exclusive and number == min)):
         relation = ">" if min_exclusive else "≥"
         raise FieldError(path, f"expected a number {relation} {min:g}, got {value!r}")
@@ -172,12 +186,30 @@ def check_integer(
         if isinstance(value, float) and value.is_integer():
             value = int(value)
         else:
-            raise FieldError(path, f"expected an integer, got {describe(value)}")
+            got = f"{describe(value)}{_quoted_hint(value)}"
+            raise FieldError(path, f"expected an integer, got {got}")
     if min is not None and value < min:
         raise FieldError(path, f"expected an integer ≥ {min}, got {value}")
-    if max is not None and value > max:
-        raise FieldError(path, f"expected an integer ≤ {max}, got {value}")
+    ceiling = MAX_INTEGER if max is None else max
+    if value > ceiling:
+        raise FieldError(path, f"expected an integer ≤ {ceiling}, got {_short(value)}")
     return value
+
+
+def _short(value: int) -> str:
+    """An integer for a message: a huge one in exponent form, not a screenful of digits."""
+    return str(value) if abs(value) < 10**15 else f"{float(value):.3g}"
+
+
+def _quoted_hint(value: object) -> str:
+    """For a number written in quotes, say how to write it as a number."""
+    if isinstance(value, str):
+        try:
+            float(value.replace("_", ""))
+        except ValueError:
+            return ""
+        return " (write a number without quotes, e.g. 1e-9, 2.5e3 or 1000)"
+    return ""
 
 
 def check_string(value: object, path: str, *, choices: Sequence[str] | None = None) -> str:

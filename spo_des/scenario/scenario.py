@@ -48,6 +48,8 @@ TOP_LEVEL_FIELDS = (
     "name", "description", "task", "control", "network", "outages", "events", "cloud",
     "model", "edge", "drift", "strategies", "seed", "replicates", "report", "sweep",
 )  # fmt: skip
+#: Most replicates of each strategy and point (each is a whole simulated episode).
+MAX_REPLICATES = 100_000
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")  # it names the results folder
 
 
@@ -200,7 +202,7 @@ def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origi
     drift = parse_drift(top.mapping("drift"), push_targets)
     strategies = parse_strategies(top)
     seed = top.integer("seed", 0, min=0)
-    replicates = top.integer("replicates", 10, min=1)
+    replicates = top.integer("replicates", 10, min=1, max=MAX_REPLICATES)
     report = parse_report(top.mapping("report"), tuple(spec.label for spec in strategies))
     sweep = parse_sweep(top.mapping("sweep"), origins)
     top.finish()

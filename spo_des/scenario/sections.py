@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from spo_des.scenario.fields import FieldError, Fields, check_number, check_string, join
+from spo_des.scenario.files import special_problem
 from spo_des.units import s_to_us
 
 MODEL_KINDS = ("oracle", "learned")
@@ -144,10 +145,10 @@ class ReportConfig:
 
 def parse_control(fields: Fields) -> ControlConfig:
     config = ControlConfig(
-        rate_hz=fields.number("rate_hz", 50.0, min=0, min_exclusive=True),
-        physics_substeps=fields.integer("physics_substeps", 5, min=1),
-        max_steps=fields.integer("max_steps", 600, min=1),
-        time_limit_s=fields.number("time_limit_s", 120.0, min=0, min_exclusive=True),
+        rate_hz=fields.number("rate_hz", 50.0, min=0, min_exclusive=True, max=10_000),
+        physics_substeps=fields.integer("physics_substeps", 5, min=1, max=1_000),
+        max_steps=fields.integer("max_steps", 600, min=1, max=10_000_000),
+        time_limit_s=fields.number("time_limit_s", 120.0, min=0, min_exclusive=True, max=86_400),
     )
     fields.finish()
     return config
@@ -155,11 +156,11 @@ def parse_control(fields: Fields) -> ControlConfig:
 
 def parse_cloud(fields: Fields) -> CloudConfig:
     config = CloudConfig(
-        servers=fields.integer("servers", 1, min=1),
+        servers=fields.integer("servers", 1, min=1, max=1_000),
         base_ms=fields.number("base_ms", 10.0, min=0),
         per_step_ms=fields.number("per_step_ms", 2.0, min=0),
         spread=fields.number("spread", 0.0, min=0),
-        robots=fields.integer("robots", 1, min=1),
+        robots=fields.integer("robots", 1, min=1, max=1_000),
         shared_outages=fields.boolean("shared_outages", False),
         batch_window_ms=fields.number("batch_window_ms", 0.0, min=0),
         batch_cost=_parse_batch_cost(fields.mapping("batch_cost")),
@@ -193,6 +194,9 @@ def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
         path = path if path.is_absolute() else base_dir / path
         if kind == "learned" and train is None and not path.exists():
             raise FieldError(fields.child("checkpoint"), f"no such file: {path}")
+        problem = special_problem(path)  # never read a pipe or a device
+        if kind == "learned" and problem is not None:
+            raise FieldError(fields.child("checkpoint"), problem)
         checkpoint = str(path)
     fields.finish()
     return ModelConfig(kind, checkpoint, train)
@@ -204,9 +208,9 @@ def _parse_train(fields: Fields) -> TrainSpec | None:
         return None
     section = fields.mapping("train")
     spec = TrainSpec(
-        episodes=section.integer("episodes", 60, min=2),
+        episodes=section.integer("episodes", 60, min=2, max=100_000),
         seed=section.integer("seed", 0, min=0),
-        max_epochs=section.integer("max_epochs", 40, min=1),
+        max_epochs=section.integer("max_epochs", 40, min=1, max=100_000),
     )
     section.finish()
     return spec
@@ -214,7 +218,7 @@ def _parse_train(fields: Fields) -> TrainSpec | None:
 
 def _parse_calibration(fields: Fields) -> CalibrationConfig:
     config = CalibrationConfig(
-        episodes=fields.integer("episodes", 4, min=1),
+        episodes=fields.integer("episodes", 4, min=1, max=100_000),
         seed=fields.integer("seed", 1234, min=0),
         variance_floor=fields.optional_number("variance_floor", min=0),
     )

@@ -18,6 +18,8 @@ from spo_des.scenario.fields import FieldError, Fields, check_integer, check_str
 
 #: Labels end up in file names, table columns and figure legends.
 _LABEL = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")
+#: Most steps a strategy may predict, send or wait for (the paper uses up to 50).
+MAX_K = 10_000
 
 
 @dataclass(frozen=True)
@@ -34,30 +36,30 @@ def _no_params(fields: Fields) -> dict[str, Any]:
 
 
 def _fixed_k(fields: Fields) -> dict[str, Any]:
-    return {"k": fields.integer("k", 10, min=1)}
+    return {"k": fields.integer("k", 10, min=1, max=MAX_K)}
 
 
 def _spo(fields: Fields) -> dict[str, Any]:
     """SPO's Adaptive Horizon Scaling bounds: K starts at k_min and grows by beta per hit."""
-    k_min = fields.integer("k_min", 2, min=1)
-    k_max = fields.integer("k_max", 10, min=1)
+    k_min = fields.integer("k_min", 2, min=1, max=MAX_K)
+    k_max = fields.integer("k_max", 10, min=1, max=MAX_K)
     if k_max < k_min:
         # Blame the bound that the file wrote; if both were written, the upper one.
         name = "k_min" if fields.has("k_min") and not fields.has("k_max") else "k_max"
         raise FieldError(fields.child(name), f"k_min ({k_min}) must not exceed k_max ({k_max})")
-    return {"k_min": k_min, "k_max": k_max, "beta": fields.integer("beta", 1, min=1)}
+    return {"k_min": k_min, "k_max": k_max, "beta": fields.integer("beta", 1, min=1, max=MAX_K)}
 
 
 def _spo_pipelined(fields: Fields) -> dict[str, Any]:
     """AHS bounds (``k_max`` a number or ``auto``) and the prefetch margin over SRTT."""
-    k_min = fields.integer("k_min", 2, min=1)
+    k_min = fields.integer("k_min", 2, min=1, max=MAX_K)
     raw_k_max = fields.value("k_max", 10)
     k_max: int | str
     if raw_k_max == "auto":
         k_max = "auto"
     else:
         try:
-            k_max = check_integer(raw_k_max, fields.child("k_max"), min=1)
+            k_max = check_integer(raw_k_max, fields.child("k_max"), min=1, max=MAX_K)
         except FieldError as error:
             raise FieldError(error.path, "expected an integer ≥ 1 or 'auto'") from None
         if k_max < k_min:
@@ -67,10 +69,10 @@ def _spo_pipelined(fields: Fields) -> dict[str, Any]:
     return {
         "k_min": k_min,
         "k_max": k_max,
-        "beta": fields.integer("beta", 1, min=1),
+        "beta": fields.integer("beta", 1, min=1, max=MAX_K),
         "rttvar_gain": fields.number("rttvar_gain", 4.0, min=0),
         "margin_ms": fields.number("margin_ms", 0.0, min=0),
-        "k_max_cap": fields.integer("k_max_cap", 50, min=k_min),
+        "k_max_cap": fields.integer("k_max_cap", 50, min=k_min, max=MAX_K),
     }
 
 
@@ -80,7 +82,7 @@ AGGREGATES = ("weighted_average", "latest_only", "average", "conservative")
 def _async_threshold(fields: Fields) -> dict[str, Any]:
     """LeRobot async inference: chunk size, queue threshold, how overlaps are merged."""
     return {
-        "actions_per_chunk": fields.integer("actions_per_chunk", 10, min=1),
+        "actions_per_chunk": fields.integer("actions_per_chunk", 10, min=1, max=MAX_K),
         "chunk_size_threshold": fields.number("chunk_size_threshold", 0.5, min=0, max=1),
         "aggregate": fields.string("aggregate", "weighted_average", choices=AGGREGATES),
     }
@@ -88,15 +90,17 @@ def _async_threshold(fields: Fields) -> dict[str, Any]:
 
 def _temporal_ensemble(fields: Fields) -> dict[str, Any]:
     """ACT temporal ensembling: chunk size and the weight decay m of exp(−m·i)."""
-    return {"k": fields.integer("k", 10, min=1), "m": fields.number("m", 0.01, min=0)}
+    return {"k": fields.integer("k", 10, min=1, max=MAX_K), "m": fields.number("m", 0.01, min=0)}
 
 
 def _frozen_prefix_blend(fields: Fields) -> dict[str, Any]:
     """RTC's schedule: chunk size k, execution horizon s ≤ k, delay d in ticks or ``auto``."""
-    k = fields.integer("k", 10, min=1)
+    k = fields.integer("k", 10, min=1, max=MAX_K)
     s = fields.integer("s", min(5, k), min=1, max=k)
     raw_d = fields.value("d", "auto")
-    d: int | str = "auto" if raw_d == "auto" else check_integer(raw_d, fields.child("d"), min=0)
+    d: int | str = (
+        "auto" if raw_d == "auto" else check_integer(raw_d, fields.child("d"), min=0, max=MAX_K)
+    )
     return {"k": k, "s": s, "d": d}
 
 
