@@ -198,7 +198,11 @@ def check_integer(
 
 def _short(value: int) -> str:
     """An integer for a message: a huge one in exponent form, not a screenful of digits."""
-    return str(value) if abs(value) < 10**15 else f"{float(value):.3g}"
+    if abs(value) < 10**15:
+        return str(value)
+    digits = str(abs(value))  # float(value) itself may overflow
+    mantissa = f"{digits[0]}.{digits[1:3]}".rstrip("0").rstrip(".")
+    return f"{'-' if value < 0 else ''}{mantissa}e+{len(digits) - 1}"
 
 
 def _quoted_hint(value: object) -> str:

@@ -44,6 +44,10 @@ class SweepAxis:
     origins: tuple[Origin, ...] = field(default=(), compare=False, repr=False)
 
 
+#: Most points a sweep may have (each is a whole experiment, and is validated on load).
+MAX_POINTS = 1_000
+
+
 @dataclass(frozen=True)
 class Sweep:
     axes: tuple[SweepAxis, ...] = ()
@@ -134,7 +138,10 @@ def parse_sweep(fields: Fields, origins: Origins) -> Sweep:
         )
     _check_overlaps(axes)
     fields.finish()
-    return Sweep(tuple(axes))
+    sweep = Sweep(tuple(axes))
+    if len(sweep) > MAX_POINTS:  # every point is validated on load: a product can explode
+        raise FieldError(fields.path, f"expected at most {MAX_POINTS:,} points, got {len(sweep):,}")
+    return sweep
 
 
 def format_value(value: Any) -> str:
