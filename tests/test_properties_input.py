@@ -159,3 +159,93 @@ def test_a_mutation_that_breaks_a_field_is_rejected():
     document = copy.deepcopy(BASE)
     _set(document, "control.rate_hz", "fast", delete=False)
     assert _accepted(document) is None
+
+
+# Hostile classes: aliases and anchors (recursive, multiplying, merged), nesting far
+# past the limit, huge documents, numbers in exponent form, bytes that are not UTF-8.
+NUMBER_PATHS = [
+    ("network", "rtt_ms"), ("network", "jitter_ms"), ("control", "rate_hz"),
+    ("control", "max_steps"), ("control", "time_limit_s"), ("cloud", "base_ms"),
+    ("cloud", "servers"), ("edge", "request_timeout_ms"), ("", "replicates"), ("", "seed"),
+]  # fmt: skip
+EXPONENTS = st.builds(
+    lambda sign, whole, dot, exp_sign, exponent: f"{sign}{whole}{dot}e{exp_sign}{exponent}",
+    st.sampled_from(["", "-", "+"]),
+    st.sampled_from(["0", "1", "2", "5", "10", "1_0"]),
+    st.sampled_from(["", ".", ".5", ".25"]),
+    st.sampled_from(["", "-", "+"]),
+    st.sampled_from(["0", "1", "2", "3", "9", "308", "999"]),
+) | st.sampled_from(["1E3", "-2.5E3", ".5e1", "1e", "e3", "1e9", "1e-9"])
+
+
+def _with_number(section: str, name: str, number: str) -> str:
+    lines = ["task: stack_blocks", "strategies: {spo: {}}", "replicates: 1"]
+    sections = {"control": "max_steps: 3", "network": "rtt_ms: 40"}
+    if section:
+        sections[section] = f"{name}: {number}"
+    else:
+        lines = [line for line in lines if not line.startswith(f"{name}:")]
+        lines.append(f"{name}: {number}")
+    lines += [f"{key}: {{{value}}}" for key, value in sections.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _aliases(levels: int, fan_out: int, recursive: bool, merge: bool) -> str:
+    lines = ["base: &l0 {k: 1}" if merge else 'base: &l0 ["x"]']
+    for level in range(1, levels + 1):
+        if merge:
+            lines.append(f"l{level}: &l{level} {{<<: [*l{level - 1}], k{level}: 2}}")
+        else:
+            lines.append(f"l{level}: &l{level} [{', '.join([f'*l{level - 1}'] * fan_out)}]")
+    if recursive:
+        lines.append("loop: &loop {a: [*loop]}" if not merge else "loop: &loop {<<: *loop}")
+    return "task: stack_blocks\n" + "\n".join(lines) + "\n"
+
+
+def _huge(size: int, as_list: bool) -> str:
+    """A document with ``size`` values, or a string of ``size`` · 60 characters."""
+    if as_list:
+        return "task: stack_blocks\ndescription: [" + "1, " * size + "1]\n"
+    return "task: stack_blocks\ndescription: " + "x" * (size * 60) + "\n"
+
+
+HOSTILE_TEXTS = st.one_of(
+    st.builds(
+        lambda place, number: _with_number(*place, number), st.sampled_from(NUMBER_PATHS), EXPONENTS
+    ),
+    st.builds(_aliases, st.integers(1, 9), st.integers(1, 12), st.booleans(), st.booleans()),
+    st.builds(
+        lambda depth, flow: (
+            "x: " + "[" * depth + "]" * depth
+            if flow
+            else "".join(f"{'  ' * i}k{i}:\n" for i in range(depth))
+        ),
+        st.integers(1, 300) | st.just(3_000),
+        st.booleans(),
+    ),
+    st.builds(_huge, st.sampled_from([10, 1_000, 19_990, 30_000]), st.booleans()),
+)
+RAW_BYTES = st.builds(
+    lambda text, junk, at: text.encode()[:at] + junk + text.encode()[at:],
+    st.just("task: stack_blocks\nnetwork: {rtt_ms: 40}\n"),
+    st.sampled_from([b"\xff", b"\xe9", b"\xc3", b"\x00", b"\xed\xa0\x80", b"\xef\xbb\xbf"]),
+    st.integers(0, 40),
+)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=HOSTILE_TEXTS.map(str.encode) | RAW_BYTES)
+def test_hostile_text_runs_or_gets_a_one_line_scenario_error(data: bytes) -> None:
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "fuzz.yaml"
+        path.write_bytes(data)
+        try:
+            scenario = load_scenario(path)
+        except ScenarioError as error:
+            event("rejected")
+            assert str(error).startswith(str(path))
+            assert "\n" not in str(error)
+            return
+    event("accepted")
+    with EpisodeResources() as resources:
+        _run_short(scenario, resources)
