@@ -209,3 +209,34 @@ def test_a_fifo_is_refused_without_blocking(tmp_path: Path) -> None:
         f"spo-des: error: {path}:3: network.uplink.trace_file: "
         f"{fifo} is a named pipe (FIFO), not a regular file",
     )
+
+
+@pytest.mark.parametrize(
+    ("field", "content", "problem"),
+    [
+        ("outage", "inf 10\n", "1: start_s and duration_ms must be ≥ 0 and ≤ 1e+09"),
+        ("outage", "0 nan\n", "1: start_s and duration_ms must be ≥ 0 and ≤ 1e+09"),
+        ("samples", "1e999\n", "1: expected one delay in ms, ≥ 0 and ≤ 1e+09"),
+        ("trace", "5\n1" + "0" * 30 + "\n", "2: a timestamp must be ≤ 1e+09 ms"),
+        ("trace", "²\n", "1: expected one integer millisecond, got '²'"),
+    ],
+)
+def test_numbers_in_network_files_are_bounded_on_load(
+    field: str, content: str, problem: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = tmp_path / "data.txt"
+    data.write_text(content)
+    section, line = {
+        "outage": ("outages:\n  sources:\n    - {kind: trace, file: data.txt}\n", 4),
+        "samples": ("network:\n  uplink:\n    delay: {samples_file: data.txt}\n", 4),
+        "trace": ("network:\n  uplink: {trace_file: data.txt}\n", 3),
+    }[field]
+    path = tmp_path / "scenario.yaml"
+    path.write_text(TASK + section)
+    dotted = {
+        "outage": "outages.sources[0].file",
+        "samples": "network.uplink.delay.samples_file",
+        "trace": "network.uplink.trace_file",
+    }[field]
+    status, line_text = validate(path, capsys)
+    assert (status, line_text) == (2, f"spo-des: error: {path}:{line}: {dotted}: {data}:{problem}")

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from spo_des.scenario.fields import MAX_MAGNITUDE
 from spo_des.scenario.files import open_regular
 
 
@@ -34,8 +35,8 @@ def read_samples_ms(path: str | Path) -> np.ndarray:
             value = float(words[0])
         except ValueError:
             raise _fail(path, number, f"expected a delay in ms, got {words[0]!r}") from None
-        if len(words) != 1 or not value >= 0 or value == float("inf"):
-            raise _fail(path, number, "expected one finite delay ≥ 0 in ms")
+        if len(words) != 1 or not 0 <= value <= MAX_MAGNITUDE:
+            raise _fail(path, number, f"expected one delay in ms, ≥ 0 and ≤ {MAX_MAGNITUDE:g}")
         values.append(value)
     if not values:
         raise ValueError(f"{path}: no delay samples")
@@ -46,9 +47,11 @@ def read_mahimahi(path: str | Path) -> list[int]:
     """A mahimahi trace: the millisecond of each 1500-byte delivery opportunity."""
     stamps: list[int] = []
     for number, words in _records(path):
-        if len(words) != 1 or not words[0].isdigit():
+        if len(words) != 1 or not (words[0].isascii() and words[0].isdigit()):
             raise _fail(path, number, f"expected one integer millisecond, got {' '.join(words)!r}")
         stamp = int(words[0])
+        if stamp > MAX_MAGNITUDE:
+            raise _fail(path, number, f"a timestamp must be ≤ {MAX_MAGNITUDE:g} ms")
         if stamps and stamp < stamps[-1]:
             raise _fail(path, number, "timestamps must not decrease")
         stamps.append(stamp)
@@ -65,7 +68,9 @@ def read_outage_trace(path: str | Path) -> list[tuple[float, float]]:
             start_s, duration_ms = (float(word) for word in words)
         except ValueError:
             raise _fail(path, number, "expected 'start_s duration_ms'") from None
-        if not (start_s >= 0 and duration_ms >= 0):
-            raise _fail(path, number, "start_s and duration_ms must be ≥ 0")
+        if not (0 <= start_s <= MAX_MAGNITUDE and 0 <= duration_ms <= MAX_MAGNITUDE):
+            raise _fail(
+                path, number, f"start_s and duration_ms must be ≥ 0 and ≤ {MAX_MAGNITUDE:g}"
+            )
         intervals.append((start_s, duration_ms))
     return intervals
