@@ -41,7 +41,7 @@ class RateServer:
         """``after``: a server whose queue this one continues (a bandwidth change)."""
         self.bandwidth_mbps = bandwidth_mbps
         # Shared with ``after`` so that both book one calendar.
-        self._calendar = Calendar() if after is None else after._calendar
+        self._calendar: Calendar = Calendar() if after is None else after._calendar
 
     def serve(self, arrival_us: int, size_bytes: int) -> int:
         """The time (µs) the last bit leaves, for a packet reaching the queue at arrival."""

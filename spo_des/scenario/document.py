@@ -61,9 +61,9 @@ def parse_yaml(text: str, source: str) -> tuple[Any, dict[str, int]]:
     try:
         loader = ScenarioLoader(text, source)  # reading checks every character at once
     except yaml.reader.ReaderError as error:
-        line = text[: error.position].count("\n") + 1
+        at_line = text[: error.position].count("\n") + 1
         problem = f"character #x{error.character:04x} is not allowed in YAML"
-        raise ScenarioError(source, "", line, f"YAML syntax error: {problem}") from None
+        raise ScenarioError(source, "", at_line, f"YAML syntax error: {problem}") from None
     try:
         node = loader.get_single_node()
         if node is None:
@@ -156,6 +156,7 @@ class _Builder:
         try:
             if isinstance(node, yaml.MappingNode):
                 return self.mapping(node, path)
+            assert isinstance(node, yaml.SequenceNode)  # the only other kind of node
             return self.sequence(node, path)
         finally:
             self._open.pop()

@@ -37,7 +37,7 @@ class ScenarioLoader(yaml.SafeLoader):
         self._depth = 0
         self._composed = 0
 
-    def compose_node(self, parent: yaml.Node | None, index: object) -> yaml.Node:
+    def compose_node(self, parent: yaml.Node | None, index: int) -> yaml.Node | None:
         event = self.peek_event()
         self._composed += 1
         if self._composed > MAX_VALUES:
@@ -48,7 +48,7 @@ class ScenarioLoader(yaml.SafeLoader):
             if self._depth > MAX_DEPTH:
                 raise too_deep(self.source, "", event.start_mark.line + 1)
         try:
-            return super().compose_node(parent, index)  # type: ignore[no-any-return]
+            return super().compose_node(parent, index)
         finally:
             if nests:
                 self._depth -= 1
