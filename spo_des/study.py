@@ -11,11 +11,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from spo_des.executors import Executor
 from spo_des.run_folder import RunFolder
 from spo_des.runner import EpisodeJob, Progress, RunSummary, plan_jobs, run_jobs
+from spo_des.scenario.loader import dump_yaml
 from spo_des.storage import atomic_write_json, atomic_write_text
 
 
@@ -129,7 +129,7 @@ def run_scenario(
     folder.scenario_name = scenario.name
     atomic_write_text(
         out_dir / "scenario.yaml",
-        yaml.safe_dump(scenario.resolved, sort_keys=False, allow_unicode=True),
+        dump_yaml(scenario.resolved, sort_keys=False, allow_unicode=True),
     )
     atomic_write_text(out_dir / "overrides.txt", "".join(f"{o}\n" for o in overrides))
     from spo_des.models.factory import prepare_models

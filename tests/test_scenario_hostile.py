@@ -17,7 +17,7 @@ import pytest
 from helpers import ROOT
 
 from spo_des.cli import main
-from spo_des.scenario import load_scenario
+from spo_des.scenario import dump_scenario, load_scenario
 from spo_des.scenario.loader import MAX_DEPTH, MAX_VALUES
 
 TASK = "task: stack_blocks\n"
@@ -240,3 +240,20 @@ def test_numbers_in_network_files_are_bounded_on_load(
     }[field]
     status, line_text = validate(path, capsys)
     assert (status, line_text) == (2, f"spo-des: error: {path}:{line}: {dotted}: {data}:{problem}")
+
+
+def test_a_string_that_reads_as_a_number_survives_the_resolved_dump(tmp_path: Path) -> None:
+    # Written in quotes it is a string; the dump must quote it too, or it would read
+    # back as the number 100000.0 now that exponent forms are numbers.
+    path = tmp_path / "quoted.yaml"
+    path.write_text(TASK + "description: '1e5'\nsweep: {network.rtt_ms: [1e1, 2.5E1]}\n")
+    scenario = load_scenario(path)
+    again = tmp_path / "resolved.yaml"
+    again.write_text(dump_scenario(scenario))
+    reloaded = load_scenario(again)
+    assert reloaded.description == "1e5"
+    assert reloaded.resolved == scenario.resolved
+    assert [point.values for point in reloaded.points()] == [
+        {"network.rtt_ms": 10.0},
+        {"network.rtt_ms": 25.0},
+    ]

@@ -11,6 +11,7 @@ document expands to is bounded by :data:`MAX_VALUES` when it is built (see
 from __future__ import annotations
 
 import re
+from typing import Any
 
 import yaml
 
@@ -61,9 +62,18 @@ class ScenarioLoader(yaml.SafeLoader):
         super().fetch_flow_collection_start(TokenClass)
 
 
-ScenarioLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float", _EXPONENT_FLOAT, list("-+0123456789.")
-)
+class ScenarioDumper(yaml.SafeDumper):
+    """SafeDumper that quotes the strings :class:`ScenarioLoader` would read as numbers
+    (``'1e5'``), so that a dumped document reads back as it was."""
+
+
+for _cls in (ScenarioLoader, ScenarioDumper):
+    _cls.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT_FLOAT, list("-+0123456789."))
+
+
+def dump_yaml(data: Any, **options: Any) -> str:
+    """``yaml.safe_dump`` for documents the scenario loader will read again."""
+    return yaml.dump(data, Dumper=ScenarioDumper, **options)
 
 
 def too_deep(source: str, path: str, line: int | None) -> ScenarioError:

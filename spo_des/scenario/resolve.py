@@ -12,8 +12,7 @@ import dataclasses
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import yaml
-
+from spo_des.scenario.loader import dump_yaml
 from spo_des.scenario.overrides import split_path
 from spo_des.scenario.strategies import StrategySpec, strategy_document
 from spo_des.scenario.sweep import ZIP_KEY, Sweep
@@ -170,4 +169,4 @@ def resolved_document(scenario: Scenario) -> dict[str, Any]:
 def dump_scenario(scenario: Scenario) -> str:
     """The resolved document as YAML text, ready to be written beside the results."""
     header = f"# Scenario {scenario.name!r} from {scenario.source}, every default filled in\n"
-    return header + yaml.safe_dump(scenario.resolved, sort_keys=False, allow_unicode=True)
+    return header + dump_yaml(scenario.resolved, sort_keys=False, allow_unicode=True)

@@ -17,10 +17,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-import yaml
-
 from spo_des.scenario.errors import Origin, Origins, ScenarioError
 from spo_des.scenario.fields import FieldError, Fields, join
+from spo_des.scenario.loader import dump_yaml
 from spo_des.scenario.overrides import PathError, set_path, split_path
 
 if TYPE_CHECKING:
@@ -148,7 +147,7 @@ def format_value(value: Any) -> str:
     """A value as it would be written in YAML flow style (``50``, ``[1, 2]``, ``{k: 3}``)."""
     if isinstance(value, str):
         return value
-    text = yaml.safe_dump(value, default_flow_style=True, width=10**6).strip()
+    text = dump_yaml(value, default_flow_style=True, width=10**6).strip()
     return text.removesuffix("...").strip()
 
 
