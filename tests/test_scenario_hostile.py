@@ -257,3 +257,15 @@ def test_a_string_that_reads_as_a_number_survives_the_resolved_dump(tmp_path: Pa
         {"network.rtt_ms": 10.0},
         {"network.rtt_ms": 25.0},
     ]
+
+
+def test_merge_keys_are_overridden_by_the_keys_written_beside_them(tmp_path: Path) -> None:
+    path = tmp_path / "merge.yaml"
+    path.write_text(
+        TASK + "network:\n"
+        "  uplink: &link {delay: {mean_ms: 20}, rto_ms: 100}\n"
+        "  downlink: {<<: *link, rto_ms: 300}\n"
+    )
+    network = load_scenario(path).network
+    assert (network.uplink.rto_ms, network.uplink.delay.mean_ms) == (100.0, 20.0)
+    assert (network.downlink.rto_ms, network.downlink.delay.mean_ms) == (300.0, 20.0)

@@ -30,6 +30,8 @@ _PLAIN_TAGS = frozenset(
     for name in ("map", "seq", "str", "int", "float", "bool", "null", "timestamp")
 )
 
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
 #: Path under which the line of the document itself is recorded (the top mapping).
 TOP = "<top>"
 
@@ -118,7 +120,7 @@ class _Builder:
             return self._sizes[id(node)]
         size = 0
         for key, value in node.value:
-            if key.tag != "tag:yaml.org,2002:merge":
+            if key.tag != _MERGE_TAG:
                 size += 1
                 continue
             for merged in _merge_sources(value):
@@ -172,19 +174,24 @@ class _Builder:
     def mapping(self, node: yaml.MappingNode, path: str) -> dict[Any, Any]:
         line = node.start_mark.line + 1
         self._merged_size(node, path or TOP, line, [node])
-        self.loader.flatten_mapping(node)  # resolves `<<: *anchor` merge keys
+        own = sum(1 for key, _ in node.value if key.tag != _MERGE_TAG)
+        self.loader.flatten_mapping(node)  # resolves `<<: *anchor` merge keys, put first
+        merged = len(node.value) - own
         result: dict[Any, Any] = {}
-        for key_node, value_node in node.value:
+        written: set[Any] = set()  # keys written in this mapping itself, not merged
+        for position, (key_node, value_node) in enumerate(node.value):
             line = key_node.start_mark.line + 1
             if not isinstance(key_node, yaml.ScalarNode):
                 raise ScenarioError(self.source, path or TOP, line, "keys must be plain names")
             key = self.loader.construct_object(key_node)
             child = join(path, key if isinstance(key, str) else str(key))
-            if key in result:
+            if key in written:
                 first = self.lines[child]
                 raise ScenarioError(
                     self.source, child, line, f"duplicate key (first written on line {first})"
                 )
+            if position >= merged:  # a key written here overrides a merged one
+                written.add(key)
             self.lines[child] = line
             result[key] = self.build(value_node, child)
         return result
