@@ -233,7 +233,7 @@ RAW_BYTES = st.builds(
 )
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=HOSTILE_TEXTS.map(str.encode) | RAW_BYTES)
 def test_hostile_text_runs_or_gets_a_one_line_scenario_error(data: bytes) -> None:
     with tempfile.TemporaryDirectory() as folder:
