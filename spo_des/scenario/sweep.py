@@ -17,10 +17,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-import yaml
-
 from spo_des.scenario.errors import Origin, Origins, ScenarioError
 from spo_des.scenario.fields import FieldError, Fields, join
+from spo_des.scenario.loader import dump_yaml
 from spo_des.scenario.overrides import PathError, set_path, split_path
 
 if TYPE_CHECKING:
@@ -42,6 +41,10 @@ class SweepAxis:
     zipped: bool = False
     entries: tuple[str, ...] = field(default=(), compare=False)
     origins: tuple[Origin, ...] = field(default=(), compare=False, repr=False)
+
+
+#: Most points a sweep may have (each is a whole experiment, and is validated on load).
+MAX_POINTS = 1_000
 
 
 @dataclass(frozen=True)
@@ -134,14 +137,17 @@ def parse_sweep(fields: Fields, origins: Origins) -> Sweep:
         )
     _check_overlaps(axes)
     fields.finish()
-    return Sweep(tuple(axes))
+    sweep = Sweep(tuple(axes))
+    if len(sweep) > MAX_POINTS:  # every point is validated on load: a product can explode
+        raise FieldError(fields.path, f"expected at most {MAX_POINTS:,} points, got {len(sweep):,}")
+    return sweep
 
 
 def format_value(value: Any) -> str:
     """A value as it would be written in YAML flow style (``50``, ``[1, 2]``, ``{k: 3}``)."""
     if isinstance(value, str):
         return value
-    text = yaml.safe_dump(value, default_flow_style=True, width=10**6).strip()
+    text = dump_yaml(value, default_flow_style=True, width=10**6).strip()
     return text.removesuffix("...").strip()
 
 
