@@ -6,6 +6,8 @@ STAMP  := $(VENV)/.installed-stamp
 NAME   ?= handover
 TASK   ?= insert_onto_square_peg
 ARGS   ?=
+# pytest-xdist workers for `make test`: one per core (`make test TEST_JOBS=0` runs in-process)
+TEST_JOBS ?= auto
 
 .PHONY: install scenario train test lint format bench clean
 
@@ -27,7 +29,7 @@ train: $(STAMP)
 	$(BIN)/spo-des train --task $(TASK) $(ARGS)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_JOBS) --dist loadscope
 
 # mypy sees models/ and analysis/ where the installed package puts them (spo_des.models,
 # spo_des.analysis) through a tree of symlinks, so every module is checked under its real name.
