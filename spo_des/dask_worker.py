@@ -1,4 +1,5 @@
-"""What a Dask worker keeps between the episodes it runs: its PyBullet worlds.
+"""What a Dask worker keeps between the episodes it runs (its PyBullet worlds), and
+what it tells the scheduler before each one (which task it is starting).
 
 Imported only where Dask is used (the run's process and the cluster's workers), so a
 local run does not pay for importing ``distributed``.
@@ -9,7 +10,7 @@ from __future__ import annotations
 import threading
 from typing import Any
 
-from distributed import WorkerPlugin, get_worker
+from distributed import WorkerPlugin, get_client, get_worker
 
 from spo_des.executors import EpisodeJob, Outcome, execute, single_threaded
 from spo_des.resources import EpisodeResources
@@ -43,8 +44,21 @@ class EpisodeResourcesPlugin(WorkerPlugin):
             self._by_thread.clear()
 
 
+def started_topic(plugin_name: str, worker_address: str) -> str:
+    """The scheduler's event topic listing the tasks one worker of a run has started."""
+    return f"{plugin_name}-started-{worker_address}"
+
+
 def run_job(job: EpisodeJob, plugin_name: str) -> Outcome:
-    """A Dask task: one episode, with the worlds this worker thread already has."""
-    plugin = get_worker().plugins[plugin_name]
+    """A Dask task: one episode, with the worlds this worker thread already has.
+
+    Before the episode runs, the task's key is logged on the scheduler under this
+    worker's topic, and the scheduler has acknowledged it: should the episode kill
+    the worker, the run then knows that this task, and not one queued behind it, was
+    running (``spo_des.dask_run``)."""
+    worker = get_worker()
+    plugin = worker.plugins[plugin_name]
     assert isinstance(plugin, EpisodeResourcesPlugin)
+    topic = started_topic(plugin_name, worker.address)
+    get_client().log_event(topic, {"task": worker.get_current_task()})  # waits for the reply
     return execute(job, plugin.resources())

@@ -8,7 +8,8 @@ Building a worker's PyBullet worlds costs about as much as a short episode, so e
 executor lets one set of worlds serve many episodes: this process keeps one for the
 whole run, a local worker process keeps its own until the run ends, and a Dask worker
 keeps one per thread in a worker plugin registered for the run
-(``spo_des.dask_worker``). Every executor hands out one episode at a time.
+(``spo_des.dask_worker``; the run's side is ``spo_des.dask_run``). Every executor
+hands out one episode at a time.
 
 Fault injection, so the failure paths can be exercised on a real run (read where the
 episode runs, never elsewhere; both take comma-separated episode names such as
@@ -26,7 +27,6 @@ import os
 import signal
 import sys
 import traceback
-import uuid
 from collections import deque
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -281,7 +281,10 @@ def _died(job: EpisodeJob, process: BaseProcess) -> Outcome:
 
 class DaskCluster:
     """A Dask distributed cluster: the one at ``scheduler``, or a LocalCluster of
-    ``workers`` single-threaded worker processes started for this run."""
+    ``workers`` single-threaded worker processes started for this run.
+
+    A worker that dies costs only the episode it was running; the episodes that were
+    queued on it run again elsewhere (``spo_des.dask_run``)."""
 
     def __init__(self, workers: int, scheduler: str | None = None) -> None:
         self._workers = max(1, workers)
@@ -297,40 +300,10 @@ class DaskCluster:
         return f"dask LocalCluster ({self._workers} workers)"
 
     def run(self, jobs: Sequence[EpisodeJob]) -> Iterator[Outcome]:
-        from distributed import Client, LocalCluster, as_completed
+        from spo_des.dask_run import connected, run_on_dask
 
-        cluster = None
-        if self._scheduler:
-            client = Client(self._scheduler)
-        else:
-            cluster = LocalCluster(
-                n_workers=self._workers,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-                silence_logs=logging.WARNING,
-            )
-            client = Client(cluster)
-        # A name of this run's own: runs sharing a cluster keep their worlds apart.
-        name = f"spo-des-worlds-{uuid.uuid4().hex}"
-        try:
-            from spo_des.dask_worker import EpisodeResourcesPlugin, run_job
-
-            client.register_plugin(EpisodeResourcesPlugin(name), name=name)
-            # pure=False: two equal jobs (a rerun) must still run, not be deduplicated
-            futures = {client.submit(run_job, job, name, pure=False): job for job in jobs}
-            for future in as_completed(futures):
-                try:
-                    outcome: Outcome = future.result()
-                except Exception:  # the task never returned (its worker died, say)
-                    outcome = (futures[future].key, None, None, traceback.format_exc())
-                yield outcome
-        finally:
-            with contextlib.suppress(Exception):  # the cluster may be gone already
-                client.unregister_worker_plugin(name)
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        with connected(self._workers, self._scheduler) as client:
+            yield from run_on_dask(client, jobs)
 
 
 def make_executor(

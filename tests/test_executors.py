@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import logging
+
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from helpers import scenario
@@ -39,12 +42,25 @@ def jobs():
     return plan_jobs(scenario(SWEEP), Calibrator())
 
 
+def _names(jobs) -> list[str]:
+    return [job.key.name for job in jobs]
+
+
+def _files(folder_path) -> dict[str, bytes]:
+    return {name: (folder_path / name).read_bytes() for name in RESULTS}
+
+
+def _rows(files: dict[str, bytes]) -> list[dict]:
+    """The episode rows of result files held in memory."""
+    return pq.read_table(pa.BufferReader(files["episodes.parquet"])).to_pylist()
+
+
 def _run(folder_path, jobs, executor):
     folder = RunFolder(folder_path)
     folder.scenario_name = "executors"
     summary = run_jobs(folder, jobs, executor=executor)
     assert (summary.ran, summary.skipped, summary.failures) == (4, 0, [])
-    return {name: (folder_path / name).read_bytes() for name in RESULTS}
+    return _files(folder_path)
 
 
 @pytest.fixture(scope="module")
@@ -83,22 +99,44 @@ def test_a_dask_local_cluster_gives_the_same_bytes(jobs, reference, tmp_path):
     assert _run(tmp_path, jobs, DaskCluster(2)) == reference
 
 
+def _killed_on_dask(folder_path, jobs, reference, workers: int, culprit: str) -> None:
+    """Only ``culprit`` failed, as a worker death; the others are the reference's rows."""
+    folder = RunFolder(folder_path)
+    folder.scenario_name = "executors"
+    summary = run_jobs(folder, jobs, executor=DaskCluster(workers))
+    assert summary.ran == 3
+    assert [name for name, _ in summary.failures] == [culprit]
+    error = summary.failures[0][1]
+    assert error.startswith("WorkerDied: the Dask worker tcp://"), error
+    assert f"running episode {culprit} died before returning it (KilledWorker" in error
+    expected = {name: row for name, row in zip(_names(jobs), _rows(reference), strict=True)}
+    del expected[culprit]
+    assert _rows(_files(folder_path)) == list(expected.values())
+    parts = {name: folder.has_part(name) for name in _names(jobs)}
+    assert parts == {name: name != culprit for name in _names(jobs)}
+
+
 def test_a_dask_worker_killed_mid_episode_costs_only_that_episode(
     jobs, reference, tmp_path, monkeypatch
 ):
-    """Dask retries the task on another worker, which dies too; the episode is then
-    recorded as failed and the other three are intact."""
+    """The last episode kills its worker: it alone is recorded as failed, whichever
+    episodes were queued on that worker beside it."""
     monkeypatch.setenv(KILL_EPISODE_ENV, "p001-spo-r000")
-    folder = RunFolder(tmp_path)
-    folder.scenario_name = "executors"
-    summary = run_jobs(folder, jobs, executor=DaskCluster(2))
-    assert summary.ran == 3
-    assert [name for name, _ in summary.failures] == ["p001-spo-r000"]
-    assert "KilledWorker" in summary.failures[0][1]
-    (tmp_path / "ref.parquet").write_bytes(reference["episodes.parquet"])
-    expected = [r for r in pq.read_table(tmp_path / "ref.parquet").to_pylist()
-                if (r["point"], r["strategy"]) != (1, "spo")]  # fmt: skip
-    assert pq.read_table(tmp_path / "episodes.parquet").to_pylist() == expected
+    _killed_on_dask(tmp_path, jobs, reference, workers=2, culprit="p001-spo-r000")
+
+
+def test_episodes_queued_behind_a_dask_worker_s_killer_run_again(
+    jobs, reference, tmp_path, monkeypatch, caplog
+):
+    """One single-threaded worker is sent two of the four tasks at once (Dask queues
+    the rest), in job order: the first episode kills the worker while the second
+    waits on it. Dask blames both; the run blames the one that was running and runs
+    the other again, which gives the reference's bytes."""
+    monkeypatch.setenv(KILL_EPISODE_ENV, "p000-blocking-r000")
+    with caplog.at_level(logging.INFO, logger="spo_des.dask_run"):
+        _killed_on_dask(tmp_path, jobs, reference, workers=1, culprit="p000-blocking-r000")
+    again = [r.getMessage() for r in caplog.records if "running it again" in r.getMessage()]
+    assert again == ["episode p000-spo-r000 was waiting on a worker that died: running it again"]
 
 
 def test_local_workers_that_keep_dying_stop_the_run(jobs, monkeypatch):
