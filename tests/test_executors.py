@@ -125,7 +125,7 @@ def test_a_dask_worker_killed_mid_episode_costs_only_that_episode(
     _killed_on_dask(tmp_path, jobs, reference, workers=2, culprit="p001-spo-r000")
 
 
-def test_episodes_queued_behind_a_dask_worker_s_killer_run_again(
+def test_episodes_queued_on_a_killed_dask_worker_run_again(
     jobs, reference, tmp_path, monkeypatch, caplog
 ):
     """One single-threaded worker is sent two of the four tasks at once (Dask queues
