@@ -11,16 +11,14 @@ keeps one per thread in a worker plugin registered for the run
 (``spo_des.dask_worker``; the run's side is ``spo_des.dask_run``). Every executor
 hands out one episode at a time.
 
-Fault injection, so the failure paths can be exercised on a real run (read where the
-episode runs, never elsewhere; both take comma-separated episode names such as
-``p001-spo-r000``): ``SPO_DES_FAIL_EPISODE`` makes those episodes raise inside the
-worker; ``SPO_DES_KILL_EPISODE`` makes the process running them die by SIGKILL, as
-the out-of-memory killer or a crash in a native library would end it.
+Fault injection (``SPO_DES_FAIL_EPISODE``, ``SPO_DES_KILL_EPISODE``,
+``SPO_DES_STALL_EPISODE``) is read where the episode runs: ``spo_des.faults``.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import logging
 import multiprocessing
 import os
@@ -37,17 +35,17 @@ from typing import Any, Protocol
 import pyarrow as pa
 
 from spo_des.episode import EpisodeKey, run_episode
+from spo_des.faults import check_injected_fault
 from spo_des.resources import EpisodeResources
 from spo_des.results import EPISODE_SCHEMA
 
 log = logging.getLogger(__name__)
 
-FAIL_EPISODE_ENV = "SPO_DES_FAIL_EPISODE"
-KILL_EPISODE_ENV = "SPO_DES_KILL_EPISODE"
 #: Local workers dying this many times with no episode returned in between are not
 #: unlucky but broken (they cannot start, say): the run stops instead of respawning.
 MAX_DEATHS_IN_A_ROW = 5
 EXECUTORS = ("local", "dask")
+_PR_SET_PDEATHSIG = 1  # prctl(2) option: the signal this process gets when its parent ends
 #: Math libraries use one thread per worker: workers are the parallelism, and a
 #: thread count that differs between executors could change float summation order.
 _THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
@@ -68,25 +66,10 @@ class WorkersKeepDying(RuntimeError):
     """Local workers die one after the other: something is wrong with every one."""
 
 
-class InjectedFault(RuntimeError):
-    """Raised for an episode named in ``SPO_DES_FAIL_EPISODE``."""
-
-
-def _named_in(variable: str, key: EpisodeKey) -> bool:
-    return key.name in {name.strip() for name in os.environ.get(variable, "").split(",")}
-
-
-def _check_injected_fault(key: EpisodeKey) -> None:
-    if _named_in(KILL_EPISODE_ENV, key):
-        signal.raise_signal(signal.SIGKILL)
-    if _named_in(FAIL_EPISODE_ENV, key):
-        raise InjectedFault(f"fault injected by {FAIL_EPISODE_ENV} for episode {key.name}")
-
-
 def execute(job: EpisodeJob, resources: EpisodeResources) -> Outcome:
     """Run one job; an exception becomes a failure record, not a crash."""
     try:
-        _check_injected_fault(job.key)
+        check_injected_fault(job.key)
         result = run_episode(job.scenario, job.key, job.weights, resources)
     except Exception:  # the sweep goes on; the error is recorded with its traceback
         return job.key, None, None, traceback.format_exc()
@@ -132,9 +115,10 @@ class InProcess:
                 yield execute(job, resources)
 
 
-def serve(connection: Connection) -> None:
+def serve(connection: Connection, run_pid: int) -> None:
     """A local worker: run each job received on ``connection``, send its outcome back,
     until told to stop (None) or until the run's process is gone (end of file)."""
+    _end_with_the_run(run_pid)
     single_threaded()
     # Ctrl-C reaches every process of the terminal's group: the run handles it (it
     # terminates its workers), so a worker does not print a traceback of its own.
@@ -144,6 +128,20 @@ def serve(connection: Connection) -> None:
     with EpisodeResources() as resources, contextlib.suppress(EOFError, OSError):
         while (job := connection.recv()) is not None:
             connection.send(execute(job, resources))
+
+
+def _end_with_the_run(run_pid: int) -> None:
+    """On Linux, have the kernel kill this worker when the run's process ends.
+
+    The closed pipe tells a worker only once its episode is over, and a worker hung in
+    a native call never reads it. The signal is sent when the run's thread that started
+    this worker ends: runs start their workers from the thread that runs them."""
+    prctl = getattr(ctypes.CDLL(None), "prctl", None)
+    if prctl is None:  # not Linux: the closed pipe is all there is
+        return
+    prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL))
+    if os.getppid() != run_pid:  # the run ended before the line above: nobody would read
+        os._exit(1)
 
 
 @dataclass
@@ -196,7 +194,7 @@ class _Pool:
     def start(self) -> None:
         """A new worker, given the next pending job."""
         ours, theirs = self.context.Pipe()
-        process = self.context.Process(target=serve, args=(theirs,), daemon=True)
+        process = self.context.Process(target=serve, args=(theirs, os.getpid()), daemon=True)
         process.start()
         theirs.close()  # only the worker holds its end now: its death reads as end of file
         worker = _Worker(process, ours)

@@ -10,7 +10,6 @@ import pytest
 from helpers import scenario
 
 from spo_des.executors import (
-    KILL_EPISODE_ENV,
     MAX_DEATHS_IN_A_ROW,
     DaskCluster,
     InProcess,
@@ -18,6 +17,7 @@ from spo_des.executors import (
     WorkersKeepDying,
     make_executor,
 )
+from spo_des.faults import KILL_EPISODE_ENV
 from spo_des.run_folder import RunFolder
 from spo_des.runner import plan_jobs, run_jobs
 from spo_des.study import Calibrator
@@ -149,6 +149,19 @@ def test_local_workers_that_keep_dying_stop_the_run(jobs, monkeypatch):
             outcomes.append(outcome)
     assert len(outcomes) == MAX_DEATHS_IN_A_ROW - 1
     assert all(error.startswith("WorkerDied:") for *_, error in outcomes)
+
+
+def test_dask_workers_that_keep_dying_stop_the_run(jobs, monkeypatch):
+    """Every episode kills its worker: each death costs the episode that was running
+    (the one queued beside it runs again), and after a few deaths in a row the run
+    stops with a clear error."""
+    monkeypatch.setenv(KILL_EPISODE_ENV, ",".join(job.key.name for job in jobs))
+    outcomes = []
+    with pytest.raises(WorkersKeepDying, match=f"{MAX_DEATHS_IN_A_ROW} Dask workers died"):
+        for outcome in DaskCluster(1).run(jobs * 2):  # 8 jobs, all fatal
+            outcomes.append(outcome)
+    assert len(outcomes) == MAX_DEATHS_IN_A_ROW - 1
+    assert all(error.startswith("WorkerDied: the Dask worker") for *_, error in outcomes)
 
 
 def test_make_executor_picks_by_name_and_count():

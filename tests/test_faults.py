@@ -1,7 +1,9 @@
 """Runs survive faults: SIGKILL mid-sweep then --resume, and episodes that raise.
 
-Real runs of the command line in a subprocess; the failure is forced through the
-documented fault-injection hook ``SPO_DES_FAIL_EPISODE``, read in the worker.
+Real runs of the command line in a subprocess; every fault is forced through the
+documented fault-injection hooks (``spo_des.faults``), read where the episode runs, so
+where a run stands when it is hit is set by the episode named, never by timing: a run
+that should be stopped mid-sweep has its next episodes hang until it is signalled.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from typing import Any
 import pyarrow.parquet as pq
 import pytest
 
-from spo_des.executors import FAIL_EPISODE_ENV, KILL_EPISODE_ENV
+from spo_des.faults import FAIL_EPISODE_ENV, KILL_EPISODE_ENV, STALL_EPISODE_ENV
 from spo_des.scenario import load_scenario
 from spo_des.study import run_scenario
 
@@ -38,6 +40,10 @@ sweep: {network.rtt_ms: [40, 120]}
 EPISODES = 8
 RESULTS = ("episodes.parquet", "ticks.parquet")
 FAILING = "p001-spo-r000"
+#: The sweep's episodes in key order (the order they are handed out).
+KEY_ORDER = [f"p{p:03d}-{s}-r{r:03d}" for p in (0, 1) for s in ("blocking", "spo") for r in (0, 1)]
+#: A bound no healthy wait comes near, even on a loaded machine: waits are for a condition.
+PATIENCE_S = 240.0
 
 
 @pytest.fixture(scope="module")
@@ -61,10 +67,16 @@ def _command(scenario_file: Path, out: Path, *extra: str) -> list[str]:
             "--no-report", *extra]  # fmt: skip
 
 
+def _environ(env: dict[str, str] | None) -> dict[str, str]:
+    """This process's environment with only the fault hooks that ``env`` sets."""
+    hooks = (FAIL_EPISODE_ENV, KILL_EPISODE_ENV, STALL_EPISODE_ENV)
+    return {k: v for k, v in os.environ.items() if k not in hooks} | (env or {})
+
+
 def _run_cli(command: list[str], env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    hooks = (FAIL_EPISODE_ENV, KILL_EPISODE_ENV)
-    environ = {k: v for k, v in os.environ.items() if k not in hooks} | (env or {})
-    return subprocess.run(command, capture_output=True, text=True, env=environ, timeout=300)
+    return subprocess.run(
+        command, capture_output=True, text=True, env=_environ(env), timeout=PATIENCE_S
+    )
 
 
 def _committed(out: Path) -> list[str]:
@@ -77,18 +89,26 @@ def _files(out: Path) -> dict[str, bytes]:
     return {name: (out / name).read_bytes() for name in RESULTS}
 
 
+#: With two workers, the first episode is committed and the next two hang, one on each
+#: worker: the run stays mid-sweep, both workers alive, until it is signalled.
+ONE_IN_THEN_STALLED = {STALL_EPISODE_ENV: ",".join(KEY_ORDER[1:3])}
+
+
 @contextlib.contextmanager
-def _started(command: list[str], out: Path, parts: int, **popen: Any) -> Iterator[subprocess.Popen]:
-    """The run started in its own process group, once ``parts`` episodes are committed
-    (or it has ended); whatever of the group is left is killed on the way out."""
+def _stalled(command: list[str], out: Path, **popen: Any) -> Iterator[subprocess.Popen]:
+    """The run (``--jobs 2``) started in its own process group with
+    ``ONE_IN_THEN_STALLED``, once its first episode is committed; whatever of the group
+    is left is killed on the way out."""
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, start_new_session=True,
+                               env=_environ(ONE_IN_THEN_STALLED),
                                **({"stderr": subprocess.DEVNULL} | popen))  # fmt: skip
     try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline and process.poll() is None:
-            if (out / "parts").is_dir() and len(_committed(out)) >= parts:
-                break
+        deadline = time.monotonic() + PATIENCE_S
+        while not (out / "parts").is_dir() or not _committed(out):
+            assert process.poll() is None, f"the run ended ({process.returncode}) mid-sweep"
+            assert time.monotonic() < deadline, f"no episode committed in {PATIENCE_S} s"
             time.sleep(0.05)
+        assert _committed(out) == KEY_ORDER[:1]  # and no more can come: the rest hang
         yield process
     finally:
         with contextlib.suppress(ProcessLookupError):
@@ -96,19 +116,16 @@ def _started(command: list[str], out: Path, parts: int, **popen: Any) -> Iterato
         process.wait()
 
 
-def _kill_after_parts(command: list[str], out: Path, parts: int) -> None:
-    """SIGKILL the run's whole group once ``parts`` are in."""
-    with _started(command, out, parts) as process:
-        os.killpg(process.pid, signal.SIGKILL)
-
-
 def test_resume_after_sigkill_gives_the_bytes_of_an_uninterrupted_run(
     scenario_file, reference, tmp_path
 ):
+    """With ``--jobs 1`` the run's own process dies by SIGKILL at its fifth episode."""
     out = tmp_path / "run"
-    _kill_after_parts(_command(scenario_file, out, "--jobs", "1"), out, parts=2)
+    command = _command(scenario_file, out, "--jobs", "1")
+    killed = _run_cli(command, {KILL_EPISODE_ENV: KEY_ORDER[4]})
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
     committed = _committed(out)
-    assert 2 <= len(committed) < EPISODES  # killed mid-sweep, not before or after it
+    assert committed == KEY_ORDER[:4]  # killed mid-sweep, between two episodes
     assert not (out / "episodes.parquet").exists()
     # What a kill during a write leaves: a temporary file, and an episode whose
     # episode part was renamed into place but whose ticks part was not.
@@ -131,11 +148,11 @@ def test_a_failing_episode_is_recorded_and_the_run_exits_non_zero(
     failed = _run_cli(_command(scenario_file, out, "--jobs", "2"), {FAIL_EPISODE_ENV: FAILING})
     assert failed.returncode == 1
     assert f"1 of {EPISODES} episode(s) failed" in failed.stderr
-    assert f"{FAILING}: spo_des.executors.InjectedFault: fault injected" in failed.stderr
+    assert f"{FAILING}: spo_des.faults.InjectedFault: fault injected" in failed.stderr
     failures = pq.read_table(out / "failures.parquet").to_pylist()
     assert [(f["point"], f["strategy"], f["replicate"]) for f in failures] == [(1, "spo", 0)]
     assert failures[0]["scenario"] == "faults"
-    assert failures[0]["error"].startswith("spo_des.executors.InjectedFault: fault injected")
+    assert failures[0]["error"].startswith("spo_des.faults.InjectedFault: fault injected")
     assert "Traceback (most recent call last)" in failures[0]["traceback"]
     # The other seven episodes are intact: the reference's rows without the failed one.
     (tmp_path / "ref.parquet").write_bytes(reference["episodes.parquet"])
@@ -192,7 +209,7 @@ def _running(pid: int) -> bool:
     return state != "Z"
 
 
-def _all_end(pids: list[int], within_s: float = 60.0) -> bool:
+def _all_end(pids: list[int], within_s: float = PATIENCE_S) -> bool:
     """Every one of these processes ends within ``within_s`` (an orphan such as the
     resource tracker takes a moment to notice that the run is gone)."""
     deadline = time.monotonic() + within_s
@@ -203,9 +220,10 @@ def _all_end(pids: list[int], within_s: float = 60.0) -> bool:
 
 @needs_proc
 def test_workers_end_when_the_run_is_killed_alone(scenario_file, tmp_path):
-    """SIGKILL to the run's process only (not its group): its workers must not outlive it."""
+    """SIGKILL to the run's process only (not its group): its workers must not outlive
+    it, not even while they hang in an episode and never read their pipe."""
     out = tmp_path / "run"
-    with _started(_command(scenario_file, out, "--jobs", "2"), out, parts=1) as process:
+    with _stalled(_command(scenario_file, out, "--jobs", "2"), out) as process:
         workers = _children(process.pid)
         assert len(workers) >= 2  # the two workers (and the resource tracker)
         process.kill()
@@ -217,16 +235,17 @@ def _stop_run(
     scenario_file: Path, out: Path, signum: int, *, group: bool
 ) -> tuple[str, list[int], subprocess.Popen]:
     """Send ``signum`` to a two-worker run (to its whole group, as a terminal does, or to
-    its process alone) once an episode is in; (its stderr, its workers, the process)."""
+    its process alone) once an episode is in and the workers hang in the next two;
+    (its stderr, its workers, the process)."""
     command = _command(scenario_file, out, "--jobs", "2")
-    with _started(command, out, parts=1, stderr=subprocess.PIPE, text=True) as process:
+    with _stalled(command, out, stderr=subprocess.PIPE, text=True) as process:
         workers = _children(process.pid)
         assert len(workers) >= 2  # the two workers (and the resource tracker)
         if group:
             os.killpg(process.pid, signum)
         else:
             process.send_signal(signum)
-        _, stderr = process.communicate(timeout=60)
+        _, stderr = process.communicate(timeout=PATIENCE_S)
     return stderr, workers, process
 
 
