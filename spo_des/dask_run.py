@@ -31,6 +31,7 @@ import uuid
 from collections.abc import Iterator, Sequence
 
 import dask
+from dask.typing import Key
 from distributed import Client, Future, LocalCluster, as_completed
 from distributed.scheduler import KilledWorker
 
@@ -80,15 +81,15 @@ class _Tasks:
     def __init__(self, client: Client, plugin_name: str) -> None:
         self.client = client
         self.plugin_name = plugin_name
-        self.jobs: dict[str, EpisodeJob] = {}  # by task key
-        self.started: dict[str, set[str]] = {}  # task keys started, by dead worker
+        self.jobs: dict[Key, EpisodeJob] = {}  # by task key
+        self.started: dict[str, set[Key]] = {}  # task keys started, by dead worker
         self.dead_in_a_row: list[str] = []
 
     def run(self, jobs: Sequence[EpisodeJob]) -> Iterator[Outcome]:
-        # One graph for every job, so the scheduler sees them all at once (and queues
-        # them, if there are many more than threads) instead of one by one.
-        # pure=False: two equal jobs (a rerun) must still run, not be deduplicated.
-        # It also gives the tasks priorities in job order, so episodes start in key order.
+        # One graph for every job: the scheduler sees them all at once (and queues them
+        # if there are many more than threads) instead of one by one, and they start in
+        # job order, which is key order. pure=False: two equal jobs (a rerun) must
+        # still both run, not be deduplicated.
         futures = self.client.map(run_job, list(jobs), plugin_name=self.plugin_name, pure=False)
         self.jobs = {future.key: job for future, job in zip(futures, jobs, strict=True)}
         finished = as_completed(futures)
@@ -121,8 +122,10 @@ class _Tasks:
         log.info("episode %s was waiting on a worker that died: running it again", job.key.name)
         return again
 
-    def started_on(self, worker: str) -> set[str]:
-        """The keys of the tasks that a (dead) worker started; final once it is dead."""
+    def started_on(self, worker: str) -> set[Key]:
+        """The keys of the tasks that a (dead) worker started; final once it is dead.
+        The scheduler keeps the latest events of a topic, so the task a worker was
+        running when it died, the last it started, is always among them."""
         if worker not in self.started:
             events = self.client.get_events(started_topic(self.plugin_name, worker))
             self.started[worker] = {message["task"] for _, message in events}
