@@ -9,6 +9,7 @@ import numpy as np
 import simpy
 
 from spo_des.cache import EdgeCache
+from spo_des.deviation import BodyPositions, DeviationLog
 from spo_des.drift import Drift, Push
 from spo_des.kernel import call_at, tick_time_us
 from spo_des.messages import Chunk, Request
@@ -44,6 +45,7 @@ class EdgeState:
     joint_vel: list[FloatArray] = field(default_factory=list)
     held: list[bool] = field(default_factory=list)  # per tick: SafeStop held
     peak_contact_force_n: float = 0.0
+    deviation: DeviationLog = field(default_factory=DeviationLog)  # metres, per cached action
 
 
 class EdgeNode:
@@ -81,6 +83,7 @@ class EdgeNode:
         self.robot = robot
         self.done = simpy.Event(env)
         self._joint_vel = world.task.components()["joint_vel"]
+        self._bodies = BodyPositions.of(world.task.components())
 
     def start(self) -> None:
         self.state.joint_vel.append(self.world.state()[self._joint_vel])
@@ -155,6 +158,7 @@ class EdgeNode:
                 )
             action = self.drift.actuate(decision.entry.action)
             self.state.exec_steps += 1
+            self.state.deviation.record(self._bodies, observation, decision.entry.check_state)
         else:
             # the robot's own controller stops from what its sensors read
             action = self.hold_action(observation)

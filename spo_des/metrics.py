@@ -142,6 +142,7 @@ def episode_row(
         "hold_peak_joint_accel_rad_s2": hold_accel,
         "hold_peak_joint_jerk_rad_s3": hold_jerk,
         **_cloud_columns(cloud, cloud_span_us),
+        **edge.deviation.columns(),
         "robot": robot,
     }
 

@@ -68,6 +68,11 @@ EPISODE_SCHEMA = pa.schema(
         pa.field("queue_delay_p50_ms", pa.float64()),  # request arrival to service start
         pa.field("queue_delay_p99_ms", pa.float64()),
         pa.field("mean_batch_size", pa.float64()),  # requests per service
+        # deviation in metres (spo_des/deviation.py): predicted vs observed position, per
+        # executed cached action; NaN when the episode executed none
+        pa.field("dev_ee_max_m", pa.float64()),  # end effector, largest over the episode
+        pa.field("dev_obj_max_m", pa.float64()),  # any movable object, largest
+        pa.field("dev_p95_m", pa.float64()),  # p95 of the per-action largest of all bodies
         pa.field("robot", pa.int32()),  # 0 … cloud.robots − 1
     ]
 )
