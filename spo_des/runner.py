@@ -57,12 +57,14 @@ def plan_jobs(scenario: Any, calibrate: Callable[[Any], Any]) -> list[EpisodeJob
     on anything but the scenario.
     """
     jobs = []
+    resolve = getattr(calibrate, "resolve", None)  # epsilon_base: auto (study.Calibrator)
     for point in scenario.points():
         weights = calibrate(point.scenario)
-        for spec in point.scenario.strategies:
-            for replicate in range(point.scenario.replicates):
+        scn = point.scenario if resolve is None else resolve(point.scenario)
+        for spec in scn.strategies:
+            for replicate in range(scn.replicates):
                 key = EpisodeKey(point.index, point.label, spec.label, spec.kind, replicate)
-                jobs.append(EpisodeJob(key, point.scenario, weights))
+                jobs.append(EpisodeJob(key, scn, weights))
     names = [job.key.name for job in jobs]
     if len(set(names)) != len(names):
         raise ValueError("two episodes of the scenario share a name")  # labels are unique

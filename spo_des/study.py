@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import os
 import platform
@@ -34,41 +35,95 @@ def latest_run_dir(scenario: Any, root: Path = Path("results")) -> Path | None:
 
 
 class Calibrator:
-    """ε-tube weights per distinct (task, control, calibration settings), computed once."""
+    """ε-tube weights per distinct (task, control, calibration settings), computed once.
+
+    With ``calibration.kind: residual`` the tube is measured on the oracle's own
+    prediction residuals (spo_des/models/residual.py), and ``epsilon_base: auto`` is
+    resolved here from it (``resolve``).
+    """
 
     def __init__(self) -> None:
         self._cache: dict[tuple[Any, ...], np.ndarray] = {}
+        self._epsilon: dict[tuple[Any, ...], float] = {}
 
     def __call__(self, scenario: Any) -> np.ndarray:
-        from spo_des.models.calibration import calibrate
-
-        control, cal = scenario.control, scenario.edge.calibration
-        key = (
-            scenario.task,
-            control.rate_hz,
-            control.physics_substeps,
-            cal.episodes,
-            cal.seed,
-            cal.variance_floor,
-            scenario.model.kind,
-            _checkpoint(scenario),
-        )
+        key = _calibration_key(scenario)
+        if key not in self._cache and scenario.edge.calibration.kind == "residual":
+            self._cache[key], self._epsilon[key] = _residual_tube(scenario)
         if key not in self._cache and scenario.model.kind == "learned":
             # A learned model's tube is calibrated on its own training data (DESIGN §3),
             # stored in the checkpoint by `spo-des train`.
             from spo_des.models.learned import load_calibration
 
+            cal = scenario.edge.calibration
             self._cache[key] = load_calibration(scenario.model.checkpoint, cal.variance_floor)
         if key not in self._cache:
-            self._cache[key] = calibrate(
-                scenario.task,
-                control_dt_s=1.0 / control.rate_hz,
-                physics_substeps=control.physics_substeps,
-                episodes=cal.episodes,
-                seed=cal.seed,
-                variance_floor=cal.variance_floor,
-            ).weights
+            self._cache[key] = _state_tube(scenario)
         return self._cache[key]
+
+    def resolve(self, scenario: Any) -> Any:
+        """``scenario`` with ``epsilon_base: auto`` replaced by the calibrated number."""
+        if not scenario.edge.epsilon_auto:
+            return scenario
+        self(scenario)
+        epsilon = self._epsilon[_calibration_key(scenario)]
+        edge = dataclasses.replace(scenario.edge, epsilon_base=epsilon, epsilon_auto=False)
+        return dataclasses.replace(scenario, edge=edge)
+
+
+def _calibration_key(scenario: Any) -> tuple[Any, ...]:
+    control, cal, drift = scenario.control, scenario.edge.calibration, scenario.drift
+    residual: tuple[Any, ...] = (cal.kind, cal.alpha, cal.horizon)
+    if cal.kind == "residual":  # the nominal drift the residuals are measured under
+        residual += (drift.friction_scale, drift.mass_scale, drift.actuation_noise_rad_s,
+                     drift.sensor_noise)  # fmt: skip
+    return (
+        scenario.task,
+        control.rate_hz,
+        control.physics_substeps,
+        cal.episodes,
+        cal.seed,
+        cal.variance_floor,
+        scenario.model.kind,
+        _checkpoint(scenario),
+        *residual,
+    )
+
+
+def _state_tube(scenario: Any) -> np.ndarray:
+    from spo_des.models.calibration import calibrate
+
+    control, cal = scenario.control, scenario.edge.calibration
+    return calibrate(
+        scenario.task,
+        control_dt_s=1.0 / control.rate_hz,
+        physics_substeps=control.physics_substeps,
+        episodes=cal.episodes,
+        seed=cal.seed,
+        variance_floor=cal.variance_floor,
+    ).weights
+
+
+def _residual_tube(scenario: Any) -> tuple[np.ndarray, float]:
+    """W of the oracle's residuals and the χ² ε that goes with it (learned: not yet)."""
+    from spo_des.models.residual import auto_epsilon, calibrate_residual, nominal_drift
+
+    if scenario.model.kind != "oracle":
+        # Extension point: a learned model's residual tube belongs in its checkpoint's
+        # calibration, measured on held-out rollouts by `spo-des train`.
+        raise ValueError("calibration.kind: residual is implemented for model.kind: oracle")
+    control, cal = scenario.control, scenario.edge.calibration
+    tube = calibrate_residual(
+        scenario.task,
+        control_dt_s=1.0 / control.rate_hz,
+        physics_substeps=control.physics_substeps,
+        drift=nominal_drift(scenario),
+        episodes=cal.episodes,
+        seed=cal.seed,
+        horizon=cal.horizon,
+        variance_floor=cal.variance_floor,
+    )
+    return tube.weights, auto_epsilon(cal.alpha, tube.effective_components)
 
 
 def _checkpoint(scenario: Any) -> str:

@@ -17,6 +17,7 @@ from spo_des.units import s_to_us
 MODEL_KINDS = ("oracle", "learned")
 VERIFY_ALIGNMENTS = ("pre", "post")
 SAFE_STOPS = ("zero_velocity", "jerk_limited")
+CALIBRATION_KINDS = ("state", "residual")
 N_ARM_JOINTS = 7
 # Franka Emika Panda joint limits, from the Franka Control Interface documentation
 # ("Robot and interface specifications", joint-space limits q̈_max and q⃛_max).
@@ -89,6 +90,9 @@ class CalibrationConfig:
     episodes: int = 4
     seed: int = 1234
     variance_floor: float | None = None  # None → the task's own floor
+    kind: str = "state"  # state: W from expert states (the paper's); residual: from errors
+    alpha: float = 0.01  # residual + epsilon_base auto: nominal miss chance per check
+    horizon: int = 10  # residual: steps per calibration chunk
 
 
 @dataclass(frozen=True)
@@ -102,6 +106,7 @@ class SafeStopLimits:
 @dataclass(frozen=True)
 class EdgeConfig:
     epsilon_base: float | None = None  # None → the task's default
+    epsilon_auto: bool = False  # epsilon_base: auto — from the residual tube's χ² quantile
     verify_alignment: str = "pre"
     safe_stop: str = "zero_velocity"
     request_timeout_ms: float = 1000.0
@@ -221,21 +226,39 @@ def _parse_calibration(fields: Fields) -> CalibrationConfig:
         episodes=fields.integer("episodes", 4, min=1, max=100_000),
         seed=fields.integer("seed", 1234, min=0),
         variance_floor=fields.optional_number("variance_floor", min=0),
+        kind=fields.string("kind", "state", choices=CALIBRATION_KINDS),
+        alpha=fields.number("alpha", 0.01, min=0, max=0.5, min_exclusive=True),
+        horizon=fields.integer("horizon", 10, min=2, max=1000),
     )
     fields.finish()
     return config
 
 
-def parse_edge(fields: Fields) -> EdgeConfig:
+def _parse_epsilon(fields: Fields, kind: str) -> tuple[float | None, bool]:
+    """``epsilon_base``: a number > 0, absent (the task's default), or ``auto`` (residual)."""
+    if fields.value("epsilon_base", None) == "auto":
+        if kind != "residual":
+            raise FieldError(
+                fields.child("epsilon_base"),
+                f"'auto' needs calibration.kind: residual, got {kind!r}",
+            )
+        return None, True
     epsilon = fields.optional_number("epsilon_base", min=0)
     if epsilon == 0:
         raise FieldError(fields.child("epsilon_base"), "expected a number > 0, got 0")
+    return epsilon, False
+
+
+def parse_edge(fields: Fields) -> EdgeConfig:
+    calibration = _parse_calibration(fields.mapping("calibration"))
+    epsilon, auto = _parse_epsilon(fields, calibration.kind)
     config = EdgeConfig(
         epsilon_base=epsilon,
+        epsilon_auto=auto,
         verify_alignment=fields.string("verify_alignment", "pre", choices=VERIFY_ALIGNMENTS),
         safe_stop=fields.string("safe_stop", "zero_velocity", choices=SAFE_STOPS),
         request_timeout_ms=fields.number("request_timeout_ms", 1000.0, min=0, min_exclusive=True),
-        calibration=_parse_calibration(fields.mapping("calibration")),
+        calibration=calibration,
         safe_stop_limits=_parse_safe_stop_limits(fields.mapping("safe_stop_limits")),
     )
     fields.finish()
