@@ -138,3 +138,15 @@ def test_round_trip_of_every_outage_kind_and_link_field(tmp_path: Path) -> None:
     again = reload(scenario, tmp_path)
     assert again == scenario
     assert again.resolved == scenario.resolved
+
+
+def test_round_trip_of_the_residual_tube_with_an_automatic_epsilon(tmp_path: Path) -> None:
+    scenario = load_scenario(SCENARIOS / "handover.yaml", [
+        "edge.calibration={kind: residual, alpha: 0.05, horizon: 5}",
+        "edge.epsilon_base=auto",
+    ])  # fmt: skip
+    assert scenario.resolved["edge"]["epsilon_base"] == "auto"
+    assert "epsilon_auto" not in scenario.resolved["edge"]
+    again = reload(scenario, tmp_path)
+    assert again == scenario
+    assert again.resolved == scenario.resolved

@@ -20,6 +20,7 @@ from spo_des.scenario.sweep import ZIP_KEY, Sweep
 if TYPE_CHECKING:
     from spo_des.network.config import NetworkConfig, OutagesConfig
     from spo_des.scenario.events import Event
+    from spo_des.scenario.sections import EdgeConfig
     from spo_des.scenario.scenario import Scenario
 
 # An outage source or duration reads only its own kind's fields, so only those are written.
@@ -143,6 +144,14 @@ def keep_swept_as_written(
     return resolved
 
 
+def edge_document(edge: EdgeConfig) -> dict[str, Any]:
+    """The edge section as written: ``epsilon_base: auto`` rather than the parsed flag."""
+    document = plain(edge)
+    if document.pop("epsilon_auto"):
+        document["epsilon_base"] = "auto"
+    return document
+
+
 def resolved_document(scenario: Scenario) -> dict[str, Any]:
     """Every field of the scenario, in the file's order and vocabulary."""
     resolved = {
@@ -155,7 +164,7 @@ def resolved_document(scenario: Scenario) -> dict[str, Any]:
         "events": events_document(scenario.events),
         "cloud": plain(scenario.cloud),
         "model": plain(scenario.model),
-        "edge": plain(scenario.edge),
+        "edge": edge_document(scenario.edge),
         "drift": plain(scenario.drift),
         "strategies": strategies_document(scenario.strategies),
         "seed": scenario.seed,
