@@ -14,6 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from spo_des.models.dagger import DaggerConfig
 from spo_des.models.demonstrations import CollectConfig, write_demonstrations
 from spo_des.models.demonstrations import collect as collect_table
 from spo_des.models.learned import is_complete
@@ -69,12 +70,29 @@ def train(args: argparse.Namespace) -> int:
         seed=args.seed,
         jobs=_jobs(None, episodes),
         config=config,
+        dagger=_dagger(args),
     )
+    if args.one_step:
+        request = replace(request, multistep=None)
     started = time.perf_counter()  # host clock for the message only
     folder = build_checkpoint(request, _bar)
     print(f"checkpoint: {folder} ({time.perf_counter() - started:.0f} s)")
     print(f"model card: {folder / 'model_card.json'}")
     return 0
+
+
+def _dagger(args: argparse.Namespace) -> DaggerConfig:
+    """The DAgger schedule from ``--betas`` and ``--round-episodes`` (defaults otherwise)."""
+    config = DaggerConfig()
+    if args.betas is not None:
+        text = args.betas.strip()
+        betas = tuple(float(b) for b in text.split(",")) if text else ()
+        if any(not 0.0 <= b <= 1.0 for b in betas):
+            raise SystemExit(f"--betas: each share must be in [0, 1], got {args.betas!r}")
+        config = replace(config, betas=betas)
+    if args.round_episodes is not None:
+        config = replace(config, episodes_per_round=args.round_episodes)
+    return config
 
 
 def ensure_checkpoint(scenario: Any) -> None:
@@ -95,6 +113,10 @@ def ensure_checkpoint(scenario: Any) -> None:
         physics_substeps=control.physics_substeps,
         jobs=_jobs(None, spec.episodes),
         config=replace(TrainConfig(), max_epochs=spec.max_epochs),
+        evaluation_episodes=spec.evaluation_episodes,
+        dagger=replace(DaggerConfig(), betas=spec.betas, episodes_per_round=spec.round_episodes),
     )
+    if not spec.unrolled:
+        request = replace(request, multistep=None)
     log.warning("training %s for %s (no checkpoint yet)", model.checkpoint, scenario.task)
     build_checkpoint(request, _bar)

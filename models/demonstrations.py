@@ -82,6 +82,7 @@ class Demonstrations:
     episode: IntArray
     tick: IntArray
     hold: BoolArray
+    round: IntArray  # 0: expert demonstrations; i ≥ 1: DAgger round i (``dagger.py``)
     state: FloatArray
     action: FloatArray
     label: FloatArray
@@ -179,8 +180,17 @@ def collect(
     return to_table(config, episodes)
 
 
-def to_table(config: CollectConfig, episodes: list[dict[str, Any]]) -> pa.Table:
-    """Fixed-size list columns for the vectors; state names and the config as metadata."""
+def to_table(
+    config: CollectConfig,
+    episodes: list[dict[str, Any]],
+    rounds: list[int] | None = None,
+    extra_meta: dict[str, Any] | None = None,
+) -> pa.Table:
+    """Fixed-size list columns for the vectors; state names and the config as metadata.
+
+    ``rounds[i]`` is episode ``i``'s DAgger round (all 0, demonstrations, by default).
+    """
+    rounds = rounds if rounds is not None else [0] * len(episodes)
     task = make_task(config.task)
     names = task.state_names()
     task.close()
@@ -188,6 +198,9 @@ def to_table(config: CollectConfig, episodes: list[dict[str, Any]]) -> pa.Table:
         "episode": pa.array([i for i, ep in enumerate(episodes) for _ in ep["tick"]], pa.int32()),
         "tick": pa.array([t for ep in episodes for t in ep["tick"]], pa.int32()),
         "hold": pa.array([h for ep in episodes for h in ep["hold"]], pa.bool_()),
+        "round": pa.array(
+            [r for r, ep in zip(rounds, episodes, strict=True) for _ in ep["tick"]], pa.int32()
+        ),
     }
     for key in VECTOR_COLUMNS:
         rows = [v for ep in episodes for v in ep[key]]
@@ -195,8 +208,16 @@ def to_table(config: CollectConfig, episodes: list[dict[str, Any]]) -> pa.Table:
         flat = np.asarray(rows, dtype=np.float64).reshape(-1)
         columns[key] = pa.FixedSizeListArray.from_arrays(pa.array(flat), width)
     meta = {"task": config.task, "state_names": list(names), "config": asdict(config)}
+    meta.update(extra_meta or {})
     table = pa.table(columns)
     return table.replace_schema_metadata({METADATA_KEY: json.dumps(meta, sort_keys=True)})
+
+
+def _rounds(table: pa.Table) -> IntArray:
+    """The ``round`` column; files written before DAgger existed hold demonstrations only."""
+    if "round" not in table.column_names:
+        return np.zeros(table.num_rows, dtype=np.int64)
+    return table.column("round").to_numpy().astype(np.int64)
 
 
 def write_demonstrations(folder: Path, table: pa.Table) -> Path:
@@ -213,7 +234,11 @@ def demonstrations_path(location: Path) -> Path:
 
 def read_demonstrations(location: Path) -> Demonstrations:
     """Load a file written by ``write_demonstrations`` (or its folder)."""
-    table = read_table(demonstrations_path(location))
+    return from_table(read_table(demonstrations_path(location)))
+
+
+def from_table(table: pa.Table) -> Demonstrations:
+    """The arrays of a table built by ``to_table`` (or read from a demonstrations file)."""
     meta = json.loads(table.schema.metadata[METADATA_KEY])
 
     def matrix(name: str) -> FloatArray:
@@ -227,6 +252,7 @@ def read_demonstrations(location: Path) -> Demonstrations:
         episode=table.column("episode").to_numpy().astype(np.int64),
         tick=table.column("tick").to_numpy().astype(np.int64),
         hold=table.column("hold").to_numpy(zero_copy_only=False).astype(bool),
+        round=_rounds(table),
         state=matrix("state"),
         action=matrix("action"),
         label=matrix("label"),

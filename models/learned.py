@@ -31,6 +31,9 @@ CALIBRATION_FILE = "calibration.json"
 CARD_FILE = "model_card.json"
 FIGURE_FILE = "open_loop_error.png"
 
+#: The gripper command's place in the action (after the seven joint velocities).
+GRIPPER = 7
+
 
 class LearnedPolicy:
     """``Policy``: the policy MLP, batched; float64 in and out."""
@@ -39,8 +42,14 @@ class LearnedPolicy:
         self.net = net
 
     def act(self, states: FloatArray) -> FloatArray:
-        """``states[N, d_s]`` → ``actions[N, d_a]``."""
-        return self.net(states)
+        """``states[N, d_s]`` → ``actions[N, d_a]``, the gripper command snapped to ±1.
+
+        The world reads only the command's sign; snapping it here also keeps the world
+        model's input inside its training data, where the command is always exactly ±1.
+        """
+        actions = self.net(states)
+        actions[:, GRIPPER] = np.where(actions[:, GRIPPER] > 0, 1.0, -1.0)
+        return actions
 
 
 class LearnedWorldModel:

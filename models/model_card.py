@@ -14,6 +14,7 @@ scenes, which says how often the policy can do the task at all.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -85,10 +86,30 @@ def open_loop_error(
     }
 
 
+def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval (95% by default) of a binomial success share."""
+    if trials == 0:
+        return 0.0, 1.0
+    p = successes / trials
+    centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = z * np.sqrt(p * (1 - p) / trials + z * z / (4 * trials**2)) / (1 + z * z / trials)
+    return float(centre - half), float(centre + half)
+
+
 def closed_loop_success(
-    policy: Policy, world: World, *, episodes: int, seed: int, max_ticks: int
+    policy: Policy,
+    world: World,
+    *,
+    episodes: int,
+    seed: int,
+    max_ticks: int,
+    progress: Callable[[int], Any] | None = None,
 ) -> dict[str, Any]:
-    """The learned policy alone on ``episodes`` fresh scenes, zero delay, no drift."""
+    """The learned policy alone on ``episodes`` fresh scenes, zero delay, no drift.
+
+    ``subgoals_done`` is the task's stage at the end (for put_groceries_in_cupboard,
+    the items inside); its mean comes with a normal-approximation 95% interval.
+    """
     task = world.task
     successes, subgoals, ticks = [], [], []
     for child in np.random.SeedSequence(seed).spawn(episodes):
@@ -103,10 +124,18 @@ def closed_loop_success(
         successes.append(bool(done))
         subgoals.append(int(stage))
         ticks.append(int(tick))
+        if progress:
+            progress(1)
+    stages = np.asarray(subgoals, dtype=np.float64)
+    half = 1.96 * stages.std(ddof=1) / np.sqrt(episodes) if episodes > 1 else float("nan")
     return {
         "episodes": episodes,
         "seed": seed,
         "success_rate": float(np.mean(successes)),
+        "successes": int(sum(successes)),
+        "success_wilson95": list(wilson_interval(int(sum(successes)), episodes)),
+        "subgoals_mean": float(stages.mean()),
+        "subgoals_ci95": [float(stages.mean() - half), float(stages.mean() + half)],
         "subgoals_done": subgoals,
         "ticks": ticks,
     }

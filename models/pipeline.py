@@ -18,23 +18,28 @@ from typing import Any, Protocol
 import numpy as np
 
 from spo_des.models import learned
+from spo_des.models.dagger import DaggerConfig
+from spo_des.models.demonstrations import FILE_NAME as DEMONSTRATIONS_FILE
 from spo_des.models.demonstrations import (
     CollectConfig,
     Demonstrations,
     collect,
-    read_demonstrations,
+    demonstrations_path,
+    from_table,
     write_demonstrations,
 )
+from spo_des.models.evaluation import evaluate
 from spo_des.models.mlp import save_mlp
-from spo_des.models.model_card import closed_loop_success, open_loop_error, plot_open_loop
-from spo_des.models.training import FitResult, TrainConfig, fit, split_by_episode
+from spo_des.models.model_card import plot_open_loop
+from spo_des.models.multistep import MultiStepConfig, MultiStepResult, fit_multistep
+from spo_des.models.recipe import PolicyRun, train_policy
+from spo_des.models.training import FitResult, TrainConfig, fit
 from spo_des.robot import World, make_task
-from spo_des.storage import atomic_write_json
+from spo_des.storage import atomic_write_json, read_table
 
 log = logging.getLogger(__name__)
 
-OPEN_LOOP_STARTS = 64
-CLOSED_LOOP_EPISODES = 4
+CLOSED_LOOP_EPISODES = 20
 
 
 class Bar(Protocol):
@@ -61,32 +66,120 @@ class TrainRequest:
     max_ticks: int = CollectConfig.max_ticks
     evaluation_episodes: int = CLOSED_LOOP_EPISODES
     config: TrainConfig = field(default_factory=TrainConfig)
+    dagger: DaggerConfig = field(default_factory=DaggerConfig)
+    #: ``None``: the one-step world model is kept (the ablation's other arm).
+    multistep: MultiStepConfig | None = field(default_factory=MultiStepConfig)
+
+
+@dataclass
+class WorldModelRun:
+    """The one-step fit and, when trained, the unrolled fine-tuning that started from it."""
+
+    one_step: FitResult
+    unrolled: MultiStepResult | None
+
+    @property
+    def final(self) -> FitResult | MultiStepResult:
+        return self.unrolled if self.unrolled is not None else self.one_step
 
 
 def build_checkpoint(request: TrainRequest, make_bar: BarFactory | None = None) -> Path:
-    """Collect (if needed), train both models, calibrate, evaluate, write, rename into place."""
+    """Collect (if needed), DAgger the policy, fit the world model, evaluate, rename into place."""
     out = request.out
     tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    data_path = request.data if request.data is not None else _collect_into(tmp, request, make_bar)
-    demos = read_demonstrations(data_path)
+    source = request.data if request.data is not None else _collect_into(tmp, request, make_bar)
+    demo_table = read_table(demonstrations_path(source))
+    demos = from_table(demo_table)
     if demos.task != request.task:
-        raise ValueError(f"{data_path} holds {demos.task!r} demonstrations, not {request.task!r}")
+        raise ValueError(f"{source} holds {demos.task!r} demonstrations, not {request.task!r}")
     config = replace(request.config, seed=request.seed)
-    train, validation = split_by_episode(demos.episode, config.validation_fraction, config.seed)
-    policy_fit = _fit("policy", demos.state, demos.label, train, validation, config, make_bar)
-    model_inputs = np.concatenate([demos.state, demos.action], axis=1)
-    world_fit = _fit(
-        "world model", model_inputs, demos.next_state - demos.state, train, validation, config,
-        make_bar,
-    )  # fmt: skip
-    save_mlp(policy_fit.model, tmp / learned.POLICY_FILE)
-    save_mlp(world_fit.model, tmp / learned.WORLD_MODEL_FILE)
-    card = _card(request, demos, data_path, config, validation, policy_fit, world_fit, tmp)
+    task = make_task(request.task)
+    world = World(
+        task, control_dt_s=request.control_dt_s, physics_substeps=request.physics_substeps
+    )
+    try:
+        calibration = learned.calibration_from_states(
+            demos.state, task.variance_floor_vector(), task.state_names()
+        )
+        policy_run = _train_policy(request, demo_table, world, config, make_bar)
+        data = from_table(policy_run.table)
+        write_demonstrations(tmp, policy_run.table)
+        worlds = _train_world_model(request, data, policy_run.validation, calibration, make_bar)
+        save_mlp(policy_run.fit.model, tmp / learned.POLICY_FILE)
+        save_mlp(worlds.final.model, tmp / learned.WORLD_MODEL_FILE)
+        atomic_write_json(tmp / learned.CALIBRATION_FILE, calibration.to_json())
+        evaluation = evaluate(
+            request, world, data, policy_run, worlds, calibration.weights, make_bar
+        )
+    finally:
+        world.close()
+        task.close()
+    plot_open_loop(
+        evaluation["open_loop"], tmp / learned.FIGURE_FILE, f"{request.task}: learned models"
+    )
+    card = _card(request, data, source, config, policy_run, worlds, evaluation)
     atomic_write_json(tmp / learned.CARD_FILE, card)
     _replace(tmp, out)
     return out
+
+
+def _train_policy(
+    request: TrainRequest,
+    demo_table: Any,
+    world: World,
+    config: TrainConfig,
+    make_bar: BarFactory | None,
+) -> PolicyRun:
+    dagger = request.dagger
+    bar = make_bar("train policy (DAgger)", 2 * dagger.rounds + 2, "step") if make_bar else None
+    collect = CollectConfig(
+        task=request.task,
+        episodes=request.episodes,
+        seed=request.seed,
+        control_dt_s=request.control_dt_s,
+        physics_substeps=request.physics_substeps,
+        max_ticks=request.max_ticks,
+    )
+    run = train_policy(demo_table, world, collect, dagger, config, bar.update if bar else None)
+    if bar:
+        bar.close()
+    return run
+
+
+def _train_world_model(
+    request: TrainRequest,
+    data: Demonstrations,
+    validation: np.ndarray,
+    calibration: learned.StoredCalibration,
+    make_bar: BarFactory | None,
+) -> WorldModelRun:
+    config = replace(request.config, seed=request.seed)
+    inputs = np.concatenate([data.state, data.action], axis=1)
+    one_step = _fit("world model", inputs, data.next_state - data.state, ~validation,
+                    validation, config, make_bar)  # fmt: skip
+    if request.multistep is None:
+        return WorldModelRun(one_step, None)
+    multistep_config = replace(request.multistep, seed=request.seed)
+    bar = (
+        make_bar("world model (unrolled)", multistep_config.max_epochs, "epoch")
+        if make_bar
+        else None
+    )
+
+    def on_epoch(epoch: int, train_loss: float, validation_loss: float) -> None:
+        log.info(
+            "unrolled epoch %d: train %.4f validation %.4f", epoch, train_loss, validation_loss
+        )
+        if bar:
+            bar.update(1)
+
+    unrolled = fit_multistep(one_step.model, data, ~validation, validation, calibration.weights,
+                             multistep_config, on_epoch)  # fmt: skip
+    if bar:
+        bar.close()
+    return WorldModelRun(one_step, unrolled)
 
 
 def _collect_into(folder: Path, request: TrainRequest, make_bar: BarFactory | None) -> Path:
@@ -131,49 +224,55 @@ def _fit(
 
 def _card(
     request: TrainRequest,
-    demos: Demonstrations,
-    data_path: Path,
+    data: Demonstrations,
+    source: Path,
     config: TrainConfig,
-    validation: np.ndarray,
-    policy_fit: FitResult,
-    world_fit: FitResult,
-    folder: Path,
+    policy_run: PolicyRun,
+    worlds: WorldModelRun,
+    evaluation: dict[str, Any],
 ) -> dict[str, Any]:
-    """Calibration and evaluation written into ``folder``; the card's contents returned."""
+    """The model card: data, recipe, both fits and what the evaluation measured."""
     import torch
 
-    task = make_task(request.task)
-    calibration = learned.calibration_from_states(
-        demos.state, task.variance_floor_vector(), task.state_names()
-    )
-    atomic_write_json(folder / learned.CALIBRATION_FILE, calibration.to_json())
-    evaluation = _evaluate(request, demos, validation, policy_fit, world_fit, calibration.weights)
-    plot_open_loop(
-        evaluation["open_loop"], folder / learned.FIGURE_FILE, f"{request.task}: learned models"
-    )
-    task.close()
-    held_out = sorted(int(e) for e in np.unique(demos.episode[validation]))
+    held_out = sorted(int(e) for e in np.unique(data.episode[policy_run.validation]))
+    world_summary = _fit_summary(worlds.one_step, "state ++ executed action", "next_state - state")
+    if worlds.unrolled is not None:
+        world_summary["unrolled"] = _unrolled_summary(worlds.unrolled, request.multistep)
     return {
         "task": request.task,
-        "state_names": list(demos.state_names),
+        "state_names": list(data.state_names),
         "data": {
-            "path": str(data_path.resolve()) if request.data is not None else data_path.name,
-            "rows": demos.rows,
-            "episodes": demos.episode_count,
-            "hold_rows": int(demos.hold.sum()),
+            "path": DEMONSTRATIONS_FILE,
+            "source": str(source.resolve()) if request.data is not None else "collected",
+            "rows": data.rows,
+            "episodes": data.episode_count,
+            "rows_per_round": np.bincount(data.round).tolist(),
+            "hold_rows": int(data.hold.sum()),
             "validation_episodes": held_out,
-            "control_dt_s": demos.config["control_dt_s"],
-            "physics_substeps": demos.config["physics_substeps"],
-            "collect": demos.config,
+            "control_dt_s": data.config["control_dt_s"],
+            "physics_substeps": data.config["physics_substeps"],
+            "collect": data.config,
         },
         "training": {**asdict(config), "torch": torch.__version__,
                      "torch_threads": 1, "python": platform.python_version()},
-        "policy": _fit_summary(policy_fit, "state", "expert label (clean action)"),
-        "world_model": _fit_summary(world_fit, "state ++ executed action", "next_state - state"),
+        "dagger": {**asdict(request.dagger), "rounds": policy_run.rounds},
+        "policy": _fit_summary(policy_run.fit, "state", "expert label (clean action)"),
+        "world_model": world_summary,
         **evaluation,
         "calibration": learned.CALIBRATION_FILE,
         "figure": learned.FIGURE_FILE,
     }  # fmt: skip
+
+
+def _unrolled_summary(result: MultiStepResult, config: MultiStepConfig | None) -> dict[str, Any]:
+    return {
+        **(asdict(config) if config else {}),
+        "loss": "mean over k of e_k^2 (tube-weighted squared error), unrolled",
+        "initial_validation_loss": result.initial_validation_loss,
+        "train_loss": result.train_loss,
+        "validation_loss": result.validation_loss,
+        "best_epoch": result.best_epoch,
+    }
 
 
 def _fit_summary(result: FitResult, inputs: str, targets: str) -> dict[str, Any]:
@@ -189,42 +288,6 @@ def _fit_summary(result: FitResult, inputs: str, targets: str) -> dict[str, Any]
         "validation_loss": result.validation_loss,
         "best_validation_loss": result.best_validation_loss,
     }
-
-
-def _evaluate(
-    request: TrainRequest,
-    demos: Demonstrations,
-    validation: np.ndarray,
-    policy_fit: FitResult,
-    world_fit: FitResult,
-    weights: np.ndarray,
-) -> dict[str, Any]:
-    """Open-loop error from held-out start states; the policy's closed-loop success."""
-    policy = learned.LearnedPolicy(policy_fit.model)
-    world_model = learned.LearnedWorldModel(world_fit.model)
-    candidates = np.flatnonzero(validation & ~demos.hold)
-    rng = np.random.Generator(np.random.PCG64(request.seed))
-    chosen = np.sort(rng.choice(candidates, min(OPEN_LOOP_STARTS, candidates.size), replace=False))
-    task = make_task(request.task)
-    world = World(
-        task, control_dt_s=request.control_dt_s, physics_substeps=request.physics_substeps
-    )
-    try:
-        error = open_loop_error(
-            policy, world_model, world, demos.state[chosen], weights, task.epsilon_default
-        )
-        max_ticks = int(demos.config["max_ticks"])
-        closed = closed_loop_success(
-            policy,
-            world,
-            episodes=request.evaluation_episodes,
-            seed=request.seed + 1,
-            max_ticks=max_ticks,
-        )
-    finally:
-        world.close()
-        task.close()
-    return {"open_loop": error, "closed_loop": closed}
 
 
 def _replace(tmp: Path, out: Path) -> None:

@@ -107,9 +107,14 @@ def fit(
     validation: BoolArray,
     config: TrainConfig,
     on_epoch: EpochHook | None = None,
+    init: NormalisedMLP | None = None,
 ) -> FitResult:
-    """Train on the ``train`` rows, stop early on the ``validation`` rows' MSE (whitened)."""
-    normaliser = Normaliser.fit(inputs[train], targets[train])
+    """Train on the ``train`` rows, stop early on the ``validation`` rows' MSE (whitened).
+
+    ``init`` warm-starts from a previous fit, its normalisation kept (a DAgger round
+    continues from the last round's policy instead of starting from scratch).
+    """
+    normaliser = init.normaliser if init else Normaliser.fit(inputs[train], targets[train])
     x = torch.from_numpy(normaliser.inputs(inputs).astype(np.float32))
     y = torch.from_numpy(normaliser.targets(targets).astype(np.float32))
     x_tr, y_tr = x[torch.from_numpy(train)], y[torch.from_numpy(train)]
@@ -118,6 +123,8 @@ def fit(
     spec = NetSpec(inputs.shape[1], targets.shape[1], config.hidden_units, config.hidden_layers)
     with deterministic_torch(config.seed) as generator:
         net = build_net(spec)
+        if init is not None:
+            net.load_state_dict(init.net.state_dict())
         optimiser = torch.optim.AdamW(
             net.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
         )

@@ -82,6 +82,13 @@ def _parser() -> argparse.ArgumentParser:
         "--episodes", type=int, help="demonstrations to collect when --data is not given"
     )
     train.add_argument("--epochs", type=int, help="maximum epochs")
+    train.add_argument(
+        "--betas", help="DAgger's expert share per round, comma-separated ('' = BC only)"
+    )
+    train.add_argument("--round-episodes", type=int, help="learner-driven episodes per round")
+    train.add_argument(
+        "--one-step", action="store_true", help="keep the one-step world model (no unrolled loss)"
+    )
     bench = sub.add_parser("bench", help="real-time factor and kernel overhead (make bench)")
     bench.add_argument("rest", nargs=argparse.REMAINDER)
     return parser

@@ -18,8 +18,10 @@ from spo_des.scenario.fields import FieldError
 from spo_des.scenario.sections import TrainSpec
 from spo_des.study import Calibrator, run_scenario
 
-# Three demonstrations and two epochs: a poor model, but every stage of the real pipeline.
-TRAIN = {"episodes": 3, "seed": 5, "max_epochs": 2}
+# Three demonstrations, one DAgger round of two episodes and two epochs: a poor model,
+# but every stage of the real pipeline.
+TRAIN = {"episodes": 3, "seed": 5, "max_epochs": 2, "betas": [0.5], "round_episodes": 2,
+         "evaluation_episodes": 2}  # fmt: skip
 
 
 def _document(checkpoint: str, train: dict[str, Any] | None = TRAIN) -> dict[str, Any]:
@@ -51,7 +53,9 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> Any:
 def test_prepare_models_trains_a_missing_checkpoint(trained: Any) -> None:
     folder = Path(trained.model.checkpoint)
     card = json.loads((folder / CARD_FILE).read_text())
-    assert card["data"]["episodes"] == 3
+    assert card["data"]["episodes"] == 3 + 2  # demonstrations, then one DAgger round
+    assert card["data"]["rows_per_round"][1] > 0
+    assert card["closed_loop"]["episodes"] == 2
     assert card["policy"]["sizes"] == [46, 512, 512, 512, 8]
     assert card["world_model"]["sizes"] == [54, 512, 512, 512, 46]
     assert card["policy"]["epochs"] == card["world_model"]["epochs"] == 2
@@ -100,7 +104,9 @@ def test_a_missing_checkpoint_needs_a_train_section(tmp_path: Path) -> None:
     with pytest.raises((FieldError, ScenarioError), match=r"model\.checkpoint: no such file"):
         parse_scenario(_document("nothing_here", train=None), source="<t>", base_dir=tmp_path)
     scenario = parse_scenario(_document("nothing_here"), source="<t>", base_dir=tmp_path)
-    assert scenario.model.train == TrainSpec(episodes=3, seed=5, max_epochs=2)
+    assert scenario.model.train == TrainSpec(
+        episodes=3, seed=5, max_epochs=2, betas=(0.5,), round_episodes=2, evaluation_episodes=2
+    )
     assert scenario.model.checkpoint == str(tmp_path / "nothing_here")
 
 

@@ -70,6 +70,11 @@ class TrainSpec:
     episodes: int = 60  # noisy expert demonstrations to collect
     seed: int = 0  # collection, split, initialisation and minibatch order
     max_epochs: int = 40  # early stopping usually ends sooner
+    #: DAgger: the expert's per-tick share in each learner-driven round (() = BC only).
+    betas: tuple[float, ...] = (0.5, 0.2, 0.0, 0.0)
+    round_episodes: int = 20  # learner-driven episodes per DAgger round
+    unrolled: bool = True  # fine-tune the world model on the 10-step unrolled loss
+    evaluation_episodes: int = 20  # the model card's closed-loop scenes
 
 
 @dataclass(frozen=True)
@@ -198,6 +203,13 @@ def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
     return ModelConfig(kind, checkpoint, train)
 
 
+def _betas(section: Fields) -> tuple[float, ...]:
+    """DAgger's schedule: one expert share in [0, 1] per round."""
+    raw = section.sequence("betas", TrainSpec.betas)
+    path = section.child("betas")
+    return tuple(check_number(b, f"{path}[{i}]", min=0.0, max=1.0) for i, b in enumerate(raw))
+
+
 def _parse_train(fields: Fields) -> TrainSpec | None:
     """An absent or null ``train:`` means the checkpoint must already exist."""
     if fields.value("train", None) is None:
@@ -207,6 +219,10 @@ def _parse_train(fields: Fields) -> TrainSpec | None:
         episodes=section.integer("episodes", 60, min=2),
         seed=section.integer("seed", 0, min=0),
         max_epochs=section.integer("max_epochs", 40, min=1),
+        betas=_betas(section),
+        round_episodes=section.integer("round_episodes", 20, min=1),
+        unrolled=section.boolean("unrolled", True),
+        evaluation_episodes=section.integer("evaluation_episodes", 20, min=1),
     )
     section.finish()
     return spec

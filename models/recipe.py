@@ -1,0 +1,139 @@
+"""The training recipe: a DAgger-trained policy, then a world model fit for a whole chunk.
+
+1. Behaviour cloning on the noisy expert demonstrations (round 0).
+2. ``DaggerConfig.rounds`` rounds: the current policy (β-mixed with the expert) drives
+   fresh scenes, the expert labels every visited state, the rows join the data and the
+   policy trains on, warm-started, for ``epochs_per_round`` epochs.
+3. A last policy fit on everything, with early stopping.
+4. The world model on every row (demonstrations and the learner's own rollouts):
+   a one-step fit of normalised state changes, then the unrolled multi-step loss
+   (``multistep.py``) with the tube's weights.
+
+Which episodes are held out for validation is decided per round and never changes, so
+the early-stopping signal of a later round still measures unseen scenes.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from spo_des.models.dagger import DaggerConfig, episode_successes, run_round
+from spo_des.models.demonstrations import CollectConfig, Demonstrations, from_table, to_table
+from spo_des.models.learned import LearnedPolicy
+from spo_des.models.mlp import NormalisedMLP
+from spo_des.models.training import FitResult, TrainConfig, fit, split_by_episode
+from spo_des.robot import World
+
+log = logging.getLogger(__name__)
+
+#: Every ``VALIDATION_EVERY``-th episode of a DAgger round is held out (20%, as round 0).
+VALIDATION_EVERY = 5
+
+#: ``progress(n)``: n more steps done (a fit, or a round's rollouts).
+Progress = Callable[[int], None]
+
+
+@dataclass
+class PolicyRun:
+    """The final policy, the aggregated data it saw and what each round measured."""
+
+    fit: FitResult
+    bc_fit: FitResult
+    table: pa.Table
+    validation: np.ndarray
+    rounds: list[dict[str, Any]] = field(default_factory=list)
+
+
+def train_policy(
+    demo_table: pa.Table,
+    world: World,
+    collect: CollectConfig,
+    dagger: DaggerConfig,
+    config: TrainConfig,
+    progress: Progress | None = None,
+) -> PolicyRun:
+    """Round 0 on the demonstrations, then the DAgger rounds, then the last fit.
+
+    ``progress`` is called ``2 * rounds + 2`` times: each fit and each round's rollouts.
+    """
+    demos = from_table(demo_table)
+    train, validation = split_by_episode(demos.episode, config.validation_fraction, config.seed)
+    # Fixed-length rounds: early stopping on a validation set that grows each round
+    # would make the round length depend on noise in the loss.
+    round_config = replace(config, max_epochs=dagger.epochs_per_round, patience=10**6)
+    bc_fit = current = fit(demos.state, demos.label, train, validation, config)
+    _tick(progress)
+    tables, rounds = [demo_table], []
+    for i, beta in enumerate(dagger.betas, start=1):
+        episodes = run_round(
+            world, LearnedPolicy(current.model), collect, i, beta, dagger.episodes_per_round
+        )
+        _tick(progress)
+        successes = episode_successes(world, episodes)
+        first = int(demos.episode.max()) + 1
+        tables.append(_round_table(collect, episodes, i, first))
+        demos = from_table(pa.concat_tables(tables))
+        validation = _validation_mask(demos, validation)
+        current = fit(
+            demos.state, demos.label, ~validation, validation, round_config, init=current.model
+        )
+        _tick(progress)
+        rounds.append(_round_record(i, beta, episodes, successes, current))
+        log.info("dagger round %d (beta %.2f): %d/%d succeeded", i, beta, sum(successes),
+                 len(successes))  # fmt: skip
+    final = fit(demos.state, demos.label, ~validation, validation, config, init=current.model)
+    _tick(progress)
+    return PolicyRun(final, bc_fit, pa.concat_tables(tables), validation, rounds)
+
+
+def _tick(progress: Progress | None) -> None:
+    if progress:
+        progress(1)
+
+
+def _round_table(
+    collect: CollectConfig, episodes: list[dict[str, Any]], index: int, first: int
+) -> pa.Table:
+    """A round's rows with episode ids continuing after ``first − 1``."""
+    table = to_table(collect, episodes, rounds=[index] * len(episodes))
+    shifted = pc.add(table.column("episode"), pa.scalar(first, pa.int32()))
+    return table.set_column(table.schema.get_field_index("episode"), "episode", shifted)
+
+
+def _validation_mask(demos: Demonstrations, previous: np.ndarray) -> np.ndarray:
+    """The earlier rows keep their split; of a new round every 5th episode is held out."""
+    mask = np.zeros(demos.rows, dtype=bool)
+    mask[: previous.size] = previous
+    new = np.arange(demos.rows) >= previous.size
+    first_new = demos.episode[previous.size] if new.any() else 0
+    mask[new] = (demos.episode[new] - first_new) % VALIDATION_EVERY == VALIDATION_EVERY - 1
+    return mask
+
+
+def _round_record(
+    index: int,
+    beta: float,
+    episodes: list[dict[str, Any]],
+    successes: list[bool],
+    fit_result: FitResult,
+) -> dict[str, Any]:
+    return {
+        "round": index,
+        "beta": beta,
+        "episodes": len(episodes),
+        "rows": int(sum(len(ep["tick"]) for ep in episodes)),
+        "successes": int(sum(successes)),
+        "policy_validation_loss": fit_result.best_validation_loss,
+    }
+
+
+def round_models(run: PolicyRun) -> dict[str, NormalisedMLP]:
+    """The behaviour-cloning policy and the final one, for the card's ablation."""
+    return {"bc_only": run.bc_fit.model, "dagger": run.fit.model}

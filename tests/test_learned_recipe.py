@@ -1,0 +1,155 @@
+"""The training recipe on small real data: DAgger relabelling, the unrolled loss, determinism."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import replace
+
+import numpy as np
+import pyarrow as pa
+import pytest
+import torch
+
+from spo_des.models.dagger import DaggerConfig, run_round
+from spo_des.models.demonstrations import CollectConfig, collect, from_table
+from spo_des.models.learned import LearnedPolicy
+from spo_des.models.mlp import NetSpec, NormalisedMLP, Normaliser, build_net
+from spo_des.models.multistep import (
+    MultiStepConfig,
+    TorchStep,
+    fit_multistep,
+    gather_windows,
+    multistep_loss,
+    window_starts,
+)
+from spo_des.models.recipe import train_policy
+from spo_des.models.training import TrainConfig, fit, split_by_episode
+from spo_des.robot import World, make_task
+
+COLLECT = CollectConfig(task="stack_blocks", episodes=4, seed=11, max_ticks=60)
+SMALL = TrainConfig(
+    seed=2, hidden_units=32, max_epochs=6, batch_size=32, learning_rate=3e-3, patience=3
+)
+
+
+@pytest.fixture(scope="module")
+def world() -> Iterator[World]:
+    task = make_task("stack_blocks")
+    world = World(task, control_dt_s=0.02, physics_substeps=5)
+    yield world
+    world.close()
+    task.close()
+
+
+@pytest.fixture(scope="module")
+def table() -> pa.Table:
+    return collect(COLLECT)
+
+
+def test_a_round_labels_learner_visited_states_with_the_expert(
+    world: World, table: pa.Table
+) -> None:
+    demos = from_table(table)
+    train, validation = split_by_episode(demos.episode, 0.25, 0)
+    poor = LearnedPolicy(fit(demos.state, demos.label, train, validation, SMALL).model)
+    learner = run_round(world, poor, COLLECT, round_index=1, beta=0.0, episodes=2)
+    expert = run_round(world, poor, COLLECT, round_index=1, beta=1.0, episodes=2)
+    task = world.task
+    for ours, theirs in zip(learner, expert, strict=True):
+        states = np.asarray(ours["state"])
+        # Every label is the expert's answer at the state the learner reached.
+        assert np.array_equal(np.asarray(ours["label"]), task.expert(states))
+        moving = ~np.asarray(ours["hold"])
+        executed = np.asarray(ours["action"])[moving]
+        # One state at a time, as it ran (a batched float32 product rounds differently).
+        assert np.array_equal(executed, np.array([poor.act(s[None])[0] for s in states[moving]]))
+        # Same scene, same hold draws: the expert alone visits other states after tick 0.
+        assert np.array_equal(states[0], np.asarray(theirs["state"])[0])
+        visited = np.asarray(theirs["state"])
+        gaps = np.linalg.norm(states[10:, None, :7] - visited[None, :, :7], axis=2).min(axis=1)
+        assert gaps.min() > 1e-3  # joint-space distance to anything the expert visited
+
+
+def _tiny_step() -> TorchStep:
+    """d_s = 1, d_a = 1, one hidden ReLU unit; every weight and statistic chosen by hand."""
+    spec = NetSpec(inputs=2, outputs=1, hidden_units=1, hidden_layers=1)
+    net = build_net(spec)
+    with torch.no_grad():
+        net[0].weight.copy_(torch.tensor([[1.0, 2.0]]))
+        net[0].bias.copy_(torch.tensor([0.5]))
+        net[2].weight.copy_(torch.tensor([[0.5]]))
+        net[2].bias.copy_(torch.tensor([-0.25]))
+    norm = Normaliser(
+        in_mean=np.array([1.0, 0.0]),
+        in_std=np.array([2.0, 1.0]),
+        out_mean=np.array([0.1]),
+        out_scale=np.array([0.2]),
+    )
+    return TorchStep(NormalisedMLP(spec, net, norm))
+
+
+def test_the_unrolled_loss_equals_a_hand_computed_value() -> None:
+    step = _tiny_step()
+    states = torch.tensor([[[3.0], [3.3], [3.5]]], dtype=torch.float64)
+    actions = torch.tensor([[[0.5], [-1.0]]], dtype=torch.float64)
+    weights = torch.tensor([4.0], dtype=torch.float64)
+    # Step 1: x = ((3-1)/2, 0.5) = (1, 0.5); hidden relu(1 + 1 + 0.5) = 2.5;
+    # z = 0.5·2.5 − 0.25 = 1.0; ŝ1 = 3 + 1.0·0.2 + 0.1 = 3.3 (error 0).
+    # Step 2: x = (1.15, −1); hidden relu(1.15 − 2 + 0.5) = 0; z = −0.25;
+    # ŝ2 = 3.3 − 0.05 + 0.1 = 3.35; error −0.15, weighted 4·0.0225 = 0.09.
+    expected = (0.0 + 4.0 * 0.15**2) / 2
+    loss = multistep_loss(step, states, actions, weights)
+    assert float(loss.detach()) == pytest.approx(expected, abs=1e-6)
+
+
+def _world_fits(table: pa.Table) -> tuple[np.ndarray, list[float]]:
+    """One-step then unrolled fits; their k = 10 error on two unseen episodes."""
+    demos = from_table(table)
+    test = demos.episode >= 4
+    validation = demos.episode == 3
+    train = ~test & ~validation
+    config = replace(SMALL, hidden_units=64, max_epochs=30, patience=5)
+    inputs = np.concatenate([demos.state, demos.action], axis=1)
+    one_step = fit(inputs, demos.next_state - demos.state, train, validation, config).model
+    weights = 1.0 / np.maximum(demos.state[train].var(axis=0), 1e-4)
+    multi = MultiStepConfig(seed=2, horizon=10, batch_size=32, learning_rate=1e-3,
+                            max_epochs=15, patience=4, windows_per_epoch=400)  # fmt: skip
+    unrolled = fit_multistep(one_step, demos, train, validation, weights, multi).model
+    starts = window_starts(demos, test, 10)
+    states, actions = gather_windows(demos, starts, 10)
+    w = torch.from_numpy(weights)
+    errors = []
+    for model in (one_step, unrolled):
+        step = TorchStep(model)
+        predicted = states[:, 0]
+        with torch.no_grad():
+            for k in range(10):
+                predicted = step(predicted, actions[:, k])
+        errors.append(float(((predicted - states[:, 10]) ** 2 * w).sum(dim=1).mean()))
+    return unrolled.net.state_dict()["0.weight"].numpy(), errors
+
+
+def test_unrolled_training_lowers_the_ten_step_error_on_unseen_episodes() -> None:
+    table = collect(replace(COLLECT, episodes=6, max_ticks=80))
+    weights_a, (one_step, unrolled) = _world_fits(table)
+    assert unrolled < 0.8 * one_step
+    weights_b, again = _world_fits(table)
+    assert np.array_equal(weights_a, weights_b) and again == [one_step, unrolled]
+
+
+def test_a_seeded_dagger_train_is_bit_identical(world: World, table: pa.Table) -> None:
+    dagger = DaggerConfig(betas=(0.5,), episodes_per_round=2, epochs_per_round=2)
+    config = replace(SMALL, max_epochs=3)
+    collect_config = replace(COLLECT, max_ticks=40)
+    first = train_policy(table, world, collect_config, dagger, config)
+    second = train_policy(table, world, collect_config, dagger, config)
+    assert first.table.equals(second.table)
+    a, b = first.fit.model.net.state_dict(), second.fit.model.net.state_dict()
+    assert all(torch.equal(a[name], b[name]) for name in a)
+    aggregated = from_table(first.table)
+    assert np.array_equal(np.unique(aggregated.round), [0, 1])
+    assert np.unique(aggregated.episode).size == COLLECT.episodes + 2
+    # The new round's rows are labelled by the expert, like the demonstrations.
+    task = world.task
+    new = aggregated.round == 1
+    assert np.array_equal(aggregated.label[new], task.expert(aggregated.state[new]))
