@@ -23,6 +23,7 @@ from spo_des.analysis.format import (
     paired_display,
     success_display,
 )
+from spo_des.analysis.learned import model_card_blocks
 from spo_des.analysis.load import Results, load
 
 DEFAULT_BASELINES = ("blocking", "nftc")
@@ -133,6 +134,7 @@ def _report_blocks(results: Results, t: _Tables, figures: list[Any]) -> list[doc
             doc.Table(paired_display(results, t.paired)),
             doc.Bullets(tuple(_key_sentences(results, t.paired))),
         ]
+    blocks += model_card_blocks(results.scenario, results.run_dir / "report")
     blocks.append(doc.Heading("Figures"))
     blocks += [doc.Image(f.path, f.caption) for f in figures]
     blocks += [doc.Heading("Method"), doc.Paragraph(METHODS)]

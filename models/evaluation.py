@@ -23,8 +23,9 @@ from spo_des.robot import World
 if TYPE_CHECKING:
     from spo_des.models.pipeline import BarFactory, TrainRequest, WorldModelRun
 
-#: Held-out start states of the open-loop measurement.
-OPEN_LOOP_STARTS = 200
+#: Held-out open-loop start states per closed-loop scene: 200 for the card's 20 scenes
+#: (a share of 0.9 then has a binomial standard error of 0.02), fewer for a smoke run.
+OPEN_LOOP_STARTS_PER_SCENE = 10
 #: Closed-loop scenes are seeded apart from the demonstrations' and DAgger's.
 CLOSED_LOOP_STREAM = 2000
 
@@ -42,7 +43,7 @@ def evaluate(
     policy = learned.LearnedPolicy(policy_run.fit.model)
     candidates = np.flatnonzero(policy_run.validation & ~data.hold)
     rng = np.random.Generator(np.random.PCG64(request.seed))
-    count = min(OPEN_LOOP_STARTS, candidates.size)
+    count = min(OPEN_LOOP_STARTS_PER_SCENE * request.evaluation_episodes, candidates.size)
     starts = data.state[np.sort(rng.choice(candidates, count, replace=False))]
     epsilon = world.task.epsilon_default
     out: dict[str, Any] = {

@@ -161,7 +161,9 @@ def _train_world_model(
                     validation, config, make_bar)  # fmt: skip
     if request.multistep is None:
         return WorldModelRun(one_step, None)
-    multistep_config = replace(request.multistep, seed=request.seed)
+    # ``max_epochs`` caps every fit of the run, the unrolled one included.
+    epochs = min(request.multistep.max_epochs, config.max_epochs)
+    multistep_config = replace(request.multistep, seed=request.seed, max_epochs=epochs)
     bar = (
         make_bar("world model (unrolled)", multistep_config.max_epochs, "epoch")
         if make_bar

@@ -8,8 +8,9 @@ name: paper_learned
 description: >
   Learned MLP policy and world model on insert_onto_square_peg, 50 Hz control, RTT
   150 ms +- 30 ms (netem 75 ms +- 15 ms each way), K_min 2, K_max 10, beta 1, the
-  task's epsilon with W calibrated on the training data; blocking, T1SC, NFTC and SPO,
-  10 replicates each. The checkpoint is trained on first use (a few minutes).
+  the paper's epsilon 20 with W calibrated on the training data (state variance);
+  blocking, T1SC, NFTC, SPO and pipelined SPO, 10 replicates each. The checkpoint is
+  trained on first use (DAgger policy, unrolled world model; about 15 minutes).
 task: insert_onto_square_peg
 
 control:
@@ -29,16 +30,22 @@ model:
   # from, and tied to the torch and PyBullet versions that made them).
   checkpoint: ../checkpoints/insert_onto_square_peg
   train:
-    episodes: 60       # noisy expert demonstrations, ~18k transitions; ~1 min to collect
-    seed: 0            # collection, validation split, initial weights, minibatch order
+    episodes: 60       # noisy expert demonstrations (DART), ~18k transitions
+    seed: 0            # collection, DAgger scenes, split, initial weights, batch order
     max_epochs: 40     # early stopping (patience 6) usually ends both models sooner
+    betas: [0.5, 0.2, 0.0, 0.0]   # DAgger: the expert's per-tick share in each round
+    round_episodes: 20             # learner-driven episodes per round
+    unrolled: true                 # world model fine-tuned on the 10-step tube loss
+    evaluation_episodes: 20        # the model card's closed-loop scenes
 
 edge:
-  # epsilon_base is left at the task's default (1.0): W is the inverse variance of the
-  # training data with the task's floors, so e is a root-sum of z-scores and ε = 1 is
-  # the task's measured boundary between execution noise and a real divergence. The
-  # paper's 20 belongs to its own normalisation (see InsertOntoSquarePeg.epsilon_default).
+  # The paper's reading: W the inverse state variance of the training data (with the
+  # task's floors), ε = 20. A root-sum of z-scores of 20 lets a chunk through whose
+  # ring is off by many centimetres: this is the tube the paper's claim is made
+  # under, not the one an insertion with 3 mm clearance needs. The tighter reading
+  # (docs/learned_models.md) is `--set edge.epsilon_base=...` on the same file.
   # W itself comes from the checkpoint's calibration.json, not from oracle episodes.
+  epsilon_base: 20
   verify_alignment: pre
 
 strategies:
@@ -46,6 +53,7 @@ strategies:
   t1sc: {}
   nftc: {k: 10}        # the paper's fixed-horizon baseline, K = 10 = K_max
   spo: {k_min: 2, k_max: 10, beta: 1}   # the paper's AHS settings
+  spo_pipelined: {k_min: 2, k_max: 10, beta: 1}
 
 seed: 0
-replicates: 10         # the paper's count; 40 episodes
+replicates: 10         # the paper's count; 50 episodes

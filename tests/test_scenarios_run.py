@@ -14,12 +14,20 @@ from spo_des.scenario import load_scenario
 
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
 SHORT = ["control.max_steps=6", "control.time_limit_s=3", "replicates=1"]
+#: A learned scenario trains a tiny checkpoint of its own in a temporary folder: the
+#: real recipe takes minutes, and the repository's checkpoints/ must not get a poor one.
+TINY_TRAIN = [
+    "model.train.episodes=2", "model.train.max_epochs=1", "model.train.betas=[0.5]",
+    "model.train.round_episodes=1", "model.train.evaluation_episodes=1",
+]  # fmt: skip
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
-def test_scenario_runs_in_short_form(path: Path) -> None:
+def test_scenario_runs_in_short_form(path: Path, tmp_path: Path) -> None:
     scenario = load_scenario(path, SHORT)
     if scenario.model.kind == "learned":
+        own = [f"model.checkpoint={tmp_path / 'checkpoint'}", *TINY_TRAIN]
+        scenario = load_scenario(path, [*SHORT, *own])
         from spo_des.models.factory import prepare_models
 
         prepare_models(scenario)  # builds the checkpoint when it is missing
