@@ -40,7 +40,8 @@ def evaluate(
     make_bar: BarFactory | None,
 ) -> dict[str, Any]:
     """Open-loop error (final and one-step world model); closed-loop success (final, BC)."""
-    policy = learned.LearnedPolicy(policy_run.fit.model)
+    features = world.task.policy_features
+    policy = learned.LearnedPolicy(policy_run.fit.model, features)
     candidates = np.flatnonzero(policy_run.validation & ~data.hold)
     rng = np.random.Generator(np.random.PCG64(request.seed))
     count = min(OPEN_LOOP_STARTS_PER_SCENE * request.evaluation_episodes, candidates.size)
@@ -65,8 +66,8 @@ def evaluate(
         ("closed_loop_bc", policy_run.bc_fit.model),
     ):
         out[key] = closed_loop_success(
-            learned.LearnedPolicy(model), world, episodes=episodes, seed=seed, max_ticks=max_ticks,
-            progress=bar.update if bar else None,
+            learned.LearnedPolicy(model, features), world, episodes=episodes, seed=seed,
+            max_ticks=max_ticks, progress=bar.update if bar else None,
         )  # fmt: skip
     if bar:
         bar.close()

@@ -16,6 +16,7 @@ renamed), so a folder with a card is complete.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,11 +36,24 @@ FIGURE_FILE = "open_loop_error.png"
 GRIPPER = 7
 
 
+#: A task's ``policy_features``: ``states[N, d_s]`` → ``[N, f]``.
+Features = Callable[[FloatArray], FloatArray]
+
+
+def policy_inputs(states: FloatArray, features: Features | None) -> FloatArray:
+    """What the policy network reads: the state, then the task's fixed features of it."""
+    states = np.atleast_2d(np.asarray(states, dtype=np.float64))
+    if features is None:
+        return states
+    return np.concatenate([states, features(states)], axis=1)
+
+
 class LearnedPolicy:
     """``Policy``: the policy MLP, batched; float64 in and out."""
 
-    def __init__(self, net: NormalisedMLP) -> None:
+    def __init__(self, net: NormalisedMLP, features: Features | None = None) -> None:
         self.net = net
+        self.features = features
 
     def act(self, states: FloatArray) -> FloatArray:
         """``states[N, d_s]`` → ``actions[N, d_a]``, the gripper command snapped to ±1.
@@ -47,7 +61,7 @@ class LearnedPolicy:
         The world reads only the command's sign; snapping it here also keeps the world
         model's input inside its training data, where the command is always exactly ±1.
         """
-        actions = self.net(states)
+        actions = self.net(policy_inputs(states, self.features))
         actions[:, GRIPPER] = np.where(actions[:, GRIPPER] > 0, 1.0, -1.0)
         return actions
 
@@ -110,6 +124,16 @@ def is_complete(checkpoint: str | Path) -> bool:
     return (Path(checkpoint) / CARD_FILE).is_file()
 
 
+def _features_for(net: NormalisedMLP, task: Any, folder: Path) -> Features | None:
+    """The task's policy features when the network was trained on them (its input size)."""
+    width = policy_inputs(np.zeros((1, task.d_s)), task.policy_features).shape[1]
+    if net.spec.inputs == width and width > task.d_s:
+        return task.policy_features  # type: ignore[no-any-return]
+    if net.spec.inputs == task.d_s:
+        return None
+    raise ValueError(f"{folder}: the policy reads {net.spec.inputs} inputs, the task gives {width}")
+
+
 def load_learned(
     checkpoint: str | Path, task: Any, control_dt_s: float | None = None
 ) -> tuple[LearnedPolicy, LearnedWorldModel]:
@@ -125,6 +149,7 @@ def load_learned(
         raise ValueError(
             f"{folder} was trained at Δt = {trained_dt} s; the scenario runs at {control_dt_s} s"
         )
-    policy = LearnedPolicy(load_mlp(folder / POLICY_FILE))
+    policy_net = load_mlp(folder / POLICY_FILE)
+    policy = LearnedPolicy(policy_net, _features_for(policy_net, task, folder))
     world_model = LearnedWorldModel(load_mlp(folder / WORLD_MODEL_FILE))
     return policy, world_model

@@ -258,7 +258,9 @@ def _card(
         "training": {**asdict(config), "torch": torch.__version__,
                      "torch_threads": 1, "python": platform.python_version()},
         "dagger": {**asdict(request.dagger), "rounds": policy_run.rounds},
-        "policy": _fit_summary(policy_run.fit, "state", "expert label (clean action)"),
+        "policy": _fit_summary(
+            policy_run.fit, "state ++ task.policy_features(state)", "expert label (clean action)"
+        ),
         "world_model": world_summary,
         **evaluation,
         "calibration": learned.CALIBRATION_FILE,

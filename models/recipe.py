@@ -26,7 +26,7 @@ import pyarrow.compute as pc
 
 from spo_des.models.dagger import DaggerConfig, episode_successes, run_round
 from spo_des.models.demonstrations import CollectConfig, Demonstrations, from_table, to_table
-from spo_des.models.learned import LearnedPolicy
+from spo_des.models.learned import LearnedPolicy, policy_inputs
 from spo_des.models.mlp import NormalisedMLP
 from spo_des.models.training import FitResult, TrainConfig, fit, split_by_episode
 from spo_des.robot import World
@@ -64,16 +64,23 @@ def train_policy(
     ``progress`` is called ``2 * rounds + 2`` times: each fit and each round's rollouts.
     """
     demos = from_table(demo_table)
+    features = world.task.policy_features
     train, validation = split_by_episode(demos.episode, config.validation_fraction, config.seed)
     # Fixed-length rounds: early stopping on a validation set that grows each round
     # would make the round length depend on noise in the loss.
     round_config = replace(config, max_epochs=dagger.epochs_per_round, patience=10**6)
-    bc_fit = current = fit(demos.state, demos.label, train, validation, config)
+    inputs = policy_inputs(demos.state, features)
+    bc_fit = current = fit(inputs, demos.label, train, validation, config)
     _tick(progress)
     tables, rounds = [demo_table], []
     for i, beta in enumerate(dagger.betas, start=1):
         episodes = run_round(
-            world, LearnedPolicy(current.model), collect, i, beta, dagger.episodes_per_round
+            world,
+            LearnedPolicy(current.model, features),
+            collect,
+            i,
+            beta,
+            dagger.episodes_per_round,
         )
         _tick(progress)
         successes = episode_successes(world, episodes)
@@ -81,14 +88,15 @@ def train_policy(
         tables.append(_round_table(collect, episodes, i, first))
         demos = from_table(pa.concat_tables(tables))
         validation = _validation_mask(demos, validation)
+        inputs = policy_inputs(demos.state, features)
         current = fit(
-            demos.state, demos.label, ~validation, validation, round_config, init=current.model
+            inputs, demos.label, ~validation, validation, round_config, init=current.model
         )
         _tick(progress)
         rounds.append(_round_record(i, beta, episodes, successes, current))
         log.info("dagger round %d (beta %.2f): %d/%d succeeded", i, beta, sum(successes),
                  len(successes))  # fmt: skip
-    final = fit(demos.state, demos.label, ~validation, validation, config, init=current.model)
+    final = fit(inputs, demos.label, ~validation, validation, config, init=current.model)
     _tick(progress)
     return PolicyRun(final, bc_fit, pa.concat_tables(tables), validation, rounds)
 

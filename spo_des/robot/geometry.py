@@ -12,6 +12,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from spo_des.models.protocols import FloatArray
+
 Quat = tuple[float, float, float, float]
 Vec3 = tuple[float, float, float]
 
@@ -79,6 +81,26 @@ def yaw_of(q: Sequence[float]) -> float:
     """Rotation about world z of the body's x axis (heading), valid for any tilt."""
     x, y, z, w = q
     return atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def relative_features(
+    states: FloatArray, pairs: Sequence[tuple[slice, slice]], symmetry: int = 1
+) -> FloatArray:
+    """Per pair of pose slices (a, b): a − b in position, and sin/cos of ``symmetry``
+    times their yaw difference (``symmetry`` 4 for square parts, equal every 90°)."""
+    states = np.atleast_2d(states)
+    columns = []
+    for a, b in pairs:
+        pa, pb = states[:, a], states[:, b]
+        turn = symmetry * (_yaws(pa[:, 3:7]) - _yaws(pb[:, 3:7]))
+        columns += [pa[:, :3] - pb[:, :3], np.sin(turn)[:, None], np.cos(turn)[:, None]]
+    return np.concatenate(columns, axis=1)
+
+
+def _yaws(q: FloatArray) -> FloatArray:
+    """``yaw_of`` for each row of ``q[N, 4]``."""
+    x, y, z, w = q.T
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def z_axis(q: Sequence[float]) -> Vec3:

@@ -159,6 +159,16 @@ class Task(ABC):
             out[sl] = floor[comp]
         return out
 
+    def policy_features(self, states: FloatArray) -> FloatArray:
+        """``[N, f]``: fixed functions of the state a learned policy reads beside it.
+
+        None by default. A task whose expert decides on relative geometry (the gap
+        between the gripper and an object, an object's yaw against its goal's) can
+        expose it: an MLP on absolute poses must otherwise learn each subtraction from
+        a few dozen scenes, and memorises the scenes instead (``docs/learned_models.md``).
+        """
+        return np.zeros((np.atleast_2d(states).shape[0], 0))
+
     @abstractmethod
     def build_scene(self, world: World) -> None:
         """Load the task's bodies into ``world`` once (``world.add_object`` each)."""

@@ -10,7 +10,14 @@ import pybullet as pb
 
 from spo_des.models.protocols import FloatArray
 from spo_des.robot.control import TopDownGrasper
-from spo_des.robot.geometry import distance_xy, from_euler, wrap_quarter_turn, yaw_of, z_axis
+from spo_des.robot.geometry import (
+    distance_xy,
+    from_euler,
+    relative_features,
+    wrap_quarter_turn,
+    yaw_of,
+    z_axis,
+)
 from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, Row, SceneObject, Task
 from spo_des.robot.tasks.insert_onto_square_peg_expert import expert_target
 
@@ -122,6 +129,12 @@ class InsertOntoSquarePeg(Task):
     def peg_top_m(self) -> float:
         """Height of the pegs' tops above the table."""
         return 2 * self.peg_base_half_extents_m[2] + self.peg_height_m
+
+    def policy_features(self, states: FloatArray) -> FloatArray:
+        """ring − gripper and target_peg − ring: offsets, and yaw mod 90° (sin/cos of 4Δyaw)."""
+        c = self.components()
+        pairs = [(c["ring.pose"], c["ee_pose"]), (c["target_peg.pose"], c["ring.pose"])]
+        return relative_features(states, pairs, symmetry=4)
 
     def build_scene(self, world: World) -> None:
         """The ring as one four-wall body, three static pegs and their static base."""

@@ -10,7 +10,7 @@ import pybullet as pb
 
 from spo_des.models.protocols import FloatArray
 from spo_des.robot.control import TopDownGrasper
-from spo_des.robot.geometry import distance_xy, from_euler
+from spo_des.robot.geometry import distance_xy, from_euler, relative_features
 from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, Row, SceneObject, Task
 from spo_des.robot.tasks.stack_blocks_expert import expert_target
 
@@ -93,6 +93,12 @@ class StackBlocks(Task):
     def base_top_m(self) -> float:
         """Height of the base block's top face above the table."""
         return 2 * self.base_half_extents_m[2]
+
+    def policy_features(self, states: FloatArray) -> FloatArray:
+        """block − gripper and base − block: offsets, and yaw mod 90° (sin/cos of 4Δyaw)."""
+        c = self.components()
+        pairs = [(c["block.pose"], c["ee_pose"]), (c["base.pose"], c["block.pose"])]
+        return relative_features(states, pairs, symmetry=4)
 
     def build_scene(self, world: World) -> None:
         """A dynamic cube and a static base, as primitive shapes (no URDF to load)."""
