@@ -4,16 +4,23 @@ The cloud rolls the world model out autoregressively for up to K_max ticks, so a
 one-step fit's small bias compounds: the model is fed its own slightly wrong states.
 Here the model is unrolled from the recorded state ``s_0`` through the recorded
 actions ``a_0..a_{K-1}`` of a window of ``K`` consecutive ticks of one episode,
-``ŝ_{k+1} = ŝ_k + Δ(ŝ_k, a_k)``, and the loss is the tube's own measure averaged over
-the window::
+``ŝ_{k+1} = ŝ_k + Δ(ŝ_k, a_k)``, and the loss is a robust function of the tube's own
+measure, averaged over the window::
 
-    L = (1/K) Σ_k  Σ_i w_i (ŝ_k,i − s_k,i)²      (mean over the batch)
+    L = (1/K) Σ_k  log(1 + e_k²),   e_k² = Σ_i w_i (ŝ_k,i − s_k,i)²   (mean over the batch)
 
-``w`` is the ε-tube's diagonal W, so the training objective is the squared error e_k²
-the verifier compares with ε², at every step of the chunk. Gradients flow through the
-whole unroll (backpropagation through time): the model learns to correct the drift its
-own predictions cause. Training starts from the one-step fit (its normalisation and
-weights), which makes the unrolled loss well conditioned from the first batch.
+``w`` is the ε-tube's diagonal W, so e_k is the error the verifier compares with ε at
+every step of the chunk. ``log(1 + e²)`` behaves like e² inside the tube and grows only
+logarithmically outside it: the errors are heavy-tailed (a window through a contact or
+an impact is off by e ≈ 10-100 however good the model), and a plain mean of e² spent
+the training on those (measured on insert_onto_square_peg after 4 epochs: the share of
+10-step rollouts inside ε = 1 rose from 0.004 to 0.19 with ``log(1 + e²)``, while the
+plain e² loss did not improve on its first epoch; docs/learned_models.md).
+
+Gradients flow through the whole unroll (backpropagation through time): the model
+learns to correct the drift its own predictions cause. Training starts from the
+one-step fit (its normalisation and weights), which makes the unrolled loss well
+conditioned from the first batch.
 """
 
 from __future__ import annotations
@@ -40,12 +47,15 @@ class MultiStepConfig:
     seed: int = 0
     horizon: int = 10
     batch_size: int = 128
-    learning_rate: float = 3e-4
+    learning_rate: float = 1e-4
     weight_decay: float = 1e-6
     max_epochs: int = 12
     patience: int = 3
     windows_per_epoch: int = 6000
     validation_windows: int = 1500
+    #: Gradient-norm clip: one window through a contact can give a gradient many
+    #: times the typical one through ten chained steps.
+    grad_clip: float = 1.0
 
 
 @dataclass
@@ -106,13 +116,14 @@ def multistep_loss(
     actions: torch.Tensor,
     weights: torch.Tensor,
 ) -> torch.Tensor:
-    """``(1/K) Σ_k mean_b Σ_i w_i (ŝ_k − s_k)²`` for the unroll through ``actions``."""
+    """``(1/K) Σ_k mean_b log(1 + Σ_i w_i (ŝ_k − s_k)²)`` for the unroll through ``actions``."""
     predicted = states[:, 0]
     total = torch.zeros((), dtype=torch.float64)
     horizon = actions.shape[1]
     for k in range(horizon):
         predicted = step(predicted, actions[:, k])
-        total = total + ((predicted - states[:, k + 1]) ** 2 * weights).sum(dim=1).mean()
+        squared = ((predicted - states[:, k + 1]) ** 2 * weights).sum(dim=1)
+        total = total + torch.log1p(squared).mean()
     return total / horizon
 
 
@@ -177,6 +188,7 @@ def _epoch(
         optimiser.zero_grad()
         loss = multistep_loss(step, states, actions, weights)
         loss.backward()
+        torch.nn.utils.clip_grad_norm_(step.net.parameters(), config.grad_clip)
         optimiser.step()
         total += loss.item() * len(batch)
     step.net.eval()

@@ -271,7 +271,7 @@ def _card(
 def _unrolled_summary(result: MultiStepResult, config: MultiStepConfig | None) -> dict[str, Any]:
     return {
         **(asdict(config) if config else {}),
-        "loss": "mean over k of e_k^2 (tube-weighted squared error), unrolled",
+        "loss": "mean over k of log(1 + e_k^2), e_k the tube-weighted error, unrolled",
         "initial_validation_loss": result.initial_validation_loss,
         "train_loss": result.train_loss,
         "validation_loss": result.validation_loss,

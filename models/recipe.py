@@ -63,6 +63,7 @@ def train_policy(
 
     ``progress`` is called ``2 * rounds + 2`` times: each fit and each round's rollouts.
     """
+    demo_table = _canonical(demo_table)
     demos = from_table(demo_table)
     features = world.task.policy_features
     train, validation = split_by_episode(demos.episode, config.validation_fraction, config.seed)
@@ -99,6 +100,22 @@ def train_policy(
     final = fit(inputs, demos.label, ~validation, validation, config, init=current.model)
     _tick(progress)
     return PolicyRun(final, bc_fit, pa.concat_tables(tables), validation, rounds)
+
+
+def _canonical(table: pa.Table) -> pa.Table:
+    """The demonstrations with a ``round`` column and the vector types ``to_table`` writes,
+    so that the rounds' tables concatenate with them (a file may predate DAgger, and a
+    Parquet round trip may rename the list fields)."""
+    if "round" not in table.column_names:
+        zeros = pa.array(np.zeros(table.num_rows, dtype=np.int32))
+        table = table.add_column(table.schema.get_field_index("hold") + 1, "round", zeros)
+    fields = [
+        pa.field(f.name, pa.list_(pa.float64(), f.type.list_size))
+        if pa.types.is_fixed_size_list(f.type)
+        else f
+        for f in table.schema
+    ]
+    return table.cast(pa.schema(fields, metadata=table.schema.metadata))
 
 
 def _tick(progress: Progress | None) -> None:

@@ -97,7 +97,7 @@ def test_the_unrolled_loss_equals_a_hand_computed_value() -> None:
     # z = 0.5·2.5 − 0.25 = 1.0; ŝ1 = 3 + 1.0·0.2 + 0.1 = 3.3 (error 0).
     # Step 2: x = (1.15, −1); hidden relu(1.15 − 2 + 0.5) = 0; z = −0.25;
     # ŝ2 = 3.3 − 0.05 + 0.1 = 3.35; error −0.15, weighted 4·0.0225 = 0.09.
-    expected = (0.0 + 4.0 * 0.15**2) / 2
+    expected = (np.log1p(0.0) + np.log1p(4.0 * 0.15**2)) / 2
     loss = multistep_loss(step, states, actions, weights)
     assert float(loss.detach()) == pytest.approx(expected, abs=1e-6)
 
