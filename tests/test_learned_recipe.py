@@ -153,3 +153,20 @@ def test_a_seeded_dagger_train_is_bit_identical(world: World, table: pa.Table) -
     task = world.task
     new = aggregated.round == 1
     assert np.array_equal(aggregated.label[new], task.expert(aggregated.state[new]))
+
+
+def test_policy_features_are_offsets_and_quarter_turn_yaw() -> None:
+    task = make_task("insert_onto_square_peg")
+    c = task.components()
+    state = np.zeros(task.d_s)
+    state[c["ee_pose"]] = [0.5, 0.1, 0.3, 0.0, 0.0, 0.0, 1.0]
+    half = np.sqrt(0.5)
+    state[c["ring.pose"]] = [0.52, 0.07, 0.0125, 0.0, 0.0, half, half]  # yaw 90°
+    state[c["target_peg.pose"]] = [0.6, 0.0, 0.05, 0.0, 0.0, 0.0, 1.0]
+    features = task.policy_features(state[None, :])[0]
+    assert features[:3] == pytest.approx([0.02, -0.03, -0.2875])
+    # A quarter turn is no turn at all for a square ring: sin 0, cos 1.
+    assert features[3:5] == pytest.approx([0.0, 1.0], abs=1e-12)
+    assert features[5:8] == pytest.approx([0.08, -0.07, 0.0375])
+    assert features[8:10] == pytest.approx([0.0, 1.0], abs=1e-12)
+    task.close()
