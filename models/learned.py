@@ -128,7 +128,7 @@ def _features_for(net: NormalisedMLP, task: Any, folder: Path) -> Features | Non
     """The task's policy features when the network was trained on them (its input size)."""
     width = policy_inputs(np.zeros((1, task.d_s)), task.policy_features).shape[1]
     if net.spec.inputs == width and width > task.d_s:
-        return task.policy_features  # type: ignore[no-any-return]
+        return task.policy_features
     if net.spec.inputs == task.d_s:
         return None
     raise ValueError(f"{folder}: the policy reads {net.spec.inputs} inputs, the task gives {width}")
