@@ -56,7 +56,8 @@ def test_prepare_models_trains_a_missing_checkpoint(trained: Any) -> None:
     assert card["data"]["episodes"] == 3 + 2  # demonstrations, then one DAgger round
     assert card["data"]["rows_per_round"][1] > 0
     assert card["closed_loop"]["episodes"] == 2
-    assert card["policy"]["sizes"] == [46, 512, 512, 512, 8]
+    # The 46 state values and the task's 10 policy features (two offsets, two yaw pairs).
+    assert card["policy"]["sizes"] == [46 + 10, 512, 512, 512, 8]
     assert card["world_model"]["sizes"] == [54, 512, 512, 512, 46]
     assert card["policy"]["epochs"] == card["world_model"]["epochs"] == 2
     assert card["open_loop"]["horizon"] == list(range(1, 11))

@@ -113,7 +113,7 @@ def _world_fits(table: pa.Table) -> tuple[np.ndarray, list[float]]:
     one_step = fit(inputs, demos.next_state - demos.state, train, validation, config).model
     weights = 1.0 / np.maximum(demos.state[train].var(axis=0), 1e-4)
     multi = MultiStepConfig(seed=2, horizon=10, batch_size=32, learning_rate=1e-3,
-                            max_epochs=15, patience=4, windows_per_epoch=400)  # fmt: skip
+                            max_epochs=8, patience=4, windows_per_epoch=400)  # fmt: skip
     unrolled = fit_multistep(one_step, demos, train, validation, weights, multi).model
     starts = window_starts(demos, test, 10)
     states, actions = gather_windows(demos, starts, 10)
