@@ -31,7 +31,7 @@ def prepare_models(scenario: Any) -> None:
 
     The oracle needs nothing. A learned model whose checkpoint does not exist yet is
     trained here when the scenario's ``model.train`` says how (collection and training
-    take a few minutes; see docs/learned_models.md), so that workers only ever load it.
+    take 10-30 minutes; see docs/learned_models.md), so that workers only ever load it.
     """
     if scenario.model.kind == "oracle":
         return
