@@ -88,7 +88,9 @@ def _dagger(args: argparse.Namespace) -> DaggerConfig:
         text = args.betas.strip()
         betas = tuple(float(b) for b in text.split(",")) if text else ()
         if any(not 0.0 <= b <= 1.0 for b in betas):
-            raise SystemExit(f"--betas: each share must be in [0, 1], got {args.betas!r}")
+            message = f"error: --betas: each share must be in [0, 1], got {args.betas!r}"
+            print(message, file=sys.stderr)
+            raise SystemExit(2)
         config = replace(config, betas=betas)
     if args.round_episodes is not None:
         config = replace(config, episodes_per_round=args.round_episodes)
