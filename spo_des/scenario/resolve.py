@@ -20,8 +20,8 @@ from spo_des.scenario.sweep import ZIP_KEY, Sweep
 if TYPE_CHECKING:
     from spo_des.network.config import NetworkConfig, OutagesConfig
     from spo_des.scenario.events import Event
-    from spo_des.scenario.sections import EdgeConfig
     from spo_des.scenario.scenario import Scenario
+    from spo_des.scenario.sections import EdgeConfig
 
 # An outage source or duration reads only its own kind's fields, so only those are written.
 _OUTAGE_SOURCE_FIELDS = {
