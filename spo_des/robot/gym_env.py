@@ -74,7 +74,12 @@ class TaskEnv(gym.Env[ObsType, ActType]):
         self.render_mode = render_mode
         self.render_size = render_size
         self.metadata = {**self.metadata, "render_fps": control_hz}
-        self.world = World(task, control_dt_s=1.0 / control_hz, physics_substeps=physics_substeps)
+        self.world = World(
+            task,
+            control_dt_s=1.0 / control_hz,
+            physics_substeps=physics_substeps,
+            visual=render_mode is not None,
+        )
         low, high = observation_bounds(task)
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
         self.action_space = spaces.Box(

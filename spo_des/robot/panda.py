@@ -66,7 +66,10 @@ class Kinematics:
         self.client = pb.connect(pb.DIRECT)
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self.client)
         self.robot = pb.loadURDF(
-            "franka_panda/panda.urdf", useFixedBase=True, physicsClientId=self.client
+            "franka_panda/panda.urdf",
+            useFixedBase=True,
+            flags=pb.URDF_IGNORE_VISUAL_SHAPES,  # never drawn
+            physicsClientId=self.client,
         )
 
     def jacobian(self, q: Sequence[float]) -> FloatArray:

@@ -79,8 +79,10 @@ class World:
         control_dt_s: float,
         physics_substeps: int,
         dynamics: Dynamics = NO_MISMATCH,
+        visual: bool = False,
     ) -> None:
         self.task = task
+        self.visual = visual
         self.d_s = task.d_s
         self.d_a = task.d_a
         self.physics_substeps = physics_substeps
@@ -98,8 +100,13 @@ class World:
         pb.setGravity(0.0, 0.0, -GRAVITY_M_S2, physicsClientId=cid)
         pb.setTimeStep(self._control_dt_s / self.physics_substeps, physicsClientId=cid)
         pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=cid)
-        self.plane = pb.loadURDF("plane.urdf", physicsClientId=cid)
-        self.robot = pb.loadURDF("franka_panda/panda.urdf", useFixedBase=True, physicsClientId=cid)
+        # A world that is never drawn skips the URDFs' visual meshes: the Panda then
+        # loads in about a fifth of the time, and physics never reads them.
+        flags = 0 if self.visual else pb.URDF_IGNORE_VISUAL_SHAPES
+        self.plane = pb.loadURDF("plane.urdf", flags=flags, physicsClientId=cid)
+        self.robot = pb.loadURDF(
+            "franka_panda/panda.urdf", useFixedBase=True, flags=flags, physicsClientId=cid
+        )
         self._couple_fingers()
         self.objects: dict[str, int] = {}
         self.gripper_cmd = panda.GRIPPER_OPEN
