@@ -134,14 +134,7 @@ def _train_policy(
 ) -> PolicyRun:
     dagger = request.dagger
     bar = make_bar("train policy (DAgger)", 2 * dagger.rounds + 2, "step") if make_bar else None
-    collect = CollectConfig(
-        task=request.task,
-        episodes=request.episodes,
-        seed=request.seed,
-        control_dt_s=request.control_dt_s,
-        physics_substeps=request.physics_substeps,
-        max_ticks=request.max_ticks,
-    )
+    collect = _collect_config(request)
     run = train_policy(demo_table, world, collect, dagger, config, bar.update if bar else None)
     if bar:
         bar.close()
@@ -184,8 +177,9 @@ def _train_world_model(
     return WorldModelRun(one_step, unrolled)
 
 
-def _collect_into(folder: Path, request: TrainRequest, make_bar: BarFactory | None) -> Path:
-    config = CollectConfig(
+def _collect_config(request: TrainRequest) -> CollectConfig:
+    """The demonstrations' settings: the request's task, scenes, seed, control and cap."""
+    return CollectConfig(
         task=request.task,
         episodes=request.episodes,
         seed=request.seed,
@@ -193,6 +187,10 @@ def _collect_into(folder: Path, request: TrainRequest, make_bar: BarFactory | No
         physics_substeps=request.physics_substeps,
         max_ticks=request.max_ticks,
     )
+
+
+def _collect_into(folder: Path, request: TrainRequest, make_bar: BarFactory | None) -> Path:
+    config = _collect_config(request)
     bar = make_bar("collect", request.episodes, "episode") if make_bar else None
     table = collect(config, jobs=request.jobs, progress=bar.update if bar else None)
     if bar:
