@@ -94,13 +94,24 @@ def _files(out: Path) -> dict[str, bytes]:
 ONE_IN_THEN_STALLED = {STALL_EPISODE_ENV: ",".join(KEY_ORDER[1:3])}
 
 
+def _sigint_default() -> None:
+    """In the child, before it runs: SIGINT's default action, whatever the suite inherited.
+
+    A process started in the background by a non-interactive shell (``make test &``, a
+    CI runner's script) ignores SIGINT, and its children inherit that; Python then
+    installs no KeyboardInterrupt handler, and a Ctrl-C sent to the run would be lost.
+    A terminal's Ctrl-C, which the test stands for, reaches a run that does not ignore it.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @contextlib.contextmanager
 def _stalled(command: list[str], out: Path, **popen: Any) -> Iterator[subprocess.Popen]:
     """The run (``--jobs 2``) started in its own process group with
     ``ONE_IN_THEN_STALLED``, once its first episode is committed; whatever of the group
     is left is killed on the way out."""
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, start_new_session=True,
-                               env=_environ(ONE_IN_THEN_STALLED),
+                               env=_environ(ONE_IN_THEN_STALLED), preexec_fn=_sigint_default,
                                **({"stderr": subprocess.DEVNULL} | popen))  # fmt: skip
     try:
         deadline = time.monotonic() + PATIENCE_S
