@@ -89,9 +89,7 @@ def render_world(world: World, camera: Camera, width: int, height: int) -> NDArr
 def render_task(task_name: str, seed: int, width: int, height: int) -> NDArray[np.uint8]:
     """The initial scene of ``task_name`` for ``seed`` (reset from ``default_rng(seed)``)."""
     task = make_task(task_name)
-    world = World(
-        task, control_dt_s=CONTROL_DT_S, physics_substeps=PHYSICS_SUBSTEPS, visual=True
-    )
+    world = World(task, control_dt_s=CONTROL_DT_S, physics_substeps=PHYSICS_SUBSTEPS, visual=True)
     try:
         world.reset(np.random.default_rng(seed))
         colour_objects(world)
