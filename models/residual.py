@@ -157,19 +157,13 @@ def calibrate_residual(
 
 def nominal_drift(scenario: object) -> NominalDrift:
     """The scenario's edge dynamics and noise (its ``drift:`` section, pushes left out)."""
-    from spo_des.drift import sensor_std_vector
+    from spo_des.drift import scenario_sensor_std
     from spo_des.robot import make_task
 
     cfg = scenario.drift  # type: ignore[attr-defined]
     task = make_task(scenario.task)  # type: ignore[attr-defined]
     try:
-        sensor_std = sensor_std_vector(
-            task.components(),
-            task.d_s,
-            joint_pos_rad=cfg.sensor_noise.joint_pos_rad,
-            joint_vel_rad_s=cfg.sensor_noise.joint_vel_rad_s,
-            object_pos_m=cfg.sensor_noise.object_pos_m,
-        )
+        sensor_std = scenario_sensor_std(cfg, task)
     finally:
         task.close()
     return NominalDrift(

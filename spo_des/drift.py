@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -76,6 +77,18 @@ def sensor_std_vector(
             start = part.start or 0
             std[start : start + 3] = object_pos_m
     return std
+
+
+def scenario_sensor_std(drift: Any, task: Any) -> FloatArray:
+    """``sensor_std_vector`` for a scenario's ``drift:`` section and its task."""
+    noise = drift.sensor_noise
+    return sensor_std_vector(
+        task.components(),
+        task.d_s,
+        joint_pos_rad=noise.joint_pos_rad,
+        joint_vel_rad_s=noise.joint_vel_rad_s,
+        object_pos_m=noise.object_pos_m,
+    )
 
 
 def random_pushes(

@@ -19,7 +19,7 @@ import simpy
 
 from spo_des.cache import EdgeCache
 from spo_des.cloud import BatchCost, CloudServer, InferenceCost
-from spo_des.drift import Drift, Push, random_pushes, sensor_std_vector
+from spo_des.drift import Drift, Push, random_pushes, scenario_sensor_std
 from spo_des.edge import EdgeLimits, EdgeNode, EdgeState
 from spo_des.kernel import call_at, new_environment, tick_time_us
 from spo_des.messages import Chunk, Request
@@ -244,15 +244,9 @@ def _wire(
 
 
 def _drift(scenario: Any, task: Any, rng: np.random.Generator) -> Drift:
-    cfg = scenario.drift
-    sensor_std = sensor_std_vector(
-        task.components(),
-        task.d_s,
-        joint_pos_rad=cfg.sensor_noise.joint_pos_rad,
-        joint_vel_rad_s=cfg.sensor_noise.joint_vel_rad_s,
-        object_pos_m=cfg.sensor_noise.object_pos_m,
-    )
-    return Drift(rng, actuation_noise_rad_s=cfg.actuation_noise_rad_s, sensor_std=sensor_std)
+    sensor_std = scenario_sensor_std(scenario.drift, task)
+    actuation = scenario.drift.actuation_noise_rad_s
+    return Drift(rng, actuation_noise_rad_s=actuation, sensor_std=sensor_std)
 
 
 def _strategy(scenario: Any, key: Any, view: EdgeView) -> Any:
