@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from spo_des.models.protocols import FloatArray
 
@@ -30,6 +31,13 @@ class BodyPositions:
 
     ee: slice
     objects: tuple[slice, ...]
+    #: Every body's x, y, z indices, end effector first: one gather per executed action.
+    index: NDArray[np.intp] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        parts = (self.ee, *self.objects)
+        index = np.array([range(part.start, part.stop) for part in parts], dtype=np.intp)
+        object.__setattr__(self, "index", index)
 
     @classmethod
     def of(cls, components: Mapping[str, slice]) -> BodyPositions:
@@ -47,10 +55,6 @@ def _position(pose: slice) -> slice:
     return slice(start, start + _POSITION)
 
 
-def _distance(a: FloatArray, b: FloatArray) -> float:
-    return float(np.linalg.norm(a - b))
-
-
 @dataclass
 class DeviationLog:
     """Per executed cached action: the end effector's distance and the largest object's (m)."""
@@ -59,11 +63,13 @@ class DeviationLog:
     obj_m: list[float] = field(default_factory=list)  # NaN-free; empty if no movable object
 
     def record(self, bodies: BodyPositions, observed: FloatArray, predicted: FloatArray) -> None:
-        self.ee_m.append(_distance(observed[bodies.ee], predicted[bodies.ee]))
-        if bodies.objects:
-            self.obj_m.append(
-                max(_distance(observed[part], predicted[part]) for part in bodies.objects)
-            )
+        # On the edge's per-tick path: one gather and one reduction for every body at
+        # once, rather than a norm call per body.
+        delta = observed[bodies.index] - predicted[bodies.index]
+        distances = np.sqrt(np.einsum("ij,ij->i", delta, delta)).tolist()
+        self.ee_m.append(distances[0])
+        if len(distances) > 1:
+            self.obj_m.append(max(distances[1:]))
 
     def columns(self) -> dict[str, Any]:
         """``dev_ee_max_m``, ``dev_obj_max_m`` and ``dev_p95_m``; NaN with no cached action.
