@@ -71,6 +71,7 @@ def train(args: argparse.Namespace) -> int:
         jobs=_jobs(None, episodes),
         config=config,
         dagger=_dagger(args),
+        policy_head=args.policy_head,
     )
     if args.one_step:
         request = replace(request, multistep=None)
@@ -116,7 +117,9 @@ def ensure_checkpoint(scenario: Any) -> None:
         jobs=_jobs(None, spec.episodes),
         config=replace(TrainConfig(), max_epochs=spec.max_epochs),
         evaluation_episodes=spec.evaluation_episodes,
+        evaluation_max_ticks=control.max_steps,
         dagger=replace(DaggerConfig(), betas=spec.betas, episodes_per_round=spec.round_episodes),
+        policy_head=spec.policy_head,
     )
     if not spec.unrolled:
         request = replace(request, multistep=None)

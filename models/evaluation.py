@@ -17,7 +17,7 @@ import numpy as np
 from spo_des.models import learned
 from spo_des.models.demonstrations import Demonstrations
 from spo_des.models.model_card import closed_loop_success, open_loop_error
-from spo_des.models.recipe import PolicyRun
+from spo_des.models.recipe import PolicyRun, policy_of
 from spo_des.robot import World
 
 if TYPE_CHECKING:
@@ -40,8 +40,8 @@ def evaluate(
     make_bar: BarFactory | None,
 ) -> dict[str, Any]:
     """Open-loop error (final and one-step world model); closed-loop success (final, BC)."""
-    features = world.task.policy_features
-    policy = learned.LearnedPolicy(policy_run.fit.model, features)
+    task, head, view = world.task, request.policy_head, request.policy_view
+    policy = policy_of(policy_run.fit.model, task, head, view)
     candidates = np.flatnonzero(policy_run.validation & ~data.hold)
     rng = np.random.Generator(np.random.PCG64(request.seed))
     count = min(OPEN_LOOP_STARTS_PER_SCENE * request.evaluation_episodes, candidates.size)
@@ -60,13 +60,13 @@ def evaluate(
     episodes = request.evaluation_episodes
     bar = make_bar("evaluate", 2 * episodes, "episode") if make_bar else None
     seed = request.seed * CLOSED_LOOP_STREAM + CLOSED_LOOP_STREAM
-    max_ticks = request.max_ticks
+    max_ticks = request.evaluation_max_ticks
     for key, model in (
         ("closed_loop", policy_run.fit.model),
         ("closed_loop_bc", policy_run.bc_fit.model),
     ):
         out[key] = closed_loop_success(
-            learned.LearnedPolicy(model, features), world, episodes=episodes, seed=seed,
+            policy_of(model, task, head, view), world, episodes=episodes, seed=seed,
             max_ticks=max_ticks, progress=bar.update if bar else None,
         )  # fmt: skip
     if bar:

@@ -131,6 +131,7 @@ def closed_loop_success(
     return {
         "episodes": episodes,
         "seed": seed,
+        "max_ticks": max_ticks,
         "success_rate": float(np.mean(successes)),
         "successes": int(sum(successes)),
         "success_wilson95": list(wilson_interval(int(sum(successes)), episodes)),

@@ -41,6 +41,17 @@ log = logging.getLogger(__name__)
 
 CLOSED_LOOP_EPISODES = 20
 
+#: The model card's words for what each policy view reads.
+POLICY_INPUTS = {
+    "state": "state ++ task.policy_features(state)",
+    "egocentric": "task.policy_features(state) ++ heights, orientations, fingers, gripper_cmd",
+}
+#: The model card's words for what each policy head is trained on.
+POLICY_TARGETS = {
+    "joint": "expert label (clean action)",
+    "cartesian": "expert's Cartesian command at the state: asinh(twist / TWIST_SCALE), gripper",
+}
+
 
 class Bar(Protocol):
     def update(self, n: float = 1) -> Any: ...
@@ -64,9 +75,15 @@ class TrainRequest:
     physics_substeps: int = 5
     jobs: int = 1
     max_ticks: int = CollectConfig.max_ticks
+    #: The closed-loop evaluation's step cap: the scenario's ``max_steps`` (the paper's 600).
+    evaluation_max_ticks: int = 600
     evaluation_episodes: int = CLOSED_LOOP_EPISODES
     config: TrainConfig = field(default_factory=TrainConfig)
     dagger: DaggerConfig = field(default_factory=DaggerConfig)
+    #: What the policy network outputs (``learned.POLICY_HEADS``).
+    policy_head: str = "cartesian"
+    #: What the policy network reads of the state (``learned.POLICY_VIEWS``).
+    policy_view: str = "egocentric"
     #: ``None``: the one-step world model is kept (the ablation's other arm).
     multistep: MultiStepConfig | None = field(default_factory=MultiStepConfig)
 
@@ -135,7 +152,10 @@ def _train_policy(
     dagger = request.dagger
     bar = make_bar("train policy (DAgger)", 2 * dagger.rounds + 2, "step") if make_bar else None
     collect = _collect_config(request)
-    run = train_policy(demo_table, world, collect, dagger, config, bar.update if bar else None)
+    run = train_policy(
+        demo_table, world, collect, dagger, config, bar.update if bar else None,
+        request.policy_head, request.policy_view,
+    )  # fmt: skip
     if bar:
         bar.close()
     return run
@@ -256,9 +276,12 @@ def _card(
         "training": {**asdict(config), "torch": torch.__version__,
                      "torch_threads": 1, "python": platform.python_version()},
         "dagger": {**asdict(request.dagger), "rounds": policy_run.rounds},
-        "policy": _fit_summary(
-            policy_run.fit, "state ++ task.policy_features(state)", "expert label (clean action)"
-        ),
+        "policy": {
+            **_fit_summary(policy_run.fit, POLICY_INPUTS[request.policy_view],
+                           POLICY_TARGETS[request.policy_head]),
+            "head": request.policy_head,
+            "view": request.policy_view,
+        },
         "world_model": world_summary,
         **evaluation,
         "calibration": learned.CALIBRATION_FILE,

@@ -26,10 +26,10 @@ import pyarrow.compute as pc
 
 from spo_des.models.dagger import DaggerConfig, episode_successes, run_round
 from spo_des.models.demonstrations import CollectConfig, Demonstrations, from_table, to_table
-from spo_des.models.learned import LearnedPolicy, policy_inputs
+from spo_des.models.learned import POLICY_HEADS, LearnedPolicy, PolicyView, encode_command
 from spo_des.models.mlp import NormalisedMLP
 from spo_des.models.training import FitResult, TrainConfig, fit, split_by_episode
-from spo_des.robot import World
+from spo_des.robot import Task, World
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +51,26 @@ class PolicyRun:
     rounds: list[dict[str, Any]] = field(default_factory=list)
 
 
+def policy_targets(task: Task, head: str, demos: Demonstrations) -> np.ndarray:
+    """What the policy network is trained to output for each row (``learned.POLICY_HEADS``).
+
+    ``joint``: the expert's clean action (the ``label`` column). ``cartesian``: the
+    expert's Cartesian command at the row's state, recomputed from the state (it is a
+    pure function of it), of which the label is the joint-space image.
+    """
+    if head == "joint":
+        return demos.label
+    if head == "cartesian":
+        return encode_command(task.expert_command(demos.state))
+    raise ValueError(f"policy head must be one of {POLICY_HEADS}, got {head!r}")
+
+
+def policy_of(model: NormalisedMLP, task: Task, head: str, view: str) -> LearnedPolicy:
+    """The ``Policy`` that drives the world with ``model`` under ``head`` and ``view``."""
+    layer = task if head == "cartesian" else None
+    return LearnedPolicy(model, PolicyView(task, view), layer)
+
+
 def train_policy(
     demo_table: pa.Table,
     world: World,
@@ -58,6 +78,8 @@ def train_policy(
     dagger: DaggerConfig,
     config: TrainConfig,
     progress: Progress | None = None,
+    head: str = "cartesian",
+    view: str = "egocentric",
 ) -> PolicyRun:
     """Round 0 on the demonstrations, then the DAgger rounds, then the last fit.
 
@@ -65,19 +87,21 @@ def train_policy(
     """
     demo_table = _canonical(demo_table)
     demos = from_table(demo_table)
-    features = world.task.policy_features
+    task = world.task
+    inputs_of = PolicyView(task, view)
     train, validation = split_by_episode(demos.episode, config.validation_fraction, config.seed)
     # Fixed-length rounds: early stopping on a validation set that grows each round
     # would make the round length depend on noise in the loss.
     round_config = replace(config, max_epochs=dagger.epochs_per_round, patience=10**6)
-    inputs = policy_inputs(demos.state, features)
-    bc_fit = current = fit(inputs, demos.label, train, validation, config)
+    inputs = inputs_of(demos.state)
+    targets = [policy_targets(task, head, demos)]
+    bc_fit = current = fit(inputs, targets[0], train, validation, config)
     _tick(progress)
     tables, rounds = [demo_table], []
     for i, beta in enumerate(dagger.betas, start=1):
         episodes = run_round(
             world,
-            LearnedPolicy(current.model, features),
+            policy_of(current.model, task, head, view),
             collect,
             i,
             beta,
@@ -87,17 +111,25 @@ def train_policy(
         successes = episode_successes(world, episodes)
         first = int(demos.episode.max()) + 1
         tables.append(_round_table(collect, episodes, i, first))
+        targets.append(policy_targets(task, head, from_table(tables[-1])))
         demos = from_table(pa.concat_tables(tables))
         validation = _validation_mask(demos, validation)
-        inputs = policy_inputs(demos.state, features)
+        inputs = inputs_of(demos.state)
         current = fit(
-            inputs, demos.label, ~validation, validation, round_config, init=current.model
+            inputs,
+            np.concatenate(targets),
+            ~validation,
+            validation,
+            round_config,
+            init=current.model,
         )
         _tick(progress)
         rounds.append(_round_record(i, beta, episodes, successes, current))
         log.info("dagger round %d (beta %.2f): %d/%d succeeded", i, beta, sum(successes),
                  len(successes))  # fmt: skip
-    final = fit(inputs, demos.label, ~validation, validation, config, init=current.model)
+    final = fit(
+        inputs, np.concatenate(targets), ~validation, validation, config, init=current.model
+    )
     _tick(progress)
     return PolicyRun(final, bc_fit, pa.concat_tables(tables), validation, rounds)
 

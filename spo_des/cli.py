@@ -87,6 +87,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--round-episodes", type=int, help="learner-driven episodes per round")
     train.add_argument(
+        "--policy-head",
+        choices=("joint", "cartesian"),
+        default="cartesian",
+        help="what the policy network outputs: the joint action, or the gripper's twist "
+        "that the expert's joint-space layer maps to it (default)",
+    )
+    train.add_argument(
         "--one-step", action="store_true", help="keep the one-step world model (no unrolled loss)"
     )
     bench = sub.add_parser("bench", help="real-time factor and kernel overhead (make bench)")

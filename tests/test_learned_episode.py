@@ -56,8 +56,11 @@ def test_prepare_models_trains_a_missing_checkpoint(trained: Any) -> None:
     assert card["data"]["episodes"] == 3 + 2  # demonstrations, then one DAgger round
     assert card["data"]["rows_per_round"][1] > 0
     assert card["closed_loop"]["episodes"] == 2
-    # The 46 state values and the task's 10 policy features (two offsets, two yaw pairs).
-    assert card["policy"]["sizes"] == [46 + 10, 512, 512, 512, 8]
+    # The egocentric view: the task's 10 policy features (two offsets, two yaw pairs) and
+    # their asinh copies, the heights and z axes of the gripper and the two bodies, the
+    # two fingers and the command; out, the Cartesian command (twist and gripper).
+    assert (card["policy"]["head"], card["policy"]["view"]) == ("cartesian", "egocentric")
+    assert card["policy"]["sizes"] == [10 + 10 + 3 + 3 * 3 + 2 + 1, 512, 512, 512, 7]
     assert card["world_model"]["sizes"] == [54, 512, 512, 512, 46]
     assert card["policy"]["epochs"] == card["world_model"]["epochs"] == 2
     assert card["open_loop"]["horizon"] == list(range(1, 11))

@@ -12,7 +12,7 @@ import torch
 
 from spo_des.models.dagger import DaggerConfig, run_round
 from spo_des.models.demonstrations import CollectConfig, collect, from_table
-from spo_des.models.learned import LearnedPolicy
+from spo_des.models.learned import LearnedPolicy, PolicyView, decode_command, encode_command
 from spo_des.models.mlp import NetSpec, NormalisedMLP, Normaliser, build_net
 from spo_des.models.multistep import (
     MultiStepConfig,
@@ -22,7 +22,7 @@ from spo_des.models.multistep import (
     multistep_loss,
     window_starts,
 )
-from spo_des.models.recipe import train_policy
+from spo_des.models.recipe import policy_of, policy_targets, train_policy
 from spo_des.models.training import TrainConfig, fit, split_by_episode
 from spo_des.robot import World, make_task
 
@@ -170,3 +170,75 @@ def test_policy_features_are_offsets_and_quarter_turn_yaw() -> None:
     assert features[5:8] == pytest.approx([0.08, -0.07, 0.0375])
     assert features[8:10] == pytest.approx([0.0, 1.0], abs=1e-12)
     task.close()
+
+
+@pytest.mark.parametrize(
+    "name", ["stack_blocks", "insert_onto_square_peg", "put_groceries_in_cupboard"]
+)
+def test_the_expert_is_its_cartesian_command_through_the_joint_layer(name: str) -> None:
+    """``command_action(s, expert_command(s))`` is the expert's action, bit for bit."""
+    task = make_task(name)
+    world = World(task, control_dt_s=0.02, physics_substeps=5)
+    states = []
+    world.reset(np.random.default_rng(5))
+    for _ in range(30):
+        state = world.state()
+        states.append(state)
+        world.apply(task.expert(state[None, :])[0])
+        world.step()
+    rows = np.array(states)
+    commands = task.expert_command(rows)
+    assert commands.shape == (len(rows), 7)
+    assert np.all(np.abs(commands[:, 6]) == 1.0)
+    assert np.array_equal(task.command_action(rows, commands), task.expert(rows))
+    world.close()
+    task.close()
+
+
+def test_a_cartesian_policy_is_trained_on_commands_and_acts_through_the_joint_layer(
+    world: World, table: pa.Table
+) -> None:
+    dagger = DaggerConfig(betas=(0.0,), episodes_per_round=1, epochs_per_round=1)
+    config = replace(SMALL, max_epochs=2)
+    run = train_policy(table, world, replace(COLLECT, max_ticks=20), dagger, config,
+                       head="cartesian")  # fmt: skip
+    task = world.task
+    assert run.fit.model.spec.outputs == 7
+    policy = policy_of(run.fit.model, task, "cartesian", "egocentric")
+    states = from_table(run.table).state[:5]
+    commands = decode_command(run.fit.model(PolicyView(task, "egocentric")(states)))
+    commands[:, 6] = np.where(commands[:, 6] > 0, 1.0, -1.0)
+    assert np.array_equal(policy.act(states), task.command_action(states, commands))
+    with pytest.raises(ValueError, match="policy head"):
+        policy_targets(task, "cartesien", from_table(run.table))
+
+
+def test_the_egocentric_view_does_not_see_where_the_scene_is_on_the_table() -> None:
+    """Moving every body and the gripper by the same (dx, dy) leaves the view unchanged;
+    the ``state`` view changes. Lifting the ring changes both."""
+    task = make_task("insert_onto_square_peg")
+    world = World(task, control_dt_s=0.02, physics_substeps=5)
+    world.reset(np.random.default_rng(3))
+    state = world.state()
+    shifted = state.copy()
+    for name, sl in task.components().items():
+        if name == "ee_pose" or name.endswith(".pose"):
+            shifted[sl.start : sl.start + 2] += [0.07, -0.04]
+    ego, full = PolicyView(task, "egocentric"), PolicyView(task, "state")
+    assert np.allclose(ego(shifted), ego(state), atol=1e-12)
+    assert not np.allclose(full(shifted), full(state))
+    lifted = state.copy()
+    lifted[task.components()["ring.pose"].start + 2] += 0.01
+    assert not np.allclose(ego(lifted), ego(state))
+    with pytest.raises(ValueError, match="policy view"):
+        PolicyView(task, "allocentric")
+    world.close()
+    task.close()
+
+
+def test_a_command_decodes_back_and_an_extreme_output_stays_finite() -> None:
+    commands = np.array([[0.2, -0.003, 0.0, 1.5, -0.01, 0.0, -1.0]])
+    assert np.allclose(decode_command(encode_command(commands)), commands, rtol=1e-12, atol=0)
+    huge = decode_command(np.array([[1e6, -1e6, 0.0, 1e6, 0.0, -1e6, 1.0]]))
+    assert np.all(np.isfinite(huge))
+    assert np.allclose(np.abs(huge[0, [0, 1, 3, 5]]), [1.0, 1.0, 3.0, 3.0])

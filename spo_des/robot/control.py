@@ -18,6 +18,9 @@ from spo_des.robot import panda
 from spo_des.robot.geometry import from_euler, rotation_error
 from spo_des.robot.task import ACTION_SIZE, Row
 
+#: A Cartesian command: the gripper's twist (v in m/s, ω in rad/s) and its command (±1).
+COMMAND_SIZE = 7
+
 #: Where an expert sends the gripper: position (m, 3 values), heading (rad), command (±1).
 Target = tuple[Sequence[float], float, float]
 
@@ -62,14 +65,20 @@ class CartesianController:
         target_quat: Sequence[float],
     ) -> FloatArray:
         """``q`` (7 arm + 2 finger positions), ``ee_pose`` (7), targets (3, 4) → ``dq[7]``."""
+        return self.from_twist(q, self.twist(ee_pose, target_pos, target_quat))
+
+    def twist(
+        self, ee_pose: Sequence[float], target_pos: Sequence[float], target_quat: Sequence[float]
+    ) -> FloatArray:
+        """The capped proportional twist ``[v (3), ω (3)]`` that approaches the target pose."""
         g = self.gains
         pos_error = [t - e for t, e in zip(target_pos, ee_pose[:3], strict=True)]
         rot_error = rotation_error(target_quat, ee_pose[3:])
         v = _cap([g.kp_pos_per_s * e for e in pos_error], g.v_max_m_s)
         w = _cap([g.kp_rot_per_s * e for e in rot_error], g.w_max_rad_s)
-        return self._dls(q, np.array(v + w))
+        return np.array(v + w)
 
-    def _dls(self, q: Sequence[float], twist: FloatArray) -> FloatArray:
+    def from_twist(self, q: Sequence[float], twist: FloatArray) -> FloatArray:
         """DLS solution plus a null-space pull towards the home posture."""
         g = self.gains
         jac = self.kinematics.jacobian(q)
@@ -104,15 +113,41 @@ class TopDownGrasper:
         actions = [self.action(v, decide(v)) for v in rows]
         return np.array(actions, dtype=np.float64).reshape(len(actions), ACTION_SIZE)
 
+    def commands(self, rows: Iterable[Row], decide: Callable[[Row], Target]) -> FloatArray:
+        """``[N, 7]``: for each state row, the Cartesian command towards ``decide``'s target."""
+        out = [self.command(v, decide(v)) for v in rows]
+        return np.array(out, dtype=np.float64).reshape(len(out), COMMAND_SIZE)
+
+    def command_actions(self, rows: Iterable[Row], commands: FloatArray) -> FloatArray:
+        """``[N, 8]``: each row's command turned into joint velocities (and the gripper)."""
+        out = [self.command_action(v, c) for v, c in zip(rows, commands, strict=True)]
+        return np.array(out, dtype=np.float64).reshape(len(out), ACTION_SIZE)
+
     def action(self, v: Row, target: Target) -> FloatArray:
         """The 8-value action (joint velocities, gripper command) that approaches ``target``."""
-        if self._controller is None:
-            self._controller = CartesianController(self.gains)
+        return self.command_action(v, self.command(v, target))
+
+    def command(self, v: Row, target: Target) -> FloatArray:
+        """The 7-value Cartesian command: the capped twist ``[v, ω]`` and the gripper command.
+
+        This is where an expert's decision ends and the fixed joint-space layer
+        (``command_action``) begins; a learned policy can be trained on it (the
+        ``cartesian`` policy head, docs/learned_models.md).
+        """
         pos, yaw, gripper = target
         quat = from_euler(math.pi, 0.0, yaw)
+        return np.append(self._control().twist(v["ee_pose"], pos, quat), gripper)
+
+    def command_action(self, v: Row, command: FloatArray) -> FloatArray:
+        """Joint velocities by damped least squares on the twist, then the gripper command."""
         q = v["joint_pos"] + v["fingers"]
-        dq = self._controller.joint_velocities(q, v["ee_pose"], pos, quat)
-        return np.append(dq, gripper)
+        dq = self._control().from_twist(q, command[:6])
+        return np.append(dq, command[6])
+
+    def _control(self) -> CartesianController:
+        if self._controller is None:
+            self._controller = CartesianController(self.gains)
+        return self._controller
 
     def close(self) -> None:
         """Release the kinematics client, if one was opened."""

@@ -181,6 +181,19 @@ class Task(ABC):
     def expert(self, states: FloatArray) -> FloatArray:
         """``states[N, d_s]`` → ``actions[N, d_a]``; a pure function of the states."""
 
+    def expert_command(self, states: FloatArray) -> FloatArray:
+        """``states[N, d_s]`` → ``[N, 7]``: the expert's Cartesian command (twist, gripper).
+
+        Only for an expert that decides a gripper target and leaves the joints to a fixed
+        damped-least-squares layer (``robot/control.py``); ``command_action`` is that
+        layer, so ``command_action(s, expert_command(s)) == expert(s)``.
+        """
+        raise NotImplementedError(f"{self.name}: the expert has no Cartesian command")
+
+    def command_action(self, states: FloatArray, commands: FloatArray) -> FloatArray:
+        """``states[N, d_s]``, ``commands[N, 7]`` → ``actions[N, d_a]`` (see ``expert_command``)."""
+        raise NotImplementedError(f"{self.name}: the expert has no Cartesian command")
+
     @abstractmethod
     def evaluate(self, state: FloatArray) -> tuple[bool, int]:
         """(success, sub-goals done) judged on one true state vector."""

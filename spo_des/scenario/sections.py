@@ -76,6 +76,7 @@ class TrainSpec:
     betas: tuple[float, ...] = (0.5, 0.2, 0.0, 0.0)
     round_episodes: int = 20  # learner-driven episodes per DAgger round
     unrolled: bool = True  # fine-tune the world model on the 10-step unrolled loss
+    policy_head: str = "cartesian"  # the policy network's output: joint | cartesian
     evaluation_episodes: int = 20  # the model card's closed-loop scenes
 
 
@@ -237,6 +238,7 @@ def _parse_train(fields: Fields) -> TrainSpec | None:
         betas=_betas(section),
         round_episodes=section.integer("round_episodes", 20, min=1, max=100_000),
         unrolled=section.boolean("unrolled", True),
+        policy_head=section.string("policy_head", "cartesian", choices=("joint", "cartesian")),
         evaluation_episodes=section.integer("evaluation_episodes", 20, min=1, max=100_000),
     )
     section.finish()

@@ -263,6 +263,14 @@ class InsertOntoSquarePeg(Task):
         """Scripted pick-align-insert whose phase is read off each state (no memory)."""
         return self._grasper.act(map(self.row, states), lambda v: expert_target(self, v))
 
+    def expert_command(self, states: FloatArray) -> FloatArray:
+        """The expert's twist and gripper command (``Task.expert_command``)."""
+        return self._grasper.commands(map(self.row, states), lambda v: expert_target(self, v))
+
+    def command_action(self, states: FloatArray, commands: FloatArray) -> FloatArray:
+        """The expert's own joint-space layer applied to ``commands``."""
+        return self._grasper.command_actions(map(self.row, states), commands)
+
     def close(self) -> None:
         """Release the expert's kinematics client, if one was opened."""
         self._grasper.close()

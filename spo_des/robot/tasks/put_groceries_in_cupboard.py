@@ -192,6 +192,14 @@ class PutGroceriesInCupboard(Task):
         """Scripted pick-and-place, one item at a time, its phase read off each state."""
         return self._grasper.act(map(self.row, states), lambda v: expert_target(self, v))
 
+    def expert_command(self, states: FloatArray) -> FloatArray:
+        """The expert's twist and gripper command (``Task.expert_command``)."""
+        return self._grasper.commands(map(self.row, states), lambda v: expert_target(self, v))
+
+    def command_action(self, states: FloatArray, commands: FloatArray) -> FloatArray:
+        """The expert's own joint-space layer applied to ``commands``."""
+        return self._grasper.command_actions(map(self.row, states), commands)
+
     def close(self) -> None:
         """Release the expert's kinematics client, if one was opened."""
         self._grasper.close()
