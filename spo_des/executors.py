@@ -73,10 +73,9 @@ def execute(job: EpisodeJob, resources: EpisodeResources) -> Outcome:
         result = run_episode(job.scenario, job.key, job.weights, resources)
     except Exception:  # the sweep goes on; the error is recorded with its traceback
         return job.key, None, None, traceback.format_exc()
-    # A fleet episode has one row and one tick table per robot; a lone robot, one.
-    rows = result.rows or [result.row]
-    ticks = pa.concat_tables(result.robot_ticks) if result.robot_ticks else result.ticks
-    episode = pa.Table.from_pylist(rows, schema=EPISODE_SCHEMA)
+    # One row and one tick table per robot (a lone robot is a fleet of one).
+    ticks = pa.concat_tables(result.robot_ticks)
+    episode = pa.Table.from_pylist(result.rows, schema=EPISODE_SCHEMA)
     return job.key, episode, ticks, ""
 
 

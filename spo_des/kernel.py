@@ -8,7 +8,6 @@ own time, whatever order the events were scheduled in.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 import simpy
 from simpy.core import NORMAL, URGENT
@@ -41,9 +40,3 @@ def tick_time_us(index: int, rate_hz: float) -> int:
 def new_environment() -> simpy.Environment:
     """A fresh SimPy environment whose clock starts at 0 µs."""
     return simpy.Environment(initial_time=0)
-
-
-def now_us(env: simpy.Environment) -> int:
-    """The environment's time as an int (SimPy keeps whatever type was scheduled)."""
-    value: Any = env.now
-    return int(value)

@@ -6,7 +6,7 @@ observation ``d_s`` float32 values, each message plus a fixed header.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -60,7 +60,6 @@ class Chunk:
     discarded: int = 0
     delivered: bool = False
     done_us: int = 0
-    extra: dict[str, float] = field(default_factory=dict)
     start_tick: int = -1  # the request's start_tick: where the chunk is spliced in
     after_hold: bool = False  # the rollout began with SafeStop: ŝ_1 is a rest state
     delivered_us: int = -1  # when the reply reached the edge (the RTT sample's end)

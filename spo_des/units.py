@@ -14,11 +14,3 @@ def ms_to_us(ms: float) -> int:
 def s_to_us(s: float) -> int:
     """Seconds to whole microseconds (rounded to nearest)."""
     return round(s * US_PER_S)
-
-
-def us_to_ms(us: float) -> float:
-    return us / US_PER_MS
-
-
-def us_to_s(us: float) -> float:
-    return us / US_PER_S
