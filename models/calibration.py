@@ -1,7 +1,7 @@
 """Offline calibration of the ε-tube's weights from the expert's own trajectories.
 
 The verifier's error is ``e = sqrt(Σ_i w_i (s_i − ŝ_i)²)`` with ``w_i = 1/max(var_i, floor_i)``
-(DESIGN §3): each component is measured in units of how much it moves in ordinary
+(design.md §3.4): each component is measured in units of how much it moves in ordinary
 operation. The variance is taken over every state the expert visits at zero delay on
 ``episodes`` seeded scenes, so it mixes motion within an episode and randomisation
 across episodes.

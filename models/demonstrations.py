@@ -8,7 +8,7 @@ around it). The row keeps both: ``action`` (what ran, the world model's input) a
 trained on the labels has therefore seen how the expert recovers from states its own
 small errors lead to (Laskey et al., DART, 2017).
 
-Some ticks are SafeStop holds (``hold_action``): DESIGN §3 starts every chunk that is
+Some ticks are SafeStop holds (``hold_action``): design.md §3.5 starts every chunk that is
 requested on a hold with one SafeStop step taken by the cloud's world model, so that
 model must have seen an arm braking from motion. Holds start at random ticks and last a
 few ticks; their ``label`` is still the expert's action, which is what the policy

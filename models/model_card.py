@@ -1,6 +1,6 @@
 """What a trained checkpoint is good for: open-loop error against horizon, closed-loop success.
 
-Open-loop error is measured the way a chunk is used (DESIGN §3): from a start state of
+Open-loop error is measured the way a chunk is used (design.md §3.5): from a start state of
 a held-out episode, the learned policy and world model roll out ŝ_1..ŝ_K and
 â_1..â_K; the true world is set to the same start state and executes â_1..â_K
 blind; the error at step k is ŝ_{k+1} − s_{k+1}. It is reported per state component

@@ -61,8 +61,7 @@ class OracleWorldModel:
 
     def begin_episode(self) -> None:
         """A replica as freshly built, so a prediction never depends on the episodes
-        this worker ran before (``World.make_fresh``; docs/design.md, "Every episode
-        starts from a fresh world")."""
+        this worker ran before (``World.make_fresh``; design.md §4.7)."""
         self.world.make_fresh()
         self.world.restore_clean()
 

@@ -39,7 +39,7 @@ def rollout(
     *,
     predict_last: bool,
 ) -> tuple[FloatArray, FloatArray]:
-    """States ŝ_1..ŝ_K(+1) and actions â_1..â_K for one request (DESIGN §3).
+    """States ŝ_1..ŝ_K(+1) and actions â_1..â_K for one request (design.md §3.5).
 
     A request sent as the robot begins to hold starts by applying SafeStop until the
     arm is at rest (one tick for ``zero_velocity``, several for ``jerk_limited``), so

@@ -1,4 +1,4 @@
-"""Execution drift at the edge, explicit and seeded (DESIGN §4).
+"""Execution drift at the edge, explicit and seeded (design.md §4.4).
 
 Actuation noise perturbs the joint velocities the robot executes; sensor noise
 perturbs what the edge observes (and sends); random pushes are impulses at Poisson

@@ -1,4 +1,4 @@
-"""The edge node: the robot-side control loop, woken every Δt (DESIGN §2)."""
+"""The edge node: the robot-side control loop, woken every Δt (design.md §2.3)."""
 
 from __future__ import annotations
 
@@ -197,7 +197,7 @@ class EdgeNode:
         )
 
     def _finished(self, now_us: int) -> bool:
-        """Episode caps (DESIGN §5): success, ``max_steps`` executed, or the time limit."""
+        """Episode caps (design.md §5.1): success, ``max_steps`` executed, or the time limit."""
         state, limits = self.state, self.limits
         next_tick_us = tick_time_us(state.ticks + 1, limits.rate_hz)
         if state.success:

@@ -1,6 +1,6 @@
 """What travels over the links: requests (edge → cloud) and chunks (cloud → edge).
 
-Wire format (DESIGN §2): a predicted step is ``d_s + d_a`` float32 values and an
+Wire format (design.md §2.7): a predicted step is ``d_s + d_a`` float32 values and an
 observation ``d_s`` float32 values, each message plus a fixed header.
 """
 

@@ -1,4 +1,4 @@
-"""Episode metrics (DESIGN §5) from the edge's tallies and the chunks' own counts."""
+"""Episode metrics (design.md §5) from the edge's tallies and the chunks' own counts."""
 
 from __future__ import annotations
 

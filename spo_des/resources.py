@@ -3,7 +3,7 @@
 The objects are kept; their physics is not. ``run_episode`` makes the edge world
 fresh at the start of every episode and the oracle's replica makes itself fresh in
 ``begin_episode`` (``World.make_fresh``), so an episode gives the same bytes whatever
-ran before it in the worker (docs/design.md, "Every episode starts from a fresh world").
+ran before it in the worker (docs/design.md §4.7).
 """
 
 from __future__ import annotations

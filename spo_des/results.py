@@ -49,7 +49,7 @@ EPISODE_SCHEMA = pa.schema(
         pa.field("cloud_busy_s", pa.float64()),
         pa.field("outage_s", pa.float64()),
         pa.field("epsilon_base", pa.float64()),
-        # pred_discarded by cause (DESIGN §5); they sum to it
+        # pred_discarded by cause (design.md §5.3); they sum to it
         pa.field("pred_flushed", pa.int64()),  # thrown away on an ε-tube miss
         pa.field("pred_stale", pa.int64()),  # replies to requests already answered or superseded
         pa.field("pred_superseded", pa.int64()),  # replaced by a splice, or for a tick past

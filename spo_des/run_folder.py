@@ -1,4 +1,4 @@
-"""The self-describing folder a run writes (DESIGN §6)."""
+"""The self-describing folder a run writes (design.md §6.4)."""
 
 from __future__ import annotations
 

@@ -53,7 +53,7 @@ def plan_jobs(scenario: Any, calibrate: Callable[[Any], Any]) -> list[EpisodeJob
     """Every episode of the scenario in key order (point, strategy order, replicate).
 
     The key (point index, strategy label, replicate) names the episode's part files
-    and, without the strategy, its random streams (DESIGN §6), so it must not depend
+    and, without the strategy, its random streams (design.md §6.3), so it must not depend
     on anything but the scenario.
     """
     jobs = []

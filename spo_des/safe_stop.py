@@ -1,4 +1,4 @@
-"""SafeStop: the action the robot holds with when no verified action is available (DESIGN §3).
+"""SafeStop: the action the robot holds with when no verified action is available (design.md §3.7).
 
 Two modes. ``zero_velocity`` is the paper's hold: every arm joint is commanded to rest
 at once. ``jerk_limited`` decelerates each arm joint to rest within per-joint
@@ -136,7 +136,7 @@ def hold_until_rest(
     """Apply the hold through ``step`` until it commands the arm at rest (that tick included).
 
     One tick for ``zero_velocity``; several for ``jerk_limited``. The cloud starts a
-    chunk requested as the robot begins to hold from this state (DESIGN §3).
+    chunk requested as the robot begins to hold from this state (design.md §3.5).
     """
     for _ in range(MAX_STOP_TICKS):
         action = hold(state)

@@ -51,7 +51,7 @@ class Calibrator:
         if key not in self._cache and scenario.edge.calibration.kind == "residual":
             self._cache[key], self._epsilon[key] = _residual_tube(scenario)
         if key not in self._cache and scenario.model.kind == "learned":
-            # A learned model's tube is calibrated on its own training data (DESIGN §3),
+            # A learned model's tube is calibrated on its own training data (design.md §3.4),
             # stored in the checkpoint by `spo-des train`.
             from spo_des.models.learned import load_calibration
 

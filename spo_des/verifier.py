@@ -12,7 +12,7 @@ from spo_des.models.protocols import FloatArray
 class Verifier:
     """Checks an observed state against the state a cached action was planned for.
 
-    ``e = sqrt((s − ŝ)ᵀ W (s − ŝ))`` with diagonal ``W`` (DESIGN §3); a hit when
+    ``e = sqrt((s − ŝ)ᵀ W (s − ŝ))`` with diagonal ``W`` (design.md §3.3); a hit when
     ``e ≤ epsilon_base``.
     """
 

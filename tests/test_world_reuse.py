@@ -3,7 +3,7 @@
 The worker's worlds and models are kept across episodes (``EpisodeResources``); what
 an earlier episode leaves in Bullet must not reach a later one. Groceries is the
 sensitive case: its resting compound shapes keep contact history that the clean
-snapshot alone did not remove (docs/design.md, "Every episode starts from a fresh world").
+snapshot alone did not remove (docs/design.md §4.7).
 """
 
 import numpy as np

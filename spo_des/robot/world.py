@@ -141,8 +141,8 @@ class World:
         shapes, the solver's warm start of the robot's motors), and on the contact-rich
         groceries scene an episode run after another on the same world drifted in the
         last digits and then by whole ticks. ``resetSimulation`` empties the client, so
-        a rebuilt world is the one a fresh process would build (docs/design.md,
-        "Every episode starts from a fresh world").
+        a rebuilt world is the one a fresh process would build (docs/design.md
+        §4.7).
         """
         if self._pristine:
             return

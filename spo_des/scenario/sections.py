@@ -27,7 +27,7 @@ PANDA_JERK_RAD_S3 = (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0)
 
 @dataclass(frozen=True)
 class ControlConfig:
-    """The edge control loop (DESIGN §2) and the episode caps (DESIGN §5)."""
+    """The edge control loop (design.md §2.3) and the episode caps (design.md §5.1)."""
 
     rate_hz: float = 50.0
     physics_substeps: int = 5
@@ -90,7 +90,7 @@ class ModelConfig:
 
 @dataclass(frozen=True)
 class CalibrationConfig:
-    """Offline episodes that estimate the ε-tube weights W (DESIGN §3)."""
+    """Offline episodes that estimate the ε-tube weights W (design.md §3.4)."""
 
     episodes: int = 4
     seed: int = 1234
@@ -139,7 +139,7 @@ class PushesConfig:
 
 @dataclass(frozen=True)
 class DriftConfig:
-    """How the edge's world departs from the cloud's model of it (DESIGN §4)."""
+    """How the edge's world departs from the cloud's model of it (design.md §4.4)."""
 
     actuation_noise_rad_s: float = 0.0
     sensor_noise: SensorNoiseConfig = SensorNoiseConfig()

@@ -104,7 +104,7 @@ def _frozen_prefix_blend(fields: Fields) -> dict[str, Any]:
     return {"k": k, "s": s, "d": d}
 
 
-#: Strategy kind → reader of its parameters. DESIGN §3 describes each kind.
+#: Strategy kind → reader of its parameters. design.md §3.8 describes each kind.
 STRATEGY_PARAMS: dict[str, Callable[[Fields], dict[str, Any]]] = {
     "blocking": _no_params,
     "t1sc": _no_params,

@@ -1,4 +1,4 @@
-"""Adaptive Horizon Scaling: additive increase, multiplicative decrease (DESIGN §3)."""
+"""Adaptive Horizon Scaling: additive increase, multiplicative decrease (design.md §3.6)."""
 
 from __future__ import annotations
 

@@ -73,7 +73,7 @@ class EdgeView:
 
 
 class Strategy(ABC):
-    """Edge logic plus the horizon it asks the cloud for (DESIGN §3)."""
+    """Edge logic plus the horizon it asks the cloud for (design.md §3.1)."""
 
     kind: ClassVar[str]
     verifies: ClassVar[bool] = True

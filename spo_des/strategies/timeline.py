@@ -3,7 +3,7 @@
 Async inference and temporal ensembling keep several chunks' predictions for the
 same step. Each prediction leaves the timeline once: the one whose entry runs is
 executed, the others blended into it are ``merged``, and a prediction for a step that
-is already past is ``superseded`` (both count as discarded, DESIGN §5).
+is already past is ``superseded`` (both count as discarded, design.md §5.3).
 """
 
 from __future__ import annotations
