@@ -4,10 +4,18 @@ Everything here is a pure function of its inputs and of a seed, so a report is
 reproducible to the byte. The bootstrap is the *percentile* bootstrap: with the few
 replicates a scenario typically has (5–30), BCa's acceleration estimate is itself
 noisy, and the percentile interval is the one readers can check by hand.
+
+The intervals are scipy's (``scipy.stats.bootstrap``, ``binomtest(...).proportion_ci``,
+``wilcoxon``, ``quantile``); what is written out here is what scipy does not do: the
+NaN convention of the result schema ("not defined for this episode"), samples of one,
+a paired relative change whose undefined resamples are left out, the per-interval
+seeds, and Holm's adjustment.
 """
 
 from __future__ import annotations
 
+import math
+import warnings
 import zlib
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
@@ -50,37 +58,45 @@ def _clean(values: npt.ArrayLike) -> FloatArray:
 def bootstrap_ci(
     values: npt.ArrayLike,
     rng: np.random.Generator,
-    statistic: Callable[[FloatArray], FloatArray] | None = None,
+    statistic: Callable[..., FloatArray] | None = None,
     n_resamples: int = N_RESAMPLES,
     level: float = LEVEL,
 ) -> Estimate:
-    """Percentile-bootstrap interval of ``statistic`` (default: the mean).
+    """Percentile-bootstrap interval of ``statistic`` (default: the mean), by
+    ``scipy.stats.bootstrap``.
 
-    ``statistic`` takes a (resamples, n) array and reduces the last axis. Resamples
-    are drawn as ``rng.integers(0, n, (n_resamples, n))``, the same draw as
-    ``scipy.stats.bootstrap``, so the two agree for the same generator state.
+    ``statistic(sample, axis=-1)`` reduces the given axis, as scipy's vectorized
+    statistics do. What scipy does not do is left here: undefined values (NaN) are
+    dropped first, no values give NaN and a single value is its own interval (scipy
+    needs two).
     """
-    stat = statistic or (lambda a: np.mean(a, axis=-1))
+    stat = statistic or np.mean
     arr = _clean(values)
     if arr.size == 0:
         return Estimate(float("nan"), float("nan"), float("nan"))
-    point = float(stat(arr[np.newaxis, :])[0])
+    point = float(stat(arr, axis=-1))
     if arr.size == 1:
         return Estimate(point, point, point)
-    index = rng.integers(0, arr.size, (n_resamples, arr.size))
-    return _percentile_estimate(point, stat(arr[index]), level)
+    result = sps.bootstrap(
+        (arr,),
+        stat,
+        n_resamples=n_resamples,
+        confidence_level=level,
+        method="percentile",
+        vectorized=True,
+        rng=rng,
+    )
+    interval = result.confidence_interval
+    return Estimate(point, float(interval.low), float(interval.high))
 
 
 def wilson_interval(successes: int, n: int, level: float = LEVEL) -> Estimate:
-    """Wilson score interval of a success rate; sound even at 0/n and n/n."""
+    """Wilson score interval of a success rate (``scipy.stats.binomtest``); sound even at
+    0/n and n/n. No trials give NaN."""
     if n == 0:
         return Estimate(float("nan"), float("nan"), float("nan"))
-    z = float(sps.norm.ppf(0.5 + level / 2.0))
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return Estimate(p, float(max(0.0, centre - half)), float(min(1.0, centre + half)))
+    interval = sps.binomtest(successes, n).proportion_ci(confidence_level=level, method="wilson")
+    return Estimate(successes / n, float(interval.low), float(interval.high))
 
 
 def wilcoxon_p(differences: npt.ArrayLike) -> float:
@@ -127,9 +143,12 @@ def paired_compare(
 ) -> PairedEstimate:
     """Compare two aligned samples pair by pair.
 
-    Pairs are resampled together, so the interval keeps the common-random-number
-    correlation that makes paired comparisons tight. Pairs where either value is
-    undefined (NaN) are left out.
+    Pairs are resampled together (``scipy.stats.bootstrap`` with ``paired=True``), so
+    the interval keeps the common-random-number correlation that makes paired
+    comparisons tight; the median difference and the relative change are computed on
+    the same resamples. Pairs where either value is undefined (NaN) are left out, and
+    so are the resamples whose baseline mean is 0, for which the relative change is
+    undefined (scipy would make the whole interval NaN).
     """
     x = np.asarray(strategy, dtype=np.float64)
     y = np.asarray(baseline, dtype=np.float64)
@@ -139,23 +158,48 @@ def paired_compare(
     nan = Estimate(float("nan"), float("nan"), float("nan"))
     if n == 0:
         return PairedEstimate(0, nan, nan, float("nan"))
-    index = rng.integers(0, n, (N_RESAMPLES, n)) if n > 1 else np.zeros((1, 1), dtype=int)
     diff = x - y
-    median = _percentile_estimate(float(np.median(diff)), np.median(diff[index], axis=-1))
+    median_point = float(np.median(diff))
+    relative_point = float(np.mean(x) / np.mean(y) - 1.0) if np.mean(y) != 0 else math.nan
+    if n == 1:
+        relative = Estimate(relative_point, relative_point, relative_point)
+        if math.isnan(relative_point):
+            relative = nan
+        median = Estimate(median_point, median_point, median_point)
+        return PairedEstimate(1, median, relative, wilcoxon_p(diff))
+    # Undefined ratios are inf or NaN among the replicates: scipy's own interval and
+    # standard error of them would warn, and neither is used.
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", sps.DegenerateDataWarning)
+        resampled = sps.bootstrap(
+            (x, y),
+            _median_diff_and_relative_change,
+            n_resamples=N_RESAMPLES,
+            paired=True,
+            vectorized=True,
+            method="percentile",
+            rng=rng,
+        ).bootstrap_distribution
+    median = Estimate(median_point, *_percentile_interval(resampled[0]))
     relative = nan
-    if np.mean(y) != 0:
-        boot_y = np.mean(y[index], axis=-1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            boot_rel = np.mean(x[index], axis=-1) / boot_y - 1.0
-        relative = _percentile_estimate(float(np.mean(x) / np.mean(y) - 1.0), boot_rel)
+    if not math.isnan(relative_point):
+        relative = Estimate(relative_point, *_percentile_interval(resampled[1]))
     return PairedEstimate(n, median, relative, wilcoxon_p(diff))
 
 
-def _percentile_estimate(point: float, resampled: FloatArray, level: float = LEVEL) -> Estimate:
-    """Percentile interval from bootstrap replicates (non-finite ones dropped)."""
+def _median_diff_and_relative_change(x: FloatArray, y: FloatArray, axis: int = -1) -> FloatArray:
+    """Both paired statistics of a resample: median(x − y) and mean(x)/mean(y) − 1."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        relative = np.mean(x, axis=axis) / np.mean(y, axis=axis) - 1.0
+    return np.stack([np.median(x - y, axis=axis), relative])
+
+
+def _percentile_interval(resampled: FloatArray, level: float = LEVEL) -> tuple[float, float]:
+    """Percentile interval of bootstrap replicates (``scipy.stats.quantile``), leaving
+    out the replicates where the statistic is undefined (non-finite)."""
     finite = resampled[np.isfinite(resampled)]
     if finite.size == 0:
-        return Estimate(point, float("nan"), float("nan"))
+        return float("nan"), float("nan")
     alpha = (1.0 - level) / 2.0
-    low, high = np.percentile(finite, [100 * alpha, 100 * (1 - alpha)])
-    return Estimate(point, float(low), float(high))
+    low, high = sps.quantile(finite, np.array([alpha, 1.0 - alpha]))
+    return float(low), float(high)

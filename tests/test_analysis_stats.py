@@ -15,15 +15,23 @@ from spo_des.analysis import stats
 IDLE_S = np.array([1.2, 3.4, 2.2, 5.1, 0.3, 2.8, 4.4, 2.0, 1.7])
 
 
-def test_bootstrap_matches_scipy_percentile_for_the_same_generator() -> None:
+def _textbook_percentile(resampled: np.ndarray) -> tuple[float, float]:
+    low, high = np.percentile(resampled[np.isfinite(resampled)], [2.5, 97.5])
+    return float(low), float(high)
+
+
+def test_bootstrap_is_the_percentile_interval_of_resampled_means() -> None:
+    # By hand: 2000 resamples of n indices drawn as scipy draws them, their means,
+    # the 2.5th and 97.5th percentiles.
     ours = stats.bootstrap_ci(IDLE_S, np.random.default_rng(7))
-    ref = sps.bootstrap(
-        (IDLE_S,), np.mean, n_resamples=stats.N_RESAMPLES, method="percentile",
-        rng=np.random.default_rng(7), vectorized=True,
-    )  # fmt: skip
+    index = np.random.default_rng(7).integers(0, IDLE_S.size, (stats.N_RESAMPLES, IDLE_S.size))
+    low, high = _textbook_percentile(IDLE_S[index].mean(axis=-1))
     assert ours.value == pytest.approx(IDLE_S.mean(), abs=1e-15)
-    assert ours.low == pytest.approx(ref.confidence_interval.low, abs=1e-12)
-    assert ours.high == pytest.approx(ref.confidence_interval.high, abs=1e-12)
+    assert ours.low == pytest.approx(low, abs=1e-12)
+    assert ours.high == pytest.approx(high, abs=1e-12)
+    median = stats.bootstrap_ci(IDLE_S, np.random.default_rng(7), statistic=np.median)
+    low, high = _textbook_percentile(np.median(IDLE_S[index], axis=-1))
+    assert (median.value, median.low, median.high) == (np.median(IDLE_S), low, high)
 
 
 def test_seeded_bootstrap_is_reproducible_and_keyed() -> None:
@@ -43,16 +51,16 @@ def test_bootstrap_degenerate_samples() -> None:
 
 
 @pytest.mark.parametrize(("k", "n"), [(7, 20), (0, 10), (10, 10), (1, 3), (29, 30)])
-def test_wilson_matches_scipy_and_the_formula(k: int, n: int) -> None:
+def test_wilson_is_the_textbook_formula(k: int, n: int) -> None:
     ours = stats.wilson_interval(k, n)
-    ref = sps.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
     assert ours.value == k / n
-    assert ours.low == pytest.approx(ref.low, abs=1e-12)
-    assert ours.high == pytest.approx(ref.high, abs=1e-12)
     z, p = 1.959963984540054, k / n  # textbook: (p + z²/2n ± z√(p(1−p)/n + z²/4n²)) / (1 + z²/n)
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
     assert ours.low == pytest.approx(max(0.0, centre - half), abs=1e-12)
+    assert ours.high == pytest.approx(min(1.0, centre + half), abs=1e-12)
+    assert 0.0 <= ours.low <= ours.value <= ours.high <= 1.0
+    assert all(math.isnan(x) for x in stats.wilson_interval(0, 0))
 
 
 def test_holm_matches_the_step_down_definition() -> None:
@@ -100,3 +108,21 @@ def test_importing_the_analysis_does_not_load_matplotlib() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_paired_relative_change_leaves_out_resamples_with_a_zero_baseline() -> None:
+    # A baseline that is mostly 0 (blocking's discarded predictions): some of the
+    # resamples have a baseline mean of 0, where mean(x)/mean(y) − 1 is undefined.
+    baseline = np.array([0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 1.0])
+    strategy = np.array([3.0, 5.0, 2.0, 4.0, 6.0, 1.0, 3.0, 2.0])
+    est = stats.paired_compare(strategy, baseline, np.random.default_rng(11))
+    index = np.random.default_rng(11).integers(0, 8, (stats.N_RESAMPLES, 8))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = strategy[index].mean(axis=-1) / baseline[index].mean(axis=-1) - 1.0
+    assert not np.isfinite(ratio).all()  # the case this test is about does occur
+    assert est.relative_change.value == pytest.approx(strategy.mean() / baseline.mean() - 1.0)
+    assert (est.relative_change.low, est.relative_change.high) == pytest.approx(
+        _textbook_percentile(ratio), abs=1e-12
+    )
+    median = _textbook_percentile(np.median(strategy[index] - baseline[index], axis=-1))
+    assert (est.median_diff.low, est.median_diff.high) == pytest.approx(median, abs=1e-12)
