@@ -31,6 +31,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
@@ -47,9 +48,16 @@ from spo_des.scenario import load_scenario
 from spo_des.seeding import generator
 from spo_des.study import Calibrator
 
-SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
-SCENARIO = SCENARIOS / "paper_oracle.yaml"
-SWEEP = SCENARIOS / "handover.yaml"
+
+def shipped_scenario(name: str) -> Path:
+    """A scenario file the bench runs. They ship as package data of
+    ``spo_des.scenario_files`` (the source tree's ``scenarios/``), so the bench runs
+    from an installed wheel as from a checkout; the package is on disk either way."""
+    return Path(str(files("spo_des.scenario_files") / name))
+
+
+SCENARIO = shipped_scenario("paper_oracle.yaml")
+SWEEP = shipped_scenario("handover.yaml")
 SWEEP_OVERRIDES = [
     "control.max_steps=250",  # about the expert's length on stack_blocks: whole episodes
     "replicates=8",

@@ -89,13 +89,26 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--one-step", action="store_true", help="keep the one-step world model (no unrolled loss)"
     )
-    bench = sub.add_parser("bench", help="real-time factor and kernel overhead (make bench)")
-    bench.add_argument("rest", nargs=argparse.REMAINDER)
+    sub.add_parser(
+        "bench",
+        help="real-time factor and kernel overhead (make bench); `spo-des bench --help`",
+        add_help=False,
+    )
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    # `bench` hands every word after it to the bench's own parser, as written
+    # (argparse's REMAINDER would refuse `spo-des bench --no-sweep`).
+    bench_words: list[str] = []
+    for i, word in enumerate(words):
+        if word == "bench":
+            words, bench_words = words[: i + 1], words[i + 1 :]
+            break
+        if word not in ("-v", "--verbose"):
+            break
+    args = _parser().parse_args(words)
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
@@ -120,7 +133,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "bench":
             from spo_des.bench import main as bench_main
 
-            return bench_main(args.rest)
+            return bench_main(bench_words)
     except ScenarioError as error:
         print(f"spo-des: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -49,3 +49,16 @@ def test_run_writes_the_results_folder_exactly_at_out(tmp_path):
     assert f"results: {out}" in result.stdout
     again = _cli("run", "scenarios/handover.yaml", "--out", str(out))
     assert again.returncode == 2 and "--resume" in again.stderr
+
+
+def test_bench_options_reach_the_bench(capsys):
+    """`spo-des bench --no-sweep` and friends: every word after `bench` is the bench's."""
+    from spo_des.cli import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["-v", "bench", "--no-sweep", "--help"])
+    assert stop.value.code == 0
+    assert "--only-network" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as stop:
+        main(["list", "--no-sweep"])  # other commands still refuse what they do not know
+    assert stop.value.code == 2
