@@ -131,8 +131,9 @@ def _html_block(block: Block) -> str:
         return _html_table(block.frame)
     data = base64.b64encode(block.path.read_bytes()).decode("ascii")
     alt = html.escape(block.caption, quote=True)
+    mime = "image/gif" if block.path.suffix.lower() == ".gif" else "image/png"
     return (
-        f'<figure><img alt="{alt}" src="data:image/png;base64,{data}">'
+        f'<figure><img alt="{alt}" src="data:{mime};base64,{data}">'
         f"<figcaption>{html.escape(block.caption)}</figcaption></figure>"
     )
 

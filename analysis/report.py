@@ -137,7 +137,29 @@ def _report_blocks(results: Results, t: _Tables, figures: list[Any]) -> list[doc
     blocks += model_card_blocks(results.scenario, results.run_dir / "report")
     blocks.append(doc.Heading("Figures"))
     blocks += [doc.Image(f.path, f.caption) for f in figures]
+    blocks += _replay_blocks(results.run_dir / "report" / "replays")
     blocks += [doc.Heading("Method"), doc.Paragraph(METHODS)]
+    return blocks
+
+
+def _replay_blocks(folder: Path) -> list[doc.Block]:
+    """The replays ``spo-des report --replays`` drew into ``report/replays/``, if any."""
+    files = sorted(folder.glob("*.gif")) + sorted(folder.glob("*.png")) if folder.is_dir() else []
+    if not files:
+        return []
+    blocks: list[doc.Block] = [
+        doc.Heading("Replays"),
+        doc.Paragraph(
+            "Replicate 0 of each strategy, simulated again from the run's scenario (the "
+            "replay reproduced each episode's row) and drawn every 10th tick: simulated "
+            "time, cache depth and K at the top, EXEC or HOLD on the right, amber 'outage' "
+            "during a handover, a red frame with MISS where the verifier rejected an entry. "
+            "A long episode is shown as a strip of key frames (its misses first)."
+        ),
+    ]
+    for path in sorted(files, key=lambda f: f.stem):
+        kind = "replay" if path.suffix == ".gif" else "key frames"
+        blocks.append(doc.Image(path, f"{path.stem}: {kind}"))
     return blocks
 
 

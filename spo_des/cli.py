@@ -61,12 +61,29 @@ def _parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="write RESULTS_DIR/report/ from a results folder")
     report.add_argument("results", type=Path)
     report.add_argument("--baseline", action="append", help="baseline strategy (repeatable)")
+    report.add_argument(
+        "--replays",
+        action="store_true",
+        help="also replay replicate 0 of each strategy into report/replays/ (slow: reruns them)",
+    )
     snapshot = sub.add_parser("snapshot", help="render a task's initial scene to a PNG")
     snapshot.add_argument("task")
     snapshot.add_argument("--seed", type=int, default=0)
     snapshot.add_argument("--out", type=Path, required=True)
     snapshot.add_argument("--width", type=int, default=640)
     snapshot.add_argument("--height", type=int, default=480)
+    replay = sub.add_parser(
+        "replay", help="run one episode of a results folder again and draw it (GIF, MP4, PNG)"
+    )
+    replay.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    replay.add_argument("--episode", required=True, metavar="KEY", help="e.g. p000-spo-r000")
+    replay.add_argument(
+        "--out", type=Path, required=True, help="FILE.gif, FILE.mp4, or FILE.png (key frames)"
+    )
+    replay.add_argument("--stride", type=int, default=5, help="draw every N-th tick (default 5)")
+    replay.add_argument("--seconds", type=float, help="only the first S simulated seconds")
+    replay.add_argument("--width", type=int, default=320)
+    replay.add_argument("--height", type=int, default=240)
     collect = sub.add_parser("collect", help="record expert demonstrations to Parquet")
     collect.add_argument("--task", required=True)
     collect.add_argument("--episodes", type=int, default=50)
@@ -126,6 +143,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from spo_des.snapshot import snapshot_command
 
             return snapshot_command(args)
+        if args.command == "replay":
+            from spo_des.replay import replay_command
+
+            return replay_command(args)
         if args.command in ("collect", "train"):
             from spo_des.models import commands
 
@@ -284,6 +305,15 @@ def _report(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return EXIT_BAD_INPUT
+    if args.replays:
+        from spo_des.replay import ReplayError, write_report_replays
+
+        try:
+            for replay in write_report_replays(args.results):
+                print(f"replay: {replay}")
+        except ReplayError as error:
+            print(f"spo-des: error: {error}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     path = write_report(args.results, baselines=args.baseline)
     print(f"report: {path}")
     return 0

@@ -16,7 +16,9 @@ from spo_des.models.protocols import Policy, WorldModel
 class EpisodeResources:
     """Owns the worlds and models; ``close()`` releases every PyBullet client."""
 
-    def __init__(self) -> None:
+    def __init__(self, edge_world_type: Any = None) -> None:
+        #: The edge world's class: ``World`` unless a tool (the replay) records it.
+        self._edge_world_type = edge_world_type
         self._tasks: dict[str, Any] = {}
         self._worlds: dict[tuple[Any, ...], Any] = {}
         self._models: dict[tuple[Any, ...], tuple[Policy, WorldModel]] = {}
@@ -36,7 +38,7 @@ class EpisodeResources:
         dynamics = Dynamics(friction_scale=drift.friction_scale, mass_scale=drift.mass_scale)
         key = (scenario.task, control.rate_hz, control.physics_substeps, dynamics)
         if key not in self._worlds:
-            self._worlds[key] = World(
+            self._worlds[key] = (self._edge_world_type or World)(
                 self.task(scenario.task),
                 control_dt_s=1.0 / control.rate_hz,
                 physics_substeps=control.physics_substeps,
