@@ -113,3 +113,15 @@ def test_the_report_embeds_one_replay_per_strategy(run_dir, tmp_path):
     text = (report / "report.md").read_text()
     assert "## Replays" in text and "replays/p000-spo-r000.gif" in text
     assert (report / "report.html").read_text().count("data:image/gif;base64,") == 2
+
+
+def test_frames_are_written_as_mp4_and_gif(tmp_path) -> None:
+    from spo_des.replay import write_frames
+
+    frames = [np.full((48, 64, 3), 40 * i, dtype=np.uint8) for i in range(6)]
+    for name in ("clip.mp4", "clip.gif"):
+        write_frames(frames, tmp_path / name, fps=10.0)
+        back = iio.imread(tmp_path / name, index=None)
+        assert back.shape == (6, 48, 64, 3)
+        assert back[5].mean() > back[0].mean() + 150  # the frames kept their order
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.gif", "clip.mp4"]  # no temporaries
