@@ -72,6 +72,7 @@ def train(args: argparse.Namespace) -> int:
         config=config,
         dagger=_dagger(args),
         policy_head=args.policy_head,
+        policy_view=args.policy_view,
     )
     if args.one_step:
         request = replace(request, multistep=None)
@@ -120,6 +121,7 @@ def ensure_checkpoint(scenario: Any) -> None:
         evaluation_max_ticks=control.max_steps,
         dagger=replace(DaggerConfig(), betas=spec.betas, episodes_per_round=spec.round_episodes),
         policy_head=spec.policy_head,
+        policy_view=spec.policy_view,
     )
     if not spec.unrolled:
         request = replace(request, multistep=None)

@@ -25,7 +25,7 @@ from spo_des.cloud import rollout
 from spo_des.drift import Drift
 from spo_des.messages import Request
 from spo_des.models.oracle import ExpertPolicy, OracleWorldModel
-from spo_des.models.protocols import FloatArray
+from spo_des.models.protocols import FloatArray, Policy, WorldModel
 from spo_des.robot import Dynamics, World
 
 #: Residual floors are the state floors times this (a tenth of their standard deviation).
@@ -68,21 +68,28 @@ def auto_epsilon(alpha: float, components: float) -> float:
 
 def collect_residuals(
     world: World,
-    model: OracleWorldModel,
+    model: WorldModel,
     drift: NominalDrift,
     *,
     episodes: int,
     seed: int,
     horizon: int,
     max_ticks: int,
+    policy: Policy | None = None,
 ) -> FloatArray:
-    """``s_obs − ŝ_k`` for k = 1 … horizon−1 of back-to-back chunks; seeded, deterministic."""
-    policy = ExpertPolicy(world.task)
+    """``s_obs − ŝ_k`` for k = 1 … horizon−1 of back-to-back chunks; seeded, deterministic.
+
+    ``policy`` drives both the chunks and the edge (the expert by default; a learned
+    model's tube is measured on its own policy's actions, as the cloud will send them).
+    """
+    policy = policy if policy is not None else ExpertPolicy(world.task)
     chunks: list[FloatArray] = []
     for child in np.random.SeedSequence(seed).spawn(episodes):
         init, noise = (np.random.Generator(np.random.PCG64(s)) for s in child.spawn(2))
         world.reset(init)
-        model.begin_episode()
+        begin = getattr(model, "begin_episode", None)
+        if begin is not None:
+            begin()
         edge = Drift(noise, actuation_noise_rad_s=drift.actuation_noise_rad_s,
                      sensor_std=drift.sensor_std)  # fmt: skip
         ticks = 0
@@ -93,7 +100,7 @@ def collect_residuals(
 
 
 def _one_chunk(
-    world: World, model: OracleWorldModel, policy: ExpertPolicy, edge: Drift, horizon: int
+    world: World, model: WorldModel, policy: Policy, edge: Drift, horizon: int
 ) -> FloatArray:
     """Request a chunk from the current observation, execute it, and return its residuals."""
     observation = edge.observe(world.state())
@@ -131,24 +138,36 @@ def calibrate_residual(
     horizon: int,
     variance_floor: float | None,
     max_ticks: int = 600,
+    checkpoint: str | None = None,
 ) -> ResidualCalibration:
-    """The residual tube of the oracle; ``variance_floor`` (one number) replaces the floor."""
+    """The residual tube of the oracle, or of a learned ``checkpoint``'s two models;
+    ``variance_floor`` (one number) replaces the floor."""
+    from spo_des.models.learned import load_learned
     from spo_des.robot import make_task
 
     task = make_task(task_name)
     world = World(task, control_dt_s=control_dt_s, physics_substeps=physics_substeps,
                   dynamics=drift.dynamics)  # fmt: skip
-    model = OracleWorldModel(task, control_dt_s=control_dt_s, physics_substeps=physics_substeps)
+    policy: Policy | None = None
+    model: WorldModel
+    if checkpoint is None:
+        model = OracleWorldModel(task, control_dt_s=control_dt_s,
+                                 physics_substeps=physics_substeps)  # fmt: skip
+    else:
+        policy, model = load_learned(checkpoint, task, control_dt_s)
     try:
         residuals = collect_residuals(world, model, drift, episodes=episodes, seed=seed,
-                                      horizon=horizon, max_ticks=max_ticks)  # fmt: skip
+                                      horizon=horizon, max_ticks=max_ticks,
+                                      policy=policy)  # fmt: skip
         floor: FloatArray | float = (
             task.variance_floor_vector() * RESIDUAL_FLOOR_SCALE
             if variance_floor is None
             else float(variance_floor)
         )
     finally:
-        model.close()
+        close = getattr(model, "close", None)
+        if close is not None:
+            close()
         world.close()
         task.close()
     variance, weights = residual_weights(residuals, floor)

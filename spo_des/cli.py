@@ -111,6 +111,13 @@ def _parser() -> argparse.ArgumentParser:
         "that the expert's joint-space layer maps to it (default)",
     )
     train.add_argument(
+        "--policy-view",
+        choices=("state", "egocentric"),
+        default="egocentric",
+        help="what the policy network reads: the whole state and the task's features, or "
+        "the features, heights, tilts and fingers only (default)",
+    )
+    train.add_argument(
         "--one-step", action="store_true", help="keep the one-step world model (no unrolled loss)"
     )
     sub.add_parser(

@@ -37,7 +37,7 @@ def latest_run_dir(scenario: Any, root: Path = Path("results")) -> Path | None:
 class Calibrator:
     """ε-tube weights per distinct (task, control, calibration settings), computed once.
 
-    With ``calibration.kind: residual`` the tube is measured on the oracle's own
+    With ``calibration.kind: residual`` the tube is measured on the cloud models' own
     prediction residuals (spo_des/models/residual.py), and ``epsilon_base: auto`` is
     resolved here from it (``resolve``).
     """
@@ -105,14 +105,12 @@ def _state_tube(scenario: Any) -> np.ndarray:
 
 
 def _residual_tube(scenario: Any) -> tuple[np.ndarray, float]:
-    """W of the oracle's residuals and the χ² ε that goes with it (learned: not yet)."""
+    """W of the cloud models' residuals (the oracle's, or a learned checkpoint's, on its
+    own policy's actions) and the χ² ε that goes with it."""
     from spo_des.models.residual import auto_epsilon, calibrate_residual, nominal_drift
 
-    if scenario.model.kind != "oracle":
-        # Extension point: a learned model's residual tube belongs in its checkpoint's
-        # calibration, measured on held-out rollouts by `spo-des train`.
-        raise ValueError("calibration.kind: residual is implemented for model.kind: oracle")
     control, cal = scenario.control, scenario.edge.calibration
+    checkpoint = scenario.model.checkpoint if scenario.model.kind == "learned" else None
     tube = calibrate_residual(
         scenario.task,
         control_dt_s=1.0 / control.rate_hz,
@@ -122,6 +120,7 @@ def _residual_tube(scenario: Any) -> tuple[np.ndarray, float]:
         seed=cal.seed,
         horizon=cal.horizon,
         variance_floor=cal.variance_floor,
+        checkpoint=checkpoint,
     )
     return tube.weights, auto_epsilon(cal.alpha, tube.effective_components)
 

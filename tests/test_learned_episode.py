@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -117,3 +118,22 @@ def test_a_missing_checkpoint_needs_a_train_section(tmp_path: Path) -> None:
 def test_train_section_rejects_unknown_fields(tmp_path: Path) -> None:
     with pytest.raises((FieldError, ScenarioError), match=r"model\.train\.epochs: unknown field"):
         parse_scenario(_document("x", train={"epochs": 3}), source="<t>", base_dir=tmp_path)
+
+
+def test_a_learned_checkpoint_gets_a_residual_tube_of_its_own(trained: Any) -> None:
+    """``calibration.kind: residual`` on a learned model: W from its own residuals on its
+    own policy's nominal rollouts, ε from χ², and not the checkpoint's state tube."""
+    edge = dataclasses.replace(
+        trained.edge,
+        calibration=dataclasses.replace(trained.edge.calibration, kind="residual", episodes=2),
+        epsilon_auto=True,
+    )
+    scenario = dataclasses.replace(trained, edge=edge)
+    calibrator = Calibrator()
+    weights = calibrator(scenario)
+    stored = json.loads((Path(trained.model.checkpoint) / "calibration.json").read_text())
+    assert weights.shape == (46,) and np.all(np.isfinite(weights)) and np.all(weights > 0)
+    assert not np.array_equal(weights, np.asarray(stored["weights"]))
+    epsilon = calibrator.resolve(scenario).edge.epsilon_base
+    assert np.isfinite(epsilon) and epsilon > 1.0
+    assert np.array_equal(Calibrator()(scenario), weights)  # seeded: the same tube again

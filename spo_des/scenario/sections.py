@@ -77,6 +77,7 @@ class TrainSpec:
     round_episodes: int = 20  # learner-driven episodes per DAgger round
     unrolled: bool = True  # fine-tune the world model on the 10-step unrolled loss
     policy_head: str = "cartesian"  # the policy network's output: joint | cartesian
+    policy_view: str = "egocentric"  # what the policy network reads: state | egocentric
     evaluation_episodes: int = 20  # the model card's closed-loop scenes
 
 
@@ -239,6 +240,7 @@ def _parse_train(fields: Fields) -> TrainSpec | None:
         round_episodes=section.integer("round_episodes", 20, min=1, max=100_000),
         unrolled=section.boolean("unrolled", True),
         policy_head=section.string("policy_head", "cartesian", choices=("joint", "cartesian")),
+        policy_view=section.string("policy_view", "egocentric", choices=("state", "egocentric")),
         evaluation_episodes=section.integer("evaluation_episodes", 20, min=1, max=100_000),
     )
     section.finish()
