@@ -32,9 +32,9 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
+from spo_des.constants import CONTROL_DT_S, N_ARM_JOINTS, PHYSICS_SUBSTEPS
 from spo_des.models.protocols import BoolArray, FloatArray
 from spo_des.robot import World, hold_action, make_task
-from spo_des.robot.task import N_ARM_JOINTS
 from spo_des.storage import atomic_write_table, read_table
 
 FILE_NAME = "demonstrations.parquet"
@@ -64,8 +64,8 @@ class CollectConfig:
     task: str
     episodes: int
     seed: int = 0
-    control_dt_s: float = 0.02
-    physics_substeps: int = 5
+    control_dt_s: float = CONTROL_DT_S
+    physics_substeps: int = PHYSICS_SUBSTEPS
     max_ticks: int = 400
     noise_rad_s: float = 0.05
     noise_correlation: float = 0.5

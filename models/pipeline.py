@@ -17,6 +17,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from spo_des.constants import CONTROL_DT_S, PHYSICS_SUBSTEPS
 from spo_des.models import learned
 from spo_des.models.dagger import DaggerConfig
 from spo_des.models.demonstrations import FILE_NAME as DEMONSTRATIONS_FILE
@@ -60,8 +61,8 @@ class TrainRequest:
     data: Path | None = None
     episodes: int = 60
     seed: int = 0
-    control_dt_s: float = 0.02
-    physics_substeps: int = 5
+    control_dt_s: float = CONTROL_DT_S
+    physics_substeps: int = PHYSICS_SUBSTEPS
     jobs: int = 1
     max_ticks: int = CollectConfig.max_ticks
     evaluation_episodes: int = CLOSED_LOOP_EPISODES

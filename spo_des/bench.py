@@ -38,6 +38,7 @@ import numpy as np
 import pybullet as pb
 
 from spo_des.bench_network import print_trace_backlog
+from spo_des.constants import CONTROL_DT_S, PHYSICS_SUBSTEPS
 from spo_des.episode import EpisodeKey, run_episode
 from spo_des.executors import LocalProcesses
 from spo_des.resources import EpisodeResources
@@ -250,7 +251,7 @@ def _stepping_loop(barrier: Any, results: Any, steps: int) -> None:
     from spo_des.robot import World, make_task
 
     task = make_task("stack_blocks")
-    world = World(task, control_dt_s=0.02, physics_substeps=5)
+    world = World(task, control_dt_s=CONTROL_DT_S, physics_substeps=PHYSICS_SUBSTEPS)
     world.reset(generator(0, 0))
     barrier.wait()  # the loops of one measurement start together
     start = time.perf_counter()
@@ -376,7 +377,7 @@ def _print_calls() -> None:
     from spo_des.robot import World, make_task
 
     task = make_task("stack_blocks")
-    world = World(task, control_dt_s=0.02, physics_substeps=5)
+    world = World(task, control_dt_s=CONTROL_DT_S, physics_substeps=PHYSICS_SUBSTEPS)
     try:
         world.reset(generator(0, 0))
         state = world.state()

@@ -128,7 +128,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from spo_des.executors import WorkersKeepDying, make_executor
+    from spo_des.executors import WorkersKeepDying
+    from spo_des.launch import make_executor
     from spo_des.scenario import load_scenario
     from spo_des.study import default_run_dir, latest_run_dir, run_scenario
 

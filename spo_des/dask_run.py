@@ -152,3 +152,28 @@ def _died(job: EpisodeJob, worker: str, killed: KilledWorker) -> Outcome:
     )
     log.warning("%s", message)
     return job.key, None, None, message
+
+
+class DaskCluster:
+    """A Dask distributed cluster: the one at ``scheduler``, or a LocalCluster of
+    ``workers`` single-threaded worker processes started for this run.
+
+    A worker that dies costs only the episode it was running; the episodes that were
+    queued on it run again elsewhere (``spo_des.dask_run``)."""
+
+    def __init__(self, workers: int, scheduler: str | None = None) -> None:
+        self._workers = max(1, workers)
+        self._scheduler = scheduler
+
+    @property
+    def workers(self) -> int:
+        return self._workers
+
+    def describe(self) -> str:
+        if self._scheduler:
+            return f"dask ({self._scheduler})"
+        return f"dask LocalCluster ({self._workers} workers)"
+
+    def run(self, jobs: Sequence[EpisodeJob]) -> Iterator[Outcome]:
+        with connected(self._workers, self._scheduler) as client:
+            yield from run_on_dask(client, jobs)

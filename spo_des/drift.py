@@ -13,10 +13,9 @@ from typing import Any
 
 import numpy as np
 
+from spo_des.constants import N_ARM_JOINTS
 from spo_des.models.protocols import FloatArray
 from spo_des.units import s_to_us
-
-N_ARM_JOINTS = 7
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,5 @@
-"""Where episodes run: this process, local worker processes, or a Dask cluster.
+"""Where episodes run: this process or local worker processes (a Dask cluster:
+``spo_des.dask_run``; the command line's choice between them: ``spo_des.launch``).
 
 An executor takes the jobs and yields one outcome per job as they finish, in any
 order; the runner commits each outcome and joins the parts in key order, so the result
@@ -44,7 +45,6 @@ log = logging.getLogger(__name__)
 #: Local workers dying this many times with no episode returned in between are not
 #: unlucky but broken (they cannot start, say): the run stops instead of respawning.
 MAX_DEATHS_IN_A_ROW = 5
-EXECUTORS = ("local", "dask")
 _PR_SET_PDEATHSIG = 1  # prctl(2) option: the signal this process gets when its parent ends
 #: Math libraries use one thread per worker: workers are the parallelism, and a
 #: thread count that differs between executors could change float summation order.
@@ -275,44 +275,3 @@ def _died(job: EpisodeJob, process: BaseProcess) -> Outcome:
     )
     log.warning("%s", message)
     return job.key, None, None, message
-
-
-class DaskCluster:
-    """A Dask distributed cluster: the one at ``scheduler``, or a LocalCluster of
-    ``workers`` single-threaded worker processes started for this run.
-
-    A worker that dies costs only the episode it was running; the episodes that were
-    queued on it run again elsewhere (``spo_des.dask_run``)."""
-
-    def __init__(self, workers: int, scheduler: str | None = None) -> None:
-        self._workers = max(1, workers)
-        self._scheduler = scheduler
-
-    @property
-    def workers(self) -> int:
-        return self._workers
-
-    def describe(self) -> str:
-        if self._scheduler:
-            return f"dask ({self._scheduler})"
-        return f"dask LocalCluster ({self._workers} workers)"
-
-    def run(self, jobs: Sequence[EpisodeJob]) -> Iterator[Outcome]:
-        from spo_des.dask_run import connected, run_on_dask
-
-        with connected(self._workers, self._scheduler) as client:
-            yield from run_on_dask(client, jobs)
-
-
-def make_executor(
-    kind: str = "local", workers: int | None = None, scheduler: str | None = None
-) -> Executor:
-    """The executor the command line names; ``workers`` defaults to the core count."""
-    count = workers if workers is not None else (os.cpu_count() or 1)
-    if kind == "dask":
-        return DaskCluster(count, scheduler)
-    if kind != "local":
-        raise ValueError(f"unknown executor {kind!r}; expected one of {', '.join(EXECUTORS)}")
-    if scheduler:
-        raise ValueError("--scheduler needs --executor dask")
-    return InProcess() if count <= 1 else LocalProcesses(count)

@@ -18,7 +18,8 @@ from typing import Any
 import pyarrow as pa
 
 from spo_des.episode import EpisodeKey
-from spo_des.executors import EpisodeJob, Executor, Outcome, execute, make_executor
+from spo_des.executors import EpisodeJob, Executor, Outcome, execute
+from spo_des.launch import make_executor
 from spo_des.results import EPISODE_SCHEMA, FAILURE_SCHEMA, TICK_SCHEMA
 from spo_des.run_folder import RunFolder
 from spo_des.storage import atomic_write_table, read_table

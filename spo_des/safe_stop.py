@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from spo_des.constants import N_ARM_JOINTS
 from spo_des.models.protocols import FloatArray
 
 if TYPE_CHECKING:
@@ -39,7 +40,6 @@ if TYPE_CHECKING:
     from spo_des.scenario.sections import EdgeConfig
 
 SAFE_STOP_MODES = ("zero_velocity", "jerk_limited")
-N_ARM_JOINTS = 7
 #: A hold that has not reached rest after this many ticks is a modelling error.
 MAX_STOP_TICKS = 10_000
 

@@ -1,89 +1,41 @@
 """``spo-des snapshot``: a PNG of a task's initial scene from PyBullet's CPU renderer.
 
-ER_TINY_RENDERER runs in DIRECT mode without a display or OpenGL, so the images can
-be made on a headless machine or in CI. The task bodies are primitive shapes without
-visual shapes of their own (the renderer draws their collision shapes in white), so
-the snapshot colours them first, in this World only.
+The cameras, colours and renderer live with the robot (``spo_des.robot.camera``).
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
 from numpy.typing import NDArray
 
+from spo_des.constants import CONTROL_DT_S, PHYSICS_SUBSTEPS
 from spo_des.robot import World, make_task
-
-LOG = logging.getLogger(__name__)
-CONTROL_DT_S = 0.02
-PHYSICS_SUBSTEPS = 5
-NEAR_M, FAR_M = 0.05, 5.0
-
-#: Distinct, printable colours given to a task's objects in state order.
-PALETTE: tuple[tuple[float, float, float, float], ...] = (
-    (0.85, 0.25, 0.20, 1.0),
-    (0.20, 0.45, 0.80, 1.0),
-    (0.95, 0.75, 0.20, 1.0),
-    (0.30, 0.65, 0.35, 1.0),
-    (0.55, 0.35, 0.70, 1.0),
-    (0.95, 0.55, 0.15, 1.0),
-    (0.45, 0.30, 0.20, 1.0),
-    (0.85, 0.85, 0.80, 1.0),
+from spo_des.robot.camera import (
+    CAMERAS,
+    DEFAULT_CAMERA,
+    PALETTE,
+    Camera,
+    colour_objects,
+    render_world,
 )
 
+LOG = logging.getLogger(__name__)
 
-@dataclass(frozen=True)
-class Camera:
-    """An orbit camera: looks at ``target_m`` from ``distance_m`` at yaw/pitch (degrees)."""
-
-    target_m: tuple[float, float, float]
-    distance_m: float
-    yaw_deg: float
-    pitch_deg: float
-    fov_deg: float = 45.0
-
-
-DEFAULT_CAMERA = Camera((0.5, 0.0, 0.05), 0.9, 60.0, -40.0)
-CAMERAS: dict[str, Camera] = {
-    "stack_blocks": Camera((0.5, 0.0, 0.12), 0.95, -120.0, -35.0),
-    "insert_onto_square_peg": Camera((0.52, 0.0, 0.12), 0.9, -120.0, -38.0),
-    "put_groceries_in_cupboard": Camera((0.5, 0.0, 0.08), 1.2, -120.0, -40.0),
-}
-
-
-def colour_objects(world: World) -> None:
-    """Give each task object a palette colour (visual only: physics is unchanged)."""
-    for i, body in enumerate(world.objects.values()):
-        rgba = PALETTE[i % len(PALETTE)]
-        pb.changeVisualShape(body, -1, rgbaColor=list(rgba), physicsClientId=world.client)
-
-
-def render_world(world: World, camera: Camera, width: int, height: int) -> NDArray[np.uint8]:
-    """RGB image ``[height, width, 3]`` of the world as it is now."""
-    view = pb.computeViewMatrixFromYawPitchRoll(
-        cameraTargetPosition=list(camera.target_m),
-        distance=camera.distance_m,
-        yaw=camera.yaw_deg,
-        pitch=camera.pitch_deg,
-        roll=0.0,
-        upAxisIndex=2,
-    )
-    proj = pb.computeProjectionMatrixFOV(camera.fov_deg, width / height, NEAR_M, FAR_M)
-    _, _, rgba, _, _ = pb.getCameraImage(
-        width,
-        height,
-        view,
-        proj,
-        renderer=pb.ER_TINY_RENDERER,
-        physicsClientId=world.client,
-    )
-    pixels = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)
-    return np.ascontiguousarray(pixels[:, :, :3])
+__all__ = [
+    "CAMERAS",
+    "DEFAULT_CAMERA",
+    "PALETTE",
+    "Camera",
+    "colour_objects",
+    "render_task",
+    "render_world",
+    "snapshot_command",
+    "write_png",
+]
 
 
 def render_task(task_name: str, seed: int, width: int, height: int) -> NDArray[np.uint8]:

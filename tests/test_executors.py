@@ -9,15 +9,15 @@ import pyarrow.parquet as pq
 import pytest
 from helpers import scenario
 
+from spo_des.dask_run import DaskCluster
 from spo_des.executors import (
     MAX_DEATHS_IN_A_ROW,
-    DaskCluster,
     InProcess,
     LocalProcesses,
     WorkersKeepDying,
-    make_executor,
 )
 from spo_des.faults import KILL_EPISODE_ENV
+from spo_des.launch import make_executor
 from spo_des.run_folder import RunFolder
 from spo_des.runner import plan_jobs, run_jobs
 from spo_des.study import Calibrator

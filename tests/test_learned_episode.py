@@ -14,8 +14,8 @@ from spo_des.models.factory import prepare_models
 from spo_des.models.learned import CARD_FILE, FIGURE_FILE, LearnedPolicy, LearnedWorldModel
 from spo_des.resources import EpisodeResources
 from spo_des.scenario import ScenarioError, parse_scenario
-from spo_des.scenario.fields import FieldError
 from spo_des.scenario.sections import TrainSpec
+from spo_des.schema.fields import FieldError
 from spo_des.study import Calibrator, run_scenario
 
 # Three demonstrations, one DAgger round of two episodes and two epochs: a poor model,

@@ -17,7 +17,7 @@ from spo_des.network import (
     parse_network,
     parse_outages,
 )
-from spo_des.scenario.fields import FieldError, Fields
+from spo_des.schema.fields import FieldError, Fields
 
 DATA = Path(__file__).parent / "data"
 

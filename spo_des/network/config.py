@@ -20,8 +20,8 @@ from spo_des.network.outage_config import (
     OutageSourceConfig,
     parse_outages,
 )
-from spo_des.scenario.fields import FieldError, Fields, check_string
-from spo_des.scenario.files import resolve_file
+from spo_des.schema.fields import FieldError, Fields, check_string
+from spo_des.schema.files import resolve_file
 
 __all__ = [
     "DELAY_DISTRIBUTIONS",

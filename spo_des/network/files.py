@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from spo_des.scenario.fields import MAX_MAGNITUDE
-from spo_des.scenario.files import open_regular
+from spo_des.schema.fields import MAX_MAGNITUDE
+from spo_des.schema.files import open_regular
 
 
 def _records(path: str | Path) -> Iterator[tuple[int, list[str]]]:

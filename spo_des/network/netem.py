@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 from typing import Any
 
-from spo_des.scenario.fields import MAX_MAGNITUDE, FieldError
+from spo_des.schema.fields import MAX_MAGNITUDE, FieldError
 
 # tc's get_time(): a bare number is microseconds.
 _TIME_UNITS_US = {

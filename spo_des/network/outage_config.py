@@ -12,8 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from spo_des.network.files import read_outage_trace
-from spo_des.scenario.fields import FieldError, Fields, check_number, describe, join
-from spo_des.scenario.files import resolve_file
+from spo_des.schema.fields import FieldError, Fields, check_number, describe, join
+from spo_des.schema.files import resolve_file
 
 OUTAGE_MODES = ("buffer", "drop")
 OUTAGE_KINDS = ("list", "periodic", "poisson", "markov", "trace")

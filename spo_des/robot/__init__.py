@@ -5,18 +5,11 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from spo_des.robot.task import SceneObject, Task
-from spo_des.robot.tasks import TASKS
+from spo_des.robot.tasks import TASKS, make_task
 from spo_des.robot.world import NO_MISMATCH, Dynamics, World, hold_action
 
 if TYPE_CHECKING:
     from spo_des.robot.gym_env import TaskEnv
-
-
-def make_task(name: str) -> Task:
-    """A fresh instance of the task registered as ``name``."""
-    if name not in TASKS:
-        raise KeyError(f"unknown task {name!r}: expected one of {sorted(TASKS)}")
-    return TASKS[name]()
 
 
 def make_env(task: str | Task, **kwargs: Any) -> TaskEnv:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spo_des.constants import N_ARM_JOINTS
 from spo_des.models.protocols import FloatArray
 from spo_des.robot import panda
 from spo_des.robot.geometry import from_euler, rotation_error
@@ -52,7 +53,7 @@ class CartesianController:
         self._rest = np.asarray(panda.HOME_Q)
         self._limit = panda.ARM_VEL_LIMIT * gains.vel_limit_fraction
         self._damping_eye = (gains.damping**2) * np.eye(6)
-        self._eye_arm = np.eye(panda.N_ARM)
+        self._eye_arm = np.eye(N_ARM_JOINTS)
 
     def joint_velocities(
         self,

@@ -16,10 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spo_des.constants import CONTROL_DT_S, PHYSICS_SUBSTEPS
 from spo_des.robot import TASKS, World, make_task
 
-CONTROL_DT_S = 0.02
-PHYSICS_SUBSTEPS = 5
 #: The paper's caps: 600 steps for stack and insert, 3000 for groceries.
 CAP_TICKS = {"stack_blocks": 600, "insert_onto_square_peg": 600, "put_groceries_in_cupboard": 3000}
 

@@ -17,8 +17,11 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from spo_des.constants import CONTROL_RATE_HZ, PHYSICS_SUBSTEPS
 from spo_des.robot import panda
+from spo_des.robot.camera import CAMERAS, DEFAULT_CAMERA, render_world
 from spo_des.robot.task import Task
+from spo_des.robot.tasks import make_task
 from spo_des.robot.world import World
 
 #: Bounds of the observation box, per component kind: generous (a body may fall off
@@ -57,14 +60,14 @@ def observation_bounds(task: Task) -> tuple[ObsType, ObsType]:
 class TaskEnv(gym.Env[ObsType, ActType]):
     """One task in one PyBullet world, stepped one control tick per ``step``."""
 
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}  # noqa: RUF012
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": int(CONTROL_RATE_HZ)}  # noqa: RUF012
 
     def __init__(
         self,
         task: Task,
         *,
-        control_hz: float = 50.0,
-        physics_substeps: int = 5,
+        control_hz: float = CONTROL_RATE_HZ,
+        physics_substeps: int = PHYSICS_SUBSTEPS,
         render_mode: str | None = None,
         render_size: tuple[int, int] = (320, 240),
     ) -> None:
@@ -120,8 +123,6 @@ class TaskEnv(gym.Env[ObsType, ActType]):
         """The scene as an RGB array from the task's snapshot camera (``rgb_array`` mode)."""
         if self.render_mode is None:
             return None
-        from spo_des.snapshot import CAMERAS, DEFAULT_CAMERA, render_world
-
         camera = CAMERAS.get(self.task.name, DEFAULT_CAMERA)
         return render_world(self.world, camera, *self.render_size)
 
@@ -133,7 +134,5 @@ class TaskEnv(gym.Env[ObsType, ActType]):
 
 def make_env(task: str | Task, **kwargs: Any) -> TaskEnv:
     """A ``gymnasium.Env`` for the task registered as ``task`` (or for a Task instance)."""
-    from spo_des.robot import make_task
-
     instance = make_task(task) if isinstance(task, str) else task
     return TaskEnv(instance, **kwargs)

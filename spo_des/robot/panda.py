@@ -12,9 +12,9 @@ import numpy as np
 import pybullet as pb
 import pybullet_data
 
+from spo_des.constants import N_ARM_JOINTS
 from spo_des.models.protocols import FloatArray
 
-N_ARM = 7
 ARM_JOINTS = (0, 1, 2, 3, 4, 5, 6)
 FINGER_JOINTS = (9, 10)
 ALL_JOINTS = ARM_JOINTS + FINGER_JOINTS
@@ -56,7 +56,7 @@ def jacobian(client: int, robot: int, q: Sequence[float]) -> FloatArray:
     lin, ang = pb.calculateJacobian(
         robot, EE_LINK, [0.0, 0.0, 0.0], list(q), zeros, zeros, physicsClientId=client
     )
-    return np.array([row[:N_ARM] for row in lin + ang])
+    return np.array([row[:N_ARM_JOINTS] for row in lin + ang])
 
 
 class Kinematics:

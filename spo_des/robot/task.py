@@ -16,13 +16,13 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from spo_des.constants import N_ARM_JOINTS
 from spo_des.models.protocols import FloatArray
 from spo_des.robot import panda
 
 if TYPE_CHECKING:
     from spo_des.robot.world import World
 
-N_ARM_JOINTS = 7
 N_FINGERS = 2
 ACTION_SIZE = N_ARM_JOINTS + 1
 

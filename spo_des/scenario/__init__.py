@@ -9,7 +9,6 @@ from spo_des.scenario.events import (
     OutageEvent,
     PushEvent,
 )
-from spo_des.scenario.fields import FieldError, Fields
 from spo_des.scenario.resolve import dump_scenario
 from spo_des.scenario.scenario import Scenario, load_scenario, parse_scenario
 from spo_des.scenario.sections import (
@@ -25,6 +24,7 @@ from spo_des.scenario.sections import (
 )
 from spo_des.scenario.strategies import STRATEGY_PARAMS, StrategySpec
 from spo_des.scenario.sweep import Sweep, SweepAxis, SweepPoint
+from spo_des.schema.fields import FieldError, Fields
 
 __all__ = [
     "OVERRIDE_SOURCE",

@@ -13,8 +13,6 @@ from typing import Any
 import yaml
 
 from spo_des.scenario.errors import ScenarioError
-from spo_des.scenario.fields import join
-from spo_des.scenario.files import NotAFileError, open_regular
 from spo_des.scenario.loader import (
     MAX_BYTES,
     MAX_DEPTH,
@@ -23,6 +21,8 @@ from spo_des.scenario.loader import (
     too_deep,
     too_many_values,
 )
+from spo_des.schema.fields import join
+from spo_des.schema.files import NotAFileError, open_regular
 
 #: Tags of the plain data a scenario holds; anything else (``!!python/...``, ``!!set``) is refused.
 _PLAIN_TAGS = frozenset(

@@ -11,7 +11,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from spo_des.scenario.fields import FieldError
+from spo_des.schema.fields import FieldError
 
 #: The file name that errors in command-line overrides carry.
 OVERRIDE_SOURCE = "--set"

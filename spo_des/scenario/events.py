@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from spo_des.scenario.fields import FieldError, Fields, check_number, join
+from spo_des.schema.fields import FieldError, Fields, check_number, join
 from spo_des.units import s_to_us
 
 LINKS = ("uplink", "downlink", "both")

@@ -14,7 +14,7 @@ from typing import Any
 
 from spo_des.scenario.document import parse_yaml
 from spo_des.scenario.errors import OVERRIDE_SOURCE, Origin, Origins, ScenarioError
-from spo_des.scenario.fields import describe, join
+from spo_des.schema.fields import describe, join
 
 _STEP = re.compile(r"\.?([^.\[\]]+)|\[(\d+)\]")
 

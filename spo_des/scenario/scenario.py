@@ -14,13 +14,13 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from spo_des.network.config import NetworkConfig, OutagesConfig, parse_network, parse_outages
 from spo_des.scenario import resolve
 from spo_des.scenario.document import TOP, read_document
 from spo_des.scenario.errors import Origins, ScenarioError
 from spo_des.scenario.events import Event, parse_events
-from spo_des.scenario.fields import FieldError, Fields, describe
 from spo_des.scenario.overrides import apply_overrides
 from spo_des.scenario.sections import (
     CloudConfig,
@@ -38,11 +38,7 @@ from spo_des.scenario.sections import (
 )
 from spo_des.scenario.strategies import StrategySpec, parse_strategies
 from spo_des.scenario.sweep import Sweep, SweepPoint, blame, expand, parse_sweep
-
-if TYPE_CHECKING:
-    # Imported for real inside _build: the network parsers import spo_des.scenario.fields,
-    # and so this package, first.
-    from spo_des.network.config import NetworkConfig, OutagesConfig
+from spo_des.schema.fields import FieldError, Fields, describe
 
 TOP_LEVEL_FIELDS = (
     "name", "description", "task", "control", "network", "outages", "events", "cloud",
@@ -186,7 +182,6 @@ def _header(fields: Fields, source: str) -> tuple[str, str]:
 
 
 def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origins) -> Scenario:
-    from spo_des.network.config import parse_network, parse_outages
 
     top = Fields(document, "")
     _check_top_level(top)

@@ -10,15 +10,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from spo_des.scenario.fields import FieldError, Fields, check_number, check_string, join
-from spo_des.scenario.files import special_problem
+from spo_des.constants import CONTROL_RATE_HZ, N_ARM_JOINTS, PHYSICS_SUBSTEPS
+from spo_des.schema.fields import FieldError, Fields, check_number, check_string, join
+from spo_des.schema.files import special_problem
 from spo_des.units import s_to_us
 
 MODEL_KINDS = ("oracle", "learned")
 VERIFY_ALIGNMENTS = ("pre", "post")
 SAFE_STOPS = ("zero_velocity", "jerk_limited")
 CALIBRATION_KINDS = ("state", "residual")
-N_ARM_JOINTS = 7
 # Franka Emika Panda joint limits, from the Franka Control Interface documentation
 # ("Robot and interface specifications", joint-space limits q̈_max and q⃛_max).
 PANDA_ACCEL_RAD_S2 = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
@@ -29,8 +29,8 @@ PANDA_JERK_RAD_S3 = (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0)
 class ControlConfig:
     """The edge control loop (DESIGN §2) and the episode caps (DESIGN §5)."""
 
-    rate_hz: float = 50.0
-    physics_substeps: int = 5
+    rate_hz: float = CONTROL_RATE_HZ
+    physics_substeps: int = PHYSICS_SUBSTEPS
     max_steps: int = 600
     time_limit_s: float = 120.0
 
@@ -155,8 +155,8 @@ class ReportConfig:
 
 def parse_control(fields: Fields) -> ControlConfig:
     config = ControlConfig(
-        rate_hz=fields.number("rate_hz", 50.0, min=0, min_exclusive=True, max=10_000),
-        physics_substeps=fields.integer("physics_substeps", 5, min=1, max=1_000),
+        rate_hz=fields.number("rate_hz", CONTROL_RATE_HZ, min=0, min_exclusive=True, max=10_000),
+        physics_substeps=fields.integer("physics_substeps", PHYSICS_SUBSTEPS, min=1, max=1_000),
         max_steps=fields.integer("max_steps", 600, min=1, max=10_000_000),
         time_limit_s=fields.number("time_limit_s", 120.0, min=0, min_exclusive=True, max=86_400),
     )

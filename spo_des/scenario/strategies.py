@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from spo_des.scenario.fields import FieldError, Fields, check_integer, check_string
+from spo_des.schema.fields import FieldError, Fields, check_integer, check_string
 
 #: Labels end up in file names, table columns and figure legends.
 _LABEL = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")

@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from spo_des.scenario.errors import Origin, Origins, ScenarioError
-from spo_des.scenario.fields import FieldError, Fields, join
 from spo_des.scenario.loader import dump_yaml
 from spo_des.scenario.overrides import PathError, set_path, split_path
+from spo_des.schema.fields import FieldError, Fields, join
 
 if TYPE_CHECKING:
     from spo_des.scenario.scenario import Scenario

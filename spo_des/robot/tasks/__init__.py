@@ -9,4 +9,13 @@ TASKS: dict[str, type[Task]] = {
     cls.name: cls for cls in (StackBlocks, InsertOntoSquarePeg, PutGroceriesInCupboard)
 }
 
-__all__ = ["TASKS", "InsertOntoSquarePeg", "PutGroceriesInCupboard", "StackBlocks"]
+
+
+def make_task(name: str) -> Task:
+    """A fresh instance of the task registered as ``name``."""
+    if name not in TASKS:
+        raise KeyError(f"unknown task {name!r}: expected one of {sorted(TASKS)}")
+    return TASKS[name]()
+
+
+__all__ = ["TASKS", "InsertOntoSquarePeg", "PutGroceriesInCupboard", "StackBlocks", "make_task"]

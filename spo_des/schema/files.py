@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO, Literal, TextIO, overload
 
-from spo_des.scenario.fields import FieldError, Fields
+from spo_des.schema.fields import FieldError, Fields
 
 _KINDS = (
     (stat.S_ISDIR, "a directory"),
