@@ -252,9 +252,11 @@ def _validate(args: argparse.Namespace) -> int:
 def _list() -> int:
     from spo_des.robot import TASKS
     from spo_des.strategies import STRATEGIES
+    from spo_des.strategies.registry import listing
 
     print("tasks:      " + ", ".join(sorted(TASKS)))
     print("strategies: " + ", ".join(STRATEGIES))
+    print(listing())
     files = sorted(SCENARIO_DIR.glob("*.yaml"))
     print(
         "scenarios:  "

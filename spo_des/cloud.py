@@ -9,8 +9,9 @@ from typing import Any
 import numpy as np
 import simpy
 
-from spo_des.messages import Chunk, Request, as_rows
+from spo_des.messages import Request, as_rows, reply_to
 from spo_des.models.protocols import FloatArray, Policy, WorldModel
+from spo_des.network.path import Element, Unwired
 from spo_des.safe_stop import hold_until_rest
 from spo_des.units import ms_to_us
 
@@ -92,12 +93,16 @@ class BatchCost:
         return ms_to_us(mean_ms * factor * speed_factor)
 
 
-#: A request waiting for service: its holder (see ``receive``) and its arrival (µs).
+#: A request waiting for service: its holder (see ``put``) and its arrival (µs).
 Entry = tuple[list[Request], int]
 
 
 class CloudServer:
-    """Requests queue for one of ``servers`` slots (a simpy.Resource), FIFO, alone or batched."""
+    """Requests queue for one of ``servers`` slots (a simpy.Resource), FIFO, alone or batched.
+
+    A path element: requests come in through ``put``; every reply leaves through ``out``
+    (a fleet's ``Demux`` routes it to the robot's downlink).
+    """
 
     def __init__(
         self,
@@ -110,7 +115,6 @@ class CloudServer:
         world_model: WorldModel,
         hold_action: HoldAction,
         predict_last: bool,
-        reply: Callable[[Chunk], None],
         batching: BatchCost | None = None,
     ) -> None:
         self.env = env
@@ -121,15 +125,13 @@ class CloudServer:
         self.world_model = world_model
         self.hold_action = hold_action
         self.predict_last = predict_last
-        self.reply = reply
+        self.out: Element = Unwired("cloud")
         self.busy_us = 0
         self.generated = 0
         self.replaced = 0  # replaceable requests overwritten while they waited
         self.queue_delays_us: list[int] = []  # arrival to service start, per request served
         self.batch_sizes: list[int] = []  # requests per service (all 1 without batching)
         self.batching = batching
-        #: A fleet's per-robot reply paths (downlinks); robots not in it use ``reply``.
-        self.replies: dict[int, Callable[[Chunk], None]] = {}
         self._open: list[Entry] | None = None  # the batch collecting requests, if any
         self._waiting: dict[int, list[Request]] = {}
         self._speed_changes: list[tuple[int, float]] = []
@@ -146,7 +148,7 @@ class CloudServer:
                 factor = value
         return factor
 
-    def receive(self, request: Request) -> None:
+    def put(self, request: Request) -> None:
         """A request was delivered: queue it for a slot.
 
         A replaceable request takes the queue place of the same robot's replaceable
@@ -213,9 +215,6 @@ class CloudServer:
             yield self.env.timeout(service_us)
             self.busy_us += service_us
         for request, (states, actions) in zip(requests, rollouts, strict=True):
-            chunk = Chunk(request.request_id, request.obs_time_us, states, actions)
-            chunk.start_tick, chunk.after_hold = request.start_tick, request.from_hold
-            chunk.label = request.label
-            chunk.done_us = int(self.env.now)
+            chunk = reply_to(request, states, actions, int(self.env.now))
             self.generated += chunk.horizon
-            self.replies.get(request.robot, self.reply)(chunk)
+            self.out.put(chunk)

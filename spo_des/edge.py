@@ -14,8 +14,125 @@ from spo_des.drift import Drift, Push
 from spo_des.kernel import call_at, tick_time_us
 from spo_des.messages import Chunk, Request
 from spo_des.models.protocols import FloatArray
-from spo_des.strategies.base import Decision, Strategy
+from spo_des.network.path import Element, Unwired
+from spo_des.strategies.base import Counters, Decision, RequestSpec, Strategy
 from spo_des.trace import TickTrace
+
+
+class Outstanding:
+    """The requests the edge waits for: each fresh request, with the copies resent for it.
+
+    The first reply to any copy answers the request and all its copies, so a reply to a
+    copy that is no longer outstanding is stale. Several fresh requests may be in flight
+    at once (strategies that request every tick); each is answered by its own reply.
+    """
+
+    def __init__(self) -> None:
+        self._request_of: dict[int, int] = {}  # request id → the fresh request it copies
+        self._latest: int | None = None  # the newest fresh request
+
+    def __bool__(self) -> bool:
+        return bool(self._request_of)
+
+    def __contains__(self, request_id: int) -> bool:
+        return request_id in self._request_of
+
+    def ids(self) -> set[int]:
+        return set(self._request_of)
+
+    def sent(self, request_id: int, *, resend: bool) -> None:
+        """Track a request; a resend copies the newest fresh request if it is still awaited."""
+        if resend and self._latest is not None and self._latest in self._request_of:
+            self._request_of[request_id] = self._latest
+        else:
+            self._request_of[request_id] = request_id
+            self._latest = request_id
+
+    def supersede(self) -> None:
+        """Every request in flight is abandoned: their replies will be stale."""
+        self._request_of.clear()
+
+    def answer(self, request_id: int) -> bool:
+        """A reply for ``request_id`` arrived: True if it answers an awaited request."""
+        fresh = self._request_of.get(request_id)
+        if fresh is None:
+            return False
+        for copy in [r for r, f in self._request_of.items() if f == fresh]:
+            del self._request_of[copy]
+        return True
+
+
+class RequestDesk:
+    """The edge's side of the request contract, also what strategy tests drive.
+
+    It turns a decision's :class:`RequestSpec` into the one :class:`Request` that is
+    sent, counts it (a new request and its horizon, or a resend), tracks what is
+    outstanding, and sorts each reply: accepted by the strategy, or stale and discarded.
+    """
+
+    def __init__(self, counters: Counters, robot: int = 0) -> None:
+        self.counters = counters
+        self.robot = robot
+        self.outstanding = Outstanding()
+        self.next_request_id = 0
+        self.last_request_us = 0
+        self.bytes_up = 0
+
+    def is_outstanding(self) -> bool:
+        """Some request still waits for its reply (``EdgeView.is_outstanding``)."""
+        return bool(self.outstanding)
+
+    def last_sent_us(self) -> int:
+        """When the newest request was sent (``EdgeView.last_request_us``)."""
+        return self.last_request_us
+
+    def request(self, decision: Decision, observation: FloatArray, now_us: int) -> Request | None:
+        """The request ``decision`` orders (None if it sends nothing), counted and tracked."""
+        spec = decision.request
+        if spec is None:
+            return None
+        if decision.supersede:
+            self.outstanding.supersede()
+        if decision.resend:
+            self.counters.resends += 1
+        else:
+            self.counters.requests += 1
+            self.counters.horizons.append(spec.horizon)
+        request = make_request(self.next_request_id, now_us, observation, spec, self.robot)
+        self.next_request_id += 1
+        self.outstanding.sent(request.request_id, resend=decision.resend)
+        self.last_request_us = now_us
+        self.bytes_up += request.size_bytes()
+        return request
+
+    def receive(self, chunk: Chunk, strategy: Strategy) -> bool:
+        """A reply reached the edge: ``strategy`` accepts it, or it is stale. True: accepted."""
+        strategy.on_reply(chunk)
+        if self.outstanding.answer(chunk.request_id):
+            strategy.accept(chunk)
+            return True
+        chunk.discarded += chunk.unused()
+        self.counters.stale += chunk.horizon
+        return False
+
+
+def make_request(
+    request_id: int, now_us: int, observation: FloatArray, spec: RequestSpec, robot: int
+) -> Request:
+    """The message a request spec becomes, sent at ``now_us`` with this tick's observation."""
+    return Request(
+        request_id,
+        now_us,
+        observation,
+        spec.horizon,
+        spec.from_hold,
+        spec.rollout,
+        queued_actions=spec.queued_actions,
+        start_tick=spec.start_tick,
+        replaceable=spec.replaceable,
+        robot=robot,
+        label=spec.label,
+    )
 
 
 @dataclass
@@ -27,14 +144,10 @@ class EdgeLimits:
 
 @dataclass
 class EdgeState:
-    """What the edge knows about its requests."""
+    """What the edge has seen and done this episode (its requests: ``RequestDesk``)."""
 
-    next_request_id: int = 0
-    outstanding: set[int] = field(default_factory=set)
-    last_request_us: int = 0
     inbox: list[Chunk] = field(default_factory=list)
     chunks: list[Chunk] = field(default_factory=list)  # every chunk the edge received
-    bytes_up: int = 0
     ticks: int = 0
     exec_steps: int = 0
     end_reason: str = ""
@@ -49,7 +162,11 @@ class EdgeState:
 
 
 class EdgeNode:
-    """Drains the inbox, observes, lets the strategy decide, acts, steps physics."""
+    """Drains the inbox, observes, lets the strategy decide, acts, steps physics.
+
+    A path element: requests leave through ``out`` (the uplink); replies come back
+    through ``put`` (the downlink's ``out`` is the edge).
+    """
 
     def __init__(
         self,
@@ -57,10 +174,10 @@ class EdgeNode:
         *,
         world,  # spo_des.robot.World: duck-typed to keep the kernel free of PyBullet
         strategy: Strategy,
+        desk: RequestDesk,
         cache: EdgeCache,
         drift: Drift,
         hold_action: Callable[[FloatArray], FloatArray],
-        send: Callable[[Request], None],
         limits: EdgeLimits,
         pushes: Sequence[Push],
         outage_active: Callable[[int], bool],
@@ -71,10 +188,11 @@ class EdgeNode:
         self.env = env
         self.world = world
         self.strategy = strategy
+        self.desk = desk
         self.cache = cache
         self.drift = drift
         self.hold_action = hold_action
-        self.send = send
+        self.out: Element = Unwired("edge")  # the uplink, wired by the episode's assembly
         self.limits = limits
         self.pushes = sorted(pushes, key=lambda push: push.at_us)
         self.outage_active = outage_active
@@ -89,7 +207,7 @@ class EdgeNode:
         self.state.joint_vel.append(self.world.state()[self._joint_vel])
         call_at(self.env, 0, self._tick)
 
-    def deliver(self, chunk: Chunk) -> None:
+    def put(self, chunk: Chunk) -> None:
         """A reply reached the edge (an urgent event: before a tick at the same µs)."""
         chunk.delivered = True
         chunk.delivered_us = int(self.env.now)
@@ -101,8 +219,9 @@ class EdgeNode:
         delivered = self._drain()
         observation = self.drift.observe(self.world.state())
         decision = self.strategy.decide(observation, now)
-        if decision.request is not None:
-            self._request(observation, decision, now)
+        request = self.desk.request(decision, observation, now)
+        if request is not None:
+            self.out.put(request)
         self._act(decision, observation, now)
         self._record(decision, now, delivered)
         if not self._finished(now):
@@ -115,39 +234,9 @@ class EdgeNode:
     def _drain(self) -> int:
         inbox, self.state.inbox = self.state.inbox, []
         for chunk in inbox:
-            self.strategy.on_reply(chunk)
-            if self.strategy.concurrent and chunk.request_id in self.state.outstanding:
-                self.state.outstanding.discard(chunk.request_id)
-                self.state.chunks.append(chunk)
-                self.strategy.accept(chunk)
-            elif chunk.request_id in self.state.outstanding:
-                self.state.outstanding.clear()  # the first reply answers every copy sent
-                self.state.chunks.append(chunk)
-                self.strategy.accept(chunk)
-            else:
-                chunk.discarded += chunk.unused()
-                self.strategy.view.counters.stale += chunk.horizon
-                self.state.chunks.append(chunk)
+            self.state.chunks.append(chunk)
+            self.desk.receive(chunk, self.strategy)
         return len(inbox)
-
-    def _request(self, observation: FloatArray, decision: Decision, now: int) -> None:
-        assert decision.request is not None
-        horizon, from_hold, rollout = decision.request
-        request = Request(self.state.next_request_id, now, observation, horizon, from_hold, rollout)
-        extras = decision.extras
-        if extras is not None:
-            request.queued_actions = extras.queued_actions
-            request.start_tick = extras.start_tick
-            request.replaceable = extras.replaceable
-            request.label = extras.label
-            if extras.supersede:
-                self.state.outstanding.clear()  # their replies will be stale
-        request.robot = self.robot
-        self.state.next_request_id += 1
-        self.state.outstanding.add(request.request_id)
-        self.state.last_request_us = now
-        self.state.bytes_up += request.size_bytes()
-        self.send(request)
 
     def _act(self, decision: Decision, observation: FloatArray, now: int) -> None:
         if decision.entry is not None:

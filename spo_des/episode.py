@@ -7,7 +7,7 @@ from typing import Any
 
 import pyarrow as pa
 
-from spo_des.fleet import robot_streams, simulate_fleet
+from spo_des.assembly import robot_streams, simulate
 from spo_des.models.protocols import FloatArray
 from spo_des.resources import EpisodeResources
 from spo_des.safe_stop import make_safe_stop
@@ -50,7 +50,7 @@ def run_episode(
 
     ``resources`` lends worlds and models reused across episodes; without it the
     episode builds its own and releases them at the end. With ``cloud.robots`` > 1 the
-    episode is a fleet's (spo_des/fleet.py): ``rows`` and ``robot_ticks`` hold every
+    episode is a fleet's (spo_des/assembly.py): ``rows`` and ``robot_ticks`` hold every
     robot's row and ticks, ``row`` and ``ticks`` robot 0's.
     """
     if resources is None:
@@ -72,7 +72,7 @@ def run_episode(
         if begin is not None:
             begin()
         hold = make_safe_stop(task, scenario.edge, 1.0 / scenario.control.rate_hz)
-        outcome = simulate_fleet(
+        outcome = simulate(
             scenario, key, weights, streams, task, worlds, (policy, world_model), hold
         )
         steps = sum(w.physics_steps for w in worlds) + _physics_steps(world_model) - steps_before

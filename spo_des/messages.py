@@ -65,6 +65,7 @@ class Chunk:
     after_hold: bool = False  # the rollout began with SafeStop: ŝ_1 is a rest state
     delivered_us: int = -1  # when the reply reached the edge (the RTT sample's end)
     label: int = 0  # the request's timestep label (async inference), or 0
+    robot: int = 0  # the robot whose request it answers (routes a shared cloud's reply)
 
     @property
     def horizon(self) -> int:
@@ -76,6 +77,21 @@ class Chunk:
 
     def unused(self) -> int:
         return self.horizon - self.executed - self.discarded
+
+
+def reply_to(request: Request, states: FloatArray, actions: FloatArray, done_us: int) -> Chunk:
+    """The chunk answering ``request``, done at ``done_us``."""
+    chunk = Chunk(request.request_id, request.obs_time_us, states, actions)
+    chunk.done_us = done_us
+    return carry_back(request, chunk)
+
+
+def carry_back(request: Request, chunk: Chunk) -> Chunk:
+    """What a reply carries back from its request: splice tick, hold flag, label, robot."""
+    chunk.start_tick, chunk.after_hold = request.start_tick, request.from_hold
+    chunk.label = request.label
+    chunk.robot = request.robot
+    return chunk
 
 
 def as_rows(vector: FloatArray) -> FloatArray:

@@ -10,6 +10,7 @@ import numpy as np
 
 from spo_des.cache import EdgeCache
 from spo_des.messages import Chunk
+from spo_des.network.path import Element, Unwired
 from spo_des.strategies.base import Counters
 
 
@@ -21,6 +22,15 @@ class Accounting:
     bytes_down: int = 0
     lost: int = 0
     left_at_end: int = 0
+
+    def meter(self) -> ChunkMeter:
+        """The path element that counts every chunk the cloud sends down (before the link)."""
+        return ChunkMeter(self)
+
+    def lost_chunk(self, chunk: Chunk) -> None:
+        """The downlink lost ``chunk``: every step of it is discarded."""
+        self.lost += chunk.horizon
+        chunk.discarded += chunk.horizon
 
     def close(self, cache: EdgeCache, counters: Counters) -> None:
         """At the episode's end: what is still cached or in flight is discarded."""
@@ -38,6 +48,19 @@ class Accounting:
     @property
     def executed(self) -> int:
         return sum(chunk.executed for chunk in self.generated_chunks)
+
+
+class ChunkMeter:
+    """Counts each reply into ``Accounting`` (generated steps, bytes down), then passes it on."""
+
+    def __init__(self, accounting: Accounting) -> None:
+        self.accounting = accounting
+        self.out: Element = Unwired("chunk meter")
+
+    def put(self, chunk: Chunk) -> None:
+        self.accounting.generated_chunks.append(chunk)
+        self.accounting.bytes_down += chunk.size_bytes()
+        self.out.put(chunk)
 
 
 def _percentile(values: list[float], q: float) -> float:
@@ -71,6 +94,7 @@ def episode_row(
     key: Any,
     task: Any,
     edge: Any,
+    bytes_up: int,
     counters: Counters,
     accounting: Accounting,
     cloud: Any,
@@ -124,7 +148,7 @@ def episode_row(
         "e_p95": _percentile(counters.errors, 95),
         "staleness_p50_ms": _percentile(staleness, 50),
         "staleness_p99_ms": _percentile(staleness, 99),
-        "bytes_up": edge.bytes_up,
+        "bytes_up": bytes_up,
         "bytes_down": accounting.bytes_down,
         "cloud_busy_s": cloud.busy_us / 1e6,
         "outage_s": outage_us / 1e6,

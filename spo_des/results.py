@@ -63,7 +63,7 @@ EPISODE_SCHEMA = pa.schema(
         pa.field("peak_contact_force_n", pa.float64()),  # robot or held object vs the scene
         pa.field("hold_peak_joint_accel_rad_s2", pa.float64()),  # the same, hold ticks only
         pa.field("hold_peak_joint_jerk_rad_s3", pa.float64()),  # NaN if the robot never held
-        # the cloud shared by the fleet (spo_des/fleet.py), over the whole episode
+        # the cloud shared by the fleet (spo_des/assembly.py), over the whole episode
         pa.field("cloud_utilisation", pa.float64()),  # busy / (servers × episode span)
         pa.field("queue_delay_p50_ms", pa.float64()),  # request arrival to service start
         pa.field("queue_delay_p99_ms", pa.float64()),

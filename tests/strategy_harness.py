@@ -1,7 +1,9 @@
-"""A scripted edge for strategy tests: real cache, verifier and strategy; deliveries by hand.
+"""A scripted edge for strategy tests: the real request desk, cache, verifier and strategy.
 
-The harness plays the edge's part of the tick loop (drain, decide, count) on chunks
-the test writes itself, so each test can state the exact action sequence it expects.
+The harness plays the tick loop by hand: it drives the edge's own ``RequestDesk`` (the
+code ``EdgeNode`` runs: request building and counting, the outstanding tracker, stale
+replies) on chunks the test writes itself, so each test can state the exact action
+sequence it expects. Only time and the network are scripted.
 """
 
 from __future__ import annotations
@@ -12,8 +14,9 @@ from typing import Any
 import numpy as np
 
 from spo_des.cache import EdgeCache
-from spo_des.messages import Chunk
-from spo_des.strategies import Counters, Decision, EdgeView, make_strategy
+from spo_des.edge import RequestDesk
+from spo_des.messages import Chunk, Request, carry_back
+from spo_des.strategies import Counters, Decision, EdgeView, RequestSpec, make_strategy
 from spo_des.verifier import Verifier
 
 D_S, D_A = 2, 2
@@ -29,65 +32,66 @@ def chunk(request_id: int, values: list[float], *, obs_tick: int = 0, **fields: 
     return made
 
 
+def shape(spec: RequestSpec | None) -> tuple[int, bool, bool] | None:
+    """A request's (horizon, from_hold, rollout), the part most tests state."""
+    return None if spec is None else (spec.horizon, spec.from_hold, spec.rollout)
+
+
 @dataclass
 class ScriptedEdge:
-    """Ticks advance by hand; ``deliver`` hands a chunk over as the edge's drain would."""
+    """Ticks advance by hand; ``deliver`` hands a chunk to the edge's desk, as its drain does."""
 
     kind: str
     params: dict[str, Any]
     epsilon: float = 1.0
     tick: int = 0
-    outstanding: set[int] = field(default_factory=set)
-    next_id: int = 0
     sent: list[tuple[int, Decision]] = field(default_factory=list)
+    requests: dict[int, Request] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         verifier = Verifier(np.ones(D_S), self.epsilon, {"x": slice(0, D_S)})
         self.cache = EdgeCache()
         self.counters = Counters()
+        self.desk = RequestDesk(self.counters)
         self.view = EdgeView(
             verifier=verifier,
             cache=self.cache,
             counters=self.counters,
             request_timeout_us=1_000_000,
-            is_outstanding=lambda: bool(self.outstanding),
+            is_outstanding=self.desk.is_outstanding,
             last_request_us=lambda: 0,
             tick_us=TICK_US,
             current_tick=lambda: self.tick,
         )
         self.strategy = make_strategy(self.kind, self.params, self.view)
 
-    def deliver(self, reply: Chunk, *, rtt_ticks: float | None = None) -> None:
-        """The reply arrives before this tick (``delivered_us`` = obs time + RTT)."""
+    @property
+    def outstanding(self) -> set[int]:
+        return self.desk.outstanding.ids()
+
+    def deliver(self, reply: Chunk, *, rtt_ticks: float | None = None) -> bool:
+        """The reply arrives before this tick (``delivered_us`` = obs time + RTT).
+
+        It carries back what its request sent (as the cloud's reply does); True if the
+        desk accepted it, False if it was stale.
+        """
         reply.delivered = True
-        sent = dict((i, d) for i, (_, d) in enumerate(self.sent)).get(reply.request_id)
-        if sent is not None and sent.extras is not None and reply.start_tick < 0:
-            # what the cloud copies from the request into its reply
-            reply.start_tick = sent.extras.start_tick
-            reply.after_hold = bool(sent.request and sent.request[1])
-            reply.label = sent.extras.label
+        request = self.requests.get(reply.request_id)
+        if request is not None:
+            carry_back(request, reply)
         if rtt_ticks is not None:
             reply.delivered_us = reply.obs_time_us + round(rtt_ticks * TICK_US)
-        self.strategy.on_reply(reply)
-        if self.strategy.concurrent:
-            self.outstanding.discard(reply.request_id)
-            self.strategy.accept(reply)
-        elif reply.request_id in self.outstanding:
-            self.outstanding.clear()
-            self.strategy.accept(reply)
-        else:
-            self.counters.stale += reply.horizon
+        return self.desk.receive(reply, self.strategy)
 
     def step(self, observation: Any = None) -> Decision:
-        """One tick: decide on ``observation`` (zeros by default), record a request."""
+        """One tick: decide on ``observation`` (zeros by default), send what it orders."""
         state = np.zeros(D_S) if observation is None else np.asarray(observation, dtype=float)
-        decision = self.strategy.decide(state, self.tick * TICK_US)
-        if decision.request is not None:
-            if decision.extras is not None and decision.extras.supersede:
-                self.outstanding.clear()
-            self.outstanding.add(self.next_id)
+        now_us = self.tick * TICK_US
+        decision = self.strategy.decide(state, now_us)
+        request = self.desk.request(decision, state, now_us)
+        if request is not None:
+            self.requests[request.request_id] = request
             self.sent.append((self.tick, decision))
-            self.next_id += 1
         self.tick += 1
         return decision
 

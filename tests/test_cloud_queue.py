@@ -8,6 +8,7 @@ from scipy import stats
 
 from spo_des.cloud import BatchCost, CloudServer, InferenceCost
 from spo_des.messages import Request
+from spo_des.network.path import Collect
 
 SERVICE_MS = 10.0  # deterministic: base 10 ms, no per-step cost, no spread
 RHO = 0.6
@@ -28,12 +29,12 @@ class _Constant:
 
 def _cloud(
     env: simpy.Environment,
-    served: list,
+    served: Collect,
     batching: BatchCost | None = None,
     per_step_ms: float = 0.0,
 ) -> CloudServer:
     model = _Constant()
-    return CloudServer(
+    cloud = CloudServer(
         env,
         servers=1,
         cost=InferenceCost(SERVICE_MS, per_step_ms),
@@ -42,9 +43,15 @@ def _cloud(
         world_model=model,
         hold_action=np.zeros_like,
         predict_last=False,
-        reply=lambda chunk: served.append((chunk.request_id, int(env.now))),
         batching=batching,
     )
+    cloud.out = served
+    return cloud
+
+
+def _served(sink: Collect) -> list[tuple[int, int]]:
+    """(request id, µs the reply left the cloud) of every reply, in order."""
+    return [(chunk.request_id, chunk.done_us) for chunk in sink.received]
 
 
 def _poisson_arrivals(
@@ -53,17 +60,17 @@ def _poisson_arrivals(
     """Wakes after each exponential gap (µs, rounded) and hands the cloud one request."""
     for request_id in range(N_REQUESTS):
         yield env.timeout(round(rng.exponential(1.0 / rate_per_us)))
-        cloud.receive(Request(request_id, int(env.now), np.zeros(1), 1, False, rollout=False))
+        cloud.put(Request(request_id, int(env.now), np.zeros(1), 1, False, rollout=False))
 
 
 def test_md1_mean_queueing_delay_matches_pollaczek_khinchine():
     env = simpy.Environment()
-    served: list = []
+    served = Collect()
     cloud = _cloud(env, served)
     service_us = SERVICE_MS * 1000
     env.process(_poisson_arrivals(env, cloud, RHO / service_us, np.random.default_rng(7)))
     env.run()
-    assert len(served) == N_REQUESTS
+    assert len(served.received) == N_REQUESTS
     # Pollaczek–Khinchine for M/D/1: Wq = ρ / (2μ(1 − ρ)), μ = 1/D → 7.5 ms at ρ = 0.6
     expected_us = RHO * service_us / (2 * (1 - RHO))
     delays = np.asarray(cloud.queue_delays_us[WARM_UP:], dtype=np.float64)
@@ -78,20 +85,20 @@ def test_md1_mean_queueing_delay_matches_pollaczek_khinchine():
 
 def test_batch_collects_a_window_and_costs_base_plus_per_request_plus_longest():
     env = simpy.Environment()
-    served: list = []
+    served = Collect()
     batching = BatchCost(window_ms=5.0, base_ms=4.0, per_request_ms=1.0)
     cloud = _cloud(env, served, batching, per_step_ms=2.0)
 
     def arrivals() -> Generator[simpy.Event, None, None]:
         for request_id, gap_us, horizon in [(0, 0, 1), (1, 2_000, 3), (2, 4_000, 1)]:
             yield env.timeout(gap_us)
-            cloud.receive(Request(request_id, int(env.now), np.zeros(1), horizon, False))
+            cloud.put(Request(request_id, int(env.now), np.zeros(1), horizon, False))
 
     env.process(arrivals())
     env.run()
     # requests at 0 and 2 ms form a batch closed at 5 ms: 4 + 1·2 + 2·3 (longest) = 12 ms.
     # Request 2 (6 ms) opens a batch closed at 11 ms; the slot frees at 17 ms: 4 + 1 + 2.
-    assert served == [(0, 17_000), (1, 17_000), (2, 24_000)]
+    assert _served(served) == [(0, 17_000), (1, 17_000), (2, 24_000)]
     assert cloud.batch_sizes == [2, 1]
     assert cloud.queue_delays_us == [5_000, 3_000, 11_000]
     assert cloud.busy_us == 19_000

@@ -39,7 +39,8 @@ EXPECTED: dict[str, tuple[str, int | None, str]] = {
     "unknown_strategy_kind.yaml": (
         "strategies.fast.strategy",
         6,
-        f"expected one of {KINDS}; got 'warp_drive'",
+        f"expected one of {KINDS}, a name registered under the 'spo_des.strategies' entry "
+        "points, or 'package.module:StrategyClass'; got 'warp_drive'",
     ),
     "bad_netem.yaml": ("network.downlink", 5, "bad token 'sometimes': expects a value after it"),
     "yaml_syntax.yaml": ("", 4, "YAML syntax error: expected ',' or ']', but got '}'"),

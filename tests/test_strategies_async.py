@@ -5,10 +5,11 @@ import math
 import numpy as np
 import pytest
 import simpy
-from strategy_harness import ScriptedEdge, chunk
+from strategy_harness import ScriptedEdge, chunk, shape
 
 from spo_des.cloud import CloudServer, InferenceCost
 from spo_des.messages import Request
+from spo_des.network.path import Collect
 from spo_des.strategies.ensemble import ensemble_weights
 
 ASYNC = {"actions_per_chunk": 4, "chunk_size_threshold": 0.5, "aggregate": "weighted_average"}
@@ -27,10 +28,10 @@ def test_async_sends_while_the_queue_is_below_threshold_and_marks_must_go_once()
     edge, _ = _async_with_overlap("weighted_average")
     ticks = [tick for tick, _ in edge.sent]
     assert ticks[:3] == [0, 1, 3]
-    must_go = [not d.extras.replaceable for _, d in edge.sent]
+    must_go = [not d.request.replaceable for _, d in edge.sent]
     assert must_go[:3] == [True, False, False]
-    assert [d.extras.label for _, d in edge.sent][:3] == [0, 0, 1]
-    assert edge.sent[0][1].request == (4, True, True)  # sent while holding
+    assert [d.request.label for _, d in edge.sent][:3] == [0, 0, 1]
+    assert shape(edge.sent[0][1].request) == (4, True, True)  # sent while holding
 
 
 @pytest.mark.parametrize(
@@ -78,7 +79,7 @@ class _Integrator:
 
 def test_cloud_keeps_only_a_robots_latest_replaceable_request():
     env = simpy.Environment()
-    served = []
+    served = Collect()
     model = _Integrator()
     cloud = CloudServer(
         env,
@@ -89,15 +90,19 @@ def test_cloud_keeps_only_a_robots_latest_replaceable_request():
         world_model=model,
         hold_action=np.zeros_like,
         predict_last=False,
-        reply=lambda c: served.append((c.request_id, int(env.now))),
     )
+    cloud.out = served
     for request_id, replaceable in [(0, False), (1, True), (2, False), (3, True)]:
         request = Request(request_id, 0, np.zeros(2), 1, False)
         request.replaceable = replaceable
-        cloud.receive(request)
+        cloud.put(request)
     env.run()
     # 3 takes 1's place in the queue; the must-go 2 is never replaced
-    assert served == [(0, 10_000), (3, 20_000), (2, 30_000)]
+    assert [(c.request_id, c.done_us) for c in served.received] == [
+        (0, 10_000),
+        (3, 20_000),
+        (2, 30_000),
+    ]
     assert cloud.replaced == 1
     assert cloud.queue_delays_us == [0, 10_000, 20_000]
 
@@ -109,7 +114,7 @@ def test_frozen_prefix_blend_freezes_d_actions_and_soft_masks_the_rest():
     assert edge.run(2) == [10, 11]
     decision = edge.step()  # tick 4: two steps ran → request, indexed from tick 4
     assert float(decision.entry.action[0]) == 12
-    assert edge.sent[-1][0] == 4 and decision.extras.start_tick == 4
+    assert edge.sent[-1][0] == 4 and decision.request.start_tick == 4
     assert edge.run(1) == [13]
     edge.deliver(chunk(1, [20, 21, 22, 23, 24, 25], obs_tick=4), rtt_ticks=2)
     w2 = (2 / 3) * (math.exp(2 / 3) - 1) / (math.e - 1)  # c_i = (H − s − i)/(H − s − d + 1)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from helpers import run, scenario
-from strategy_harness import ScriptedEdge, chunk
+from strategy_harness import ScriptedEdge, chunk, shape
 
 from spo_des.cloud import rollout
 from spo_des.messages import Request
@@ -36,9 +36,9 @@ def test_prefetch_is_sent_when_the_cache_covers_one_round_trip_and_spliced_at_it
     assert edge.run(2) == [10, 11]  # q = 5, 4 left: 100, 80 ms > the 60 ms estimate
     decision = edge.step()  # tick 5: q = 3 → 60 ms ≤ 60 ms
     assert float(decision.entry.action[0]) == 12
-    assert decision.request == (6, False, True)
-    assert decision.extras.start_tick == 9  # 5 + 1 + 3 queued
-    assert decision.extras.queued_actions[:, 0].tolist() == [12, 13, 14, 15]
+    assert shape(decision.request) == (6, False, True)
+    assert decision.request.start_tick == 9  # 5 + 1 + 3 queued
+    assert decision.request.queued_actions[:, 0].tolist() == [12, 13, 14, 15]
     assert edge.run(2) == [13, 14]
     edge.deliver(chunk(1, [20, 21, 22, 23, 24, 25], obs_tick=5), rtt_ticks=3)  # before tick 8
     assert edge.run(4) == [15, 20, 21, 22]  # no hold at the chunk boundary
@@ -60,8 +60,8 @@ def test_a_chunk_shorter_than_the_round_trip_plans_one_safestop_tick():
     params = {**FIXED6, "k_min": 2, "k_max": 2}
     edge = _started(params, [10, 11])  # entries for ticks 3, 4
     decision = edge.step()  # tick 3: q = 1, the reply cannot come before tick 5
-    assert decision.request == (2, True, True)  # rolled through the queue, then SafeStop
-    assert decision.extras.start_tick == 6 and decision.extras.queued_actions[:, 0].tolist() == [
+    assert shape(decision.request) == (2, True, True)  # rolled through the queue, then SafeStop
+    assert decision.request.start_tick == 6 and decision.request.queued_actions[:, 0].tolist() == [
         10,
         11,
     ]
@@ -84,7 +84,7 @@ def test_a_miss_flushes_and_supersedes_the_prefetch_in_flight():
     assert edge.run(3) == [10, 11, 12]  # prefetch (request 1) in flight
     decision = edge.step(observation=[5.0, 0.0])  # e = 5 > ε = 1
     assert decision.entry is None and decision.miss
-    assert decision.request[1] is True and decision.extras.supersede
+    assert decision.request.from_hold is True and decision.supersede
     assert edge.counters.flushed == 3 and edge.outstanding == {2}
     edge.deliver(chunk(1, [20] * 6, obs_tick=5), rtt_ticks=3)
     assert edge.counters.stale == 6  # the superseded prefetch's reply is not used
@@ -94,11 +94,11 @@ def test_k_max_auto_covers_the_estimated_round_trip():
     params = {**FIXED6, "k_min": 2, "k_max": "auto"}
     edge = _started(params, [10, 11])  # first request had K = K_min = 2, no estimate yet
     first = edge.step()  # RTT 60 ms = 3 ticks → K_max = 3 + 1; AHS grows K by β
-    assert first.request[0] == 3 and edge.strategy.ahs.k_max == 4
+    assert first.request.horizon == 3 and edge.strategy.ahs.k_max == 4
     edge.deliver(chunk(1, [20, 21, 22], obs_tick=3, start_tick=6, after_hold=True), rtt_ticks=3)
     assert edge.run(3) == [11, None, 20]  # tick 6 runs 20 with 2 left: prefetch again
     tick, second = edge.sent[-1]
-    assert (tick, second.request, second.extras.start_tick) == (6, (4, False, True), 9)
+    assert (tick, shape(second.request), second.request.start_tick) == (6, (4, False, True), 9)
 
 
 class _Integrator:

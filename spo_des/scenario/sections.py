@@ -56,7 +56,7 @@ class CloudConfig:
     base_ms: float = 10.0
     per_step_ms: float = 2.0
     spread: float = 0.0
-    # A fleet served by this cloud (spo_des/fleet.py): robots, each with its own world,
+    # A fleet served by this cloud (spo_des/assembly.py): robots, each with its own world,
     # task seed and links; shared_outages puts them in one cell (one outage schedule).
     robots: int = 1
     shared_outages: bool = False

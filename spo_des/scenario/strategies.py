@@ -1,25 +1,35 @@
-"""The strategies a scenario compares: the one list of kinds and their parameters.
+"""The strategies a scenario compares: labels, kinds and each kind's parameters.
 
-A new strategy kind is one entry in :data:`STRATEGY_PARAMS`: a function that reads
-that kind's parameters (with their defaults) from a :class:`Fields` and returns them
-as a plain dict. A label names one configured strategy in results and reports; it is
-also the kind unless the entry says ``strategy: <kind>`` (``spo_k20: {strategy: spo,
-k_max: 20}``), so one kind can be compared with itself under different parameters.
+A kind's parameters are read from its parameter dataclass (``Strategy.Params``, see
+``spo_des.strategies.params``): every field's type, default and bounds are declared
+there once. A kind is a built-in name (``spo``), a name registered under the
+``spo_des.strategies`` entry points, or an import path ``my_pkg.my_module:MyStrategy``
+(``spo_des.strategies.registry``). A label names one configured strategy in results
+and reports; it is also the kind unless the entry says ``strategy: <kind>``
+(``spo_k20: {strategy: spo, k_max: 20}``), so one kind can be compared with itself
+under different parameters.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import re
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from spo_des.schema.fields import FieldError, Fields, check_integer, check_string
+from spo_des.strategies.params import MAX_K, ParamError, ParamSpec
+from spo_des.strategies.registry import STRATEGIES, NotAStrategy, resolve_strategy, strategy_params
 
 #: Labels end up in file names, table columns and figure legends.
 _LABEL = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")
-#: Most steps a strategy may predict, send or wait for (the paper uses up to 50).
-MAX_K = 10_000
+
+__all__ = ["MAX_K", "STRATEGY_PARAMS", "StrategySpec", "parse_strategies", "parse_strategy"]
+
+#: The built-in kinds, each with its parameters (name → ParamSpec), in the registry's order.
+STRATEGY_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
+    kind: strategy_params(kind) for kind in STRATEGIES
+}
 
 
 @dataclass(frozen=True)
@@ -31,91 +41,45 @@ class StrategySpec:
     params: dict[str, Any] = field(default_factory=dict)
 
 
-def _no_params(fields: Fields) -> dict[str, Any]:
-    return {}
+def _bound(bound: Any, read: dict[str, Any]) -> Any:
+    """A bound as written in ``param``: a number, or the name of an earlier parameter."""
+    return read[bound] if isinstance(bound, str) else bound
 
 
-def _fixed_k(fields: Fields) -> dict[str, Any]:
-    return {"k": fields.integer("k", 10, min=1, max=MAX_K)}
+def _read_param(fields: Fields, spec: ParamSpec, read: dict[str, Any]) -> Any:
+    low, high = _bound(spec.min, read), _bound(spec.max, read)
+    if spec.kind == "int":
+        return fields.integer(spec.name, spec.default, min=low, max=high)
+    if spec.kind == "float":
+        return fields.number(spec.name, spec.default, min=low, max=high)
+    if spec.kind == "str":
+        return fields.string(spec.name, spec.default, choices=spec.choices)
+    raw = fields.value(spec.name, spec.default)  # int_or_auto
+    if raw == "auto":
+        return "auto"
+    try:
+        return check_integer(raw, fields.child(spec.name), min=low, max=high)
+    except FieldError as error:
+        floor = "" if low is None else f" ≥ {low}"
+        raise FieldError(error.path, f"expected an integer{floor} or 'auto'") from None
 
 
-def _spo(fields: Fields) -> dict[str, Any]:
-    """SPO's Adaptive Horizon Scaling bounds: K starts at k_min and grows by beta per hit."""
-    k_min = fields.integer("k_min", 2, min=1, max=MAX_K)
-    k_max = fields.integer("k_max", 10, min=1, max=MAX_K)
-    if k_max < k_min:
-        # Blame the bound that the file wrote; if both were written, the upper one.
-        name = "k_min" if fields.has("k_min") and not fields.has("k_max") else "k_max"
-        raise FieldError(fields.child(name), f"k_min ({k_min}) must not exceed k_max ({k_max})")
-    return {"k_min": k_min, "k_max": k_max, "beta": fields.integer("beta", 1, min=1, max=MAX_K)}
+def read_params(kind: str, fields: Fields) -> dict[str, Any]:
+    """The parameters of ``kind`` from ``fields``, checked by its ``Params`` class."""
+    cls = resolve_strategy(kind)
+    read: dict[str, Any] = {}
+    for spec in strategy_params(kind):
+        if spec.default is None and not fields.has(spec.name):
+            fields.value(spec.name, None)  # computed by the class from the others
+            continue
+        read[spec.name] = _read_param(fields, spec, read)
+    try:
+        params = cls.Params(**read)
+    except ParamError as error:
+        blamed = next((n for n in error.names if fields.has(n)), error.names[0])
+        raise FieldError(fields.child(blamed), error.message) from None
+    return dataclasses.asdict(params)
 
-
-def _spo_pipelined(fields: Fields) -> dict[str, Any]:
-    """AHS bounds (``k_max`` a number or ``auto``) and the prefetch margin over SRTT."""
-    k_min = fields.integer("k_min", 2, min=1, max=MAX_K)
-    raw_k_max = fields.value("k_max", 10)
-    k_max: int | str
-    if raw_k_max == "auto":
-        k_max = "auto"
-    else:
-        try:
-            k_max = check_integer(raw_k_max, fields.child("k_max"), min=1, max=MAX_K)
-        except FieldError as error:
-            raise FieldError(error.path, "expected an integer ≥ 1 or 'auto'") from None
-        if k_max < k_min:
-            raise FieldError(
-                fields.child("k_max"), f"k_min ({k_min}) must not exceed k_max ({k_max})"
-            )
-    return {
-        "k_min": k_min,
-        "k_max": k_max,
-        "beta": fields.integer("beta", 1, min=1, max=MAX_K),
-        "rttvar_gain": fields.number("rttvar_gain", 4.0, min=0),
-        "margin_ms": fields.number("margin_ms", 0.0, min=0),
-        "k_max_cap": fields.integer("k_max_cap", 50, min=k_min, max=MAX_K),
-    }
-
-
-AGGREGATES = ("weighted_average", "latest_only", "average", "conservative")
-
-
-def _async_threshold(fields: Fields) -> dict[str, Any]:
-    """LeRobot async inference: chunk size, queue threshold, how overlaps are merged."""
-    return {
-        "actions_per_chunk": fields.integer("actions_per_chunk", 10, min=1, max=MAX_K),
-        "chunk_size_threshold": fields.number("chunk_size_threshold", 0.5, min=0, max=1),
-        "aggregate": fields.string("aggregate", "weighted_average", choices=AGGREGATES),
-    }
-
-
-def _temporal_ensemble(fields: Fields) -> dict[str, Any]:
-    """ACT temporal ensembling: chunk size and the weight decay m of exp(−m·i)."""
-    return {"k": fields.integer("k", 10, min=1, max=MAX_K), "m": fields.number("m", 0.01, min=0)}
-
-
-def _frozen_prefix_blend(fields: Fields) -> dict[str, Any]:
-    """RTC's schedule: chunk size k, execution horizon s ≤ k, delay d in ticks or ``auto``."""
-    k = fields.integer("k", 10, min=1, max=MAX_K)
-    s = fields.integer("s", min(5, k), min=1, max=k)
-    raw_d = fields.value("d", "auto")
-    d: int | str = (
-        "auto" if raw_d == "auto" else check_integer(raw_d, fields.child("d"), min=0, max=MAX_K)
-    )
-    return {"k": k, "s": s, "d": d}
-
-
-#: Strategy kind → reader of its parameters. DESIGN §3 describes each kind.
-STRATEGY_PARAMS: dict[str, Callable[[Fields], dict[str, Any]]] = {
-    "blocking": _no_params,
-    "t1sc": _no_params,
-    "nftc": _fixed_k,
-    "spo": _spo,
-    "open_loop_chunk": _fixed_k,
-    "spo_pipelined": _spo_pipelined,
-    "async_threshold": _async_threshold,
-    "temporal_ensemble": _temporal_ensemble,
-    "frozen_prefix_blend": _frozen_prefix_blend,
-}
 
 #: What a scenario without a ``strategies:`` section compares: the paper's kinds, defaults.
 DEFAULT_STRATEGIES: tuple[str, ...] = ("blocking", "t1sc", "nftc", "spo", "open_loop_chunk")
@@ -130,7 +94,11 @@ def parse_strategy(label: str, fields: Fields) -> StrategySpec:
     known = ", ".join(STRATEGY_PARAMS)
     written = fields.optional_string("strategy")
     if written is not None:
-        kind = check_string(written, fields.child("strategy"), choices=tuple(STRATEGY_PARAMS))
+        kind = check_string(written, fields.child("strategy"))
+        try:
+            resolve_strategy(kind)
+        except NotAStrategy as error:
+            raise FieldError(fields.child("strategy"), str(error)) from None
     elif label in STRATEGY_PARAMS:
         kind = label
     else:
@@ -138,7 +106,7 @@ def parse_strategy(label: str, fields: Fields) -> StrategySpec:
             fields.path,
             f"{label!r} is not a strategy kind ({known}); name the kind with `strategy:`",
         )
-    params = STRATEGY_PARAMS[kind](fields)
+    params = read_params(kind, fields)
     fields.finish()
     return StrategySpec(label, kind, params)
 
@@ -148,7 +116,7 @@ def parse_strategies(fields: Fields) -> tuple[StrategySpec, ...]:
     if not fields.has("strategies") or fields.raw["strategies"] is None:
         fields.value("strategies", None)
         return tuple(
-            StrategySpec(kind, kind, STRATEGY_PARAMS[kind](Fields({}, "")))
+            StrategySpec(kind, kind, read_params(kind, Fields({}, "")))
             for kind in DEFAULT_STRATEGIES
         )
     section = fields.mapping("strategies")

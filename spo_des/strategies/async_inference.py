@@ -15,12 +15,13 @@ joint-space similarity filter for non-must-go observations is not modelled.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
-from typing import Any
+from collections.abc import Callable
+from dataclasses import dataclass
 
 from spo_des.messages import Chunk
 from spo_des.models.protocols import FloatArray
-from spo_des.strategies.base import Decision, EdgeView, RequestExtras, Strategy
+from spo_des.strategies.base import Decision, EdgeView, RequestSpec, Strategy
+from spo_des.strategies.params import MAX_K, param
 from spo_des.strategies.timeline import Prediction, drop, entry_of
 
 Aggregate = Callable[[FloatArray, FloatArray], FloatArray]
@@ -34,18 +35,32 @@ AGGREGATES: dict[str, Aggregate] = {
 }
 
 
+@dataclass(frozen=True)
+class AsyncParams:
+    """LeRobot async inference: chunk size, queue threshold, how overlaps are merged."""
+
+    actions_per_chunk: int = param(10, "chunk size: actions per request", min=1, max=MAX_K)
+    chunk_size_threshold: float = param(
+        0.5, "send while queue / actions_per_chunk ≤ this", min=0, max=1
+    )
+    aggregate: str = param(
+        "weighted_average", "how overlapping predictions are merged", choices=tuple(AGGREGATES)
+    )
+
+
 class AsyncThreshold(Strategy):
     """``async_threshold``: keep the action queue topped up, merge overlapping chunks."""
 
     kind = "async_threshold"
+    Params = AsyncParams
+    params: AsyncParams
     verifies = False
-    concurrent = True
 
-    def __init__(self, params: Mapping[str, Any], view: EdgeView) -> None:
+    def __init__(self, params: AsyncParams, view: EdgeView) -> None:
         super().__init__(params, view)
-        self.k = int(self.params.get("actions_per_chunk", 10))
-        self.threshold = float(self.params.get("chunk_size_threshold", 0.5))
-        self.aggregate = AGGREGATES[str(self.params.get("aggregate", "weighted_average"))]
+        self.k = params.actions_per_chunk
+        self.threshold = params.chunk_size_threshold
+        self.aggregate = AGGREGATES[params.aggregate]
         self.queue: dict[int, Prediction] = {}  # timestep → the action that will run
         self.next_timestep = 0  # = executed actions so far
         self._must_go_armed = True  # one must-go per received chunk, as LeRobot's client
@@ -100,7 +115,6 @@ class AsyncThreshold(Strategy):
             self._must_go_armed = False
         if empty:
             counters.empty_requests += 1
-        counters.requests += 1
-        counters.horizons.append(self.k)
-        decision.request = (self.k, empty and decision.entry is None, True)
-        decision.extras = RequestExtras(replaceable=not must_go, label=label)
+        decision.request = RequestSpec(
+            self.k, from_hold=empty and decision.entry is None, replaceable=not must_go, label=label
+        )

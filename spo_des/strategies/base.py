@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from spo_des.cache import EdgeCache, Entry
 from spo_des.messages import Chunk
 from spo_des.models.protocols import FloatArray
+from spo_des.strategies.params import NoParams
 from spo_des.verifier import Verifier
 
 
@@ -31,27 +32,39 @@ class Counters:
     merged: int = 0  # blended into an executed action that another chunk's step carried
 
 
-@dataclass(frozen=True)
-class RequestExtras:
-    """What a request carries beyond (horizon, from_hold, rollout), for newer strategies."""
+@dataclass(frozen=True, eq=False)
+class RequestSpec:
+    """Everything a strategy asks the cloud for, returned whole; the edge builds the Request.
 
+    ``horizon`` actions are rolled out from the observation of the tick that sends it.
+    """
+
+    horizon: int
+    from_hold: bool = False  # the robot holds from this tick on: the cloud starts with SafeStop
+    rollout: bool = True  # False: blocking inference, one action for the observation itself
     queued_actions: FloatArray | None = None  # still to run before the hand-over tick
     start_tick: int = -1  # hand-over tick: where the reply is spliced in; -1 on arrival
-    supersede: bool = False  # earlier requests are abandoned: their replies are stale
     replaceable: bool = False  # the cloud may replace it by this robot's newer request
     label: int = 0  # a timestep label the reply carries back (async inference)
 
 
 @dataclass
 class Decision:
-    """What the strategy does at one tick: run ``entry`` (or hold) and maybe send."""
+    """What the strategy does at one tick: run ``entry`` (or hold), maybe send ``request``.
+
+    ``supersede`` and ``resend`` are orders to the edge about ``request``, not its
+    content: supersede abandons every request still outstanding (their replies become
+    stale); resend sends ``request`` as another copy of the outstanding one (the first
+    reply to any copy answers it), counted as a resend rather than a new request.
+    """
 
     entry: Entry | None = None
     error: float = math.nan
     miss: bool = False
     miss_component: str = ""
-    request: tuple[int, bool, bool] | None = None  # (horizon, from_hold, rollout)
-    extras: RequestExtras | None = None
+    request: RequestSpec | None = None
+    supersede: bool = False
+    resend: bool = False
 
 
 def _tick_zero() -> int:
@@ -73,15 +86,26 @@ class EdgeView:
 
 
 class Strategy(ABC):
-    """Edge logic plus the horizon it asks the cloud for (DESIGN §3)."""
+    """Edge logic plus the horizon it asks the cloud for (DESIGN §3).
+
+    A subclass names its ``kind`` (the scenario's name for it) and its ``Params``, a
+    frozen dataclass of :func:`~spo_des.strategies.params.param` fields; it gets an
+    instance of that class, checked and with defaults filled, as ``self.params``.
+    """
 
     kind: ClassVar[str]
+    Params: ClassVar[type] = NoParams
     verifies: ClassVar[bool] = True
-    #: Several requests may be in flight and every reply is used (none is stale).
-    concurrent: ClassVar[bool] = False
+    #: Which state an entry is checked against: ``None`` uses ``edge.verify_alignment``.
+    cache_alignment: ClassVar[str | None] = None
 
-    def __init__(self, params: Mapping[str, Any], view: EdgeView) -> None:
-        self.params = dict(params)
+    def __init__(self, params: Any, view: EdgeView) -> None:
+        if not isinstance(params, self.Params):
+            raise TypeError(
+                f"{type(self).__name__} takes a {self.Params.__qualname__}, "
+                f"got {type(params).__name__}"
+            )
+        self.params = params
         self.view = view
 
     @abstractmethod

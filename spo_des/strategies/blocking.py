@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 from spo_des.models.protocols import FloatArray
-from spo_des.strategies.base import Decision, Strategy
+from spo_des.strategies.base import Decision, RequestSpec, Strategy
+
+#: One action for the observation itself: no rollout, nothing predicted ahead.
+ONE_ACTION = RequestSpec(1, from_hold=False, rollout=False)
 
 
 class Blocking(Strategy):
@@ -15,22 +18,20 @@ class Blocking(Strategy):
 
     kind = "blocking"
     verifies = False
+    cache_alignment = "pre"  # the action belongs to the observation it was computed from
 
     def horizon(self) -> int:
         return 1
 
     def decide(self, observation: FloatArray, now_us: int) -> Decision:
-        view, counters = self.view, self.view.counters
+        view = self.view
         if len(view.cache) > 0:
             entry = view.cache.pop()
             error, outside, culprit = self.check(observation, entry)
             return Decision(entry, error, outside, culprit)
         if view.is_outstanding():
             if self.resend_due(now_us):
-                counters.resends += 1
-                return Decision(request=(1, False, False))
+                return Decision(request=ONE_ACTION, resend=True)
             return Decision()
-        counters.empty_requests += 1
-        counters.requests += 1
-        counters.horizons.append(1)
-        return Decision(request=(1, False, False))
+        view.counters.empty_requests += 1
+        return Decision(request=ONE_ACTION)

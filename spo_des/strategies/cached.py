@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
+from dataclasses import dataclass
 
 from spo_des.models.protocols import FloatArray
 from spo_des.strategies.ahs import AdaptiveHorizon
-from spo_des.strategies.base import Decision, EdgeView, Strategy
+from spo_des.strategies.base import Decision, EdgeView, RequestSpec, Strategy
+from spo_des.strategies.params import MAX_K, ParamError, param
 
 
 class CachedStrategy(Strategy):
@@ -31,50 +31,44 @@ class CachedStrategy(Strategy):
             return Decision(entry, error, outside, culprit)
         if view.is_outstanding():
             if self.resend_due(now_us):
-                counters.resends += 1
-                return Decision(request=(self.current_horizon(), True, True))
+                return Decision(request=RequestSpec(self.horizon(), from_hold=True), resend=True)
             return Decision()
         counters.empty_requests += 1
         return Decision(request=self._new_request())
 
-    def _new_request(self) -> tuple[int, bool, bool]:
-        horizon = self.next_horizon()
-        self.view.counters.requests += 1
-        self.view.counters.horizons.append(horizon)
-        return (horizon, True, True)
+    def _new_request(self) -> RequestSpec:
+        return RequestSpec(self.next_horizon(), from_hold=True)
 
     def on_miss(self, error: float) -> None:
         """Called after a verification failure with its error."""
 
     def next_horizon(self) -> int:
         """Horizon for a new request (called once per request)."""
-        return self.current_horizon()
-
-    def current_horizon(self) -> int:
         return self.horizon()
+
+
+@dataclass(frozen=True)
+class FixedParams:
+    k: int = param(10, "chunk size: actions per request", min=1, max=MAX_K)
 
 
 class FixedChunk(CachedStrategy):
     """A fixed horizon ``k``."""
 
-    def __init__(self, params: Mapping[str, Any], view: EdgeView) -> None:
-        super().__init__(params, view)
-        self.k = int(self.params.get("k", self.default_k))
-
-    default_k = 10
+    Params = FixedParams
+    params: FixedParams
 
     def horizon(self) -> int:
-        return self.k
+        return self.params.k
 
 
-class TopOneSpeculativeCache(FixedChunk):
+class TopOneSpeculativeCache(CachedStrategy):
     """T1-SC: prefetch a single verified action."""
 
     kind = "t1sc"
-    default_k = 1
 
-    def __init__(self, params: Mapping[str, Any], view: EdgeView) -> None:
-        super().__init__({**params, "k": 1}, view)
+    def horizon(self) -> int:
+        return 1
 
 
 class FixedTenStepCache(FixedChunk):
@@ -90,17 +84,33 @@ class OpenLoopChunk(FixedChunk):
     verifies = False
 
 
+@dataclass(frozen=True)
+class SPOParams:
+    """SPO's Adaptive Horizon Scaling bounds: K starts at k_min and grows by beta per hit."""
+
+    k_min: int = param(2, "smallest horizon; the first request's", min=1, max=MAX_K)
+    k_max: int = param(10, "largest horizon", min=1, max=MAX_K)
+    beta: int = param(1, "horizon growth per request after a hit", min=1, max=MAX_K)
+
+    def __post_init__(self) -> None:
+        if self.k_max < self.k_min:
+            message = f"k_min ({self.k_min}) must not exceed k_max ({self.k_max})"
+            raise ParamError(("k_max", "k_min"), message)
+
+
 class SpeculativePolicyOrchestration(CachedStrategy):
     """SPO: verified cache whose horizon follows Adaptive Horizon Scaling (Algorithm 1)."""
 
     kind = "spo"
+    Params = SPOParams
+    params: SPOParams
 
-    def __init__(self, params: Mapping[str, Any], view: EdgeView) -> None:
+    def __init__(self, params: SPOParams, view: EdgeView) -> None:
         super().__init__(params, view)
         self.ahs = AdaptiveHorizon(
-            k_min=int(self.params.get("k_min", 2)),
-            k_max=int(self.params.get("k_max", 10)),
-            beta=int(self.params.get("beta", 1)),
+            k_min=params.k_min,
+            k_max=params.k_max,
+            beta=params.beta,
             epsilon_base=view.verifier.epsilon_base,
         )
         self._miss_error: float | None = None

@@ -11,14 +11,14 @@ after its tick is dropped.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
 from spo_des.messages import Chunk
 from spo_des.models.protocols import FloatArray
-from spo_des.strategies.base import Decision, EdgeView, RequestExtras, Strategy
+from spo_des.strategies.base import Decision, EdgeView, RequestSpec, Strategy
+from spo_des.strategies.params import MAX_K, param
 from spo_des.strategies.timeline import Prediction, drop, entry_of
 
 
@@ -28,17 +28,26 @@ def ensemble_weights(count: int, m: float) -> FloatArray:
     return weights / weights.sum()
 
 
+@dataclass(frozen=True)
+class EnsembleParams:
+    """ACT temporal ensembling: chunk size and the weight decay m of exp(−m·i)."""
+
+    k: int = param(10, "chunk size: actions per request", min=1, max=MAX_K)
+    m: float = param(0.01, "weight decay: prediction i weighs exp(−m·i), oldest first", min=0)
+
+
 class TemporalEnsemble(Strategy):
     """``temporal_ensemble``: query every tick, run the weighted mean of the predictions."""
 
     kind = "temporal_ensemble"
+    Params = EnsembleParams
+    params: EnsembleParams
     verifies = False
-    concurrent = True
 
-    def __init__(self, params: Mapping[str, Any], view: EdgeView) -> None:
+    def __init__(self, params: EnsembleParams, view: EdgeView) -> None:
         super().__init__(params, view)
-        self.k = int(self.params.get("k", 10))
-        self.m = float(self.params.get("m", 0.01))
+        self.k = params.k
+        self.m = params.m
         self.timeline: dict[int, list[Prediction]] = {}  # tick → predictions, oldest first
 
     def horizon(self) -> int:
@@ -75,12 +84,9 @@ class TemporalEnsemble(Strategy):
             counters.misses += int(outside)
             counters.hits += int(not outside)
             decision = Decision(entry, error, outside, culprit)
-        counters.requests += 1
-        counters.horizons.append(self.k)
         if not bucket:
             counters.empty_requests += 1
-        decision.request = (self.k, False, True)
-        decision.extras = RequestExtras(label=tick)
+        decision.request = RequestSpec(self.k, label=tick)
         return decision
 
     @property

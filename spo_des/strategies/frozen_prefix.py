@@ -18,15 +18,16 @@ Nothing is verified.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from typing import Any
+from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from spo_des.messages import Chunk
 from spo_des.models.protocols import FloatArray
 from spo_des.rtt import RoundTripEstimator
-from spo_des.strategies.base import Decision, EdgeView, RequestExtras, Strategy
+from spo_des.strategies.base import Decision, EdgeView, RequestSpec, Strategy
+from spo_des.strategies.params import MAX_K, ParamError, param
 
 
 def soft_mask(horizon: int, s: int, d: int) -> FloatArray:
@@ -41,18 +42,40 @@ def soft_mask(horizon: int, s: int, d: int) -> FloatArray:
     return weights
 
 
+@dataclass(frozen=True)
+class FrozenPrefixParams:
+    """RTC's schedule: chunk size k, execution horizon s ≤ k, delay d in ticks or ``auto``."""
+
+    k: int = param(10, "chunk size H: actions per request", min=1, max=MAX_K)
+    s: int | None = param(
+        None, "execution horizon: steps run before the next request", min=1, max="k",
+        default_doc="min(5, k)",
+    )  # fmt: skip
+    d: int | Literal["auto"] = param(
+        "auto", "frozen prefix in ticks, or `auto`: the RTT estimate in ticks", min=0, max=MAX_K
+    )
+
+    def __post_init__(self) -> None:
+        if self.s is None:
+            object.__setattr__(self, "s", min(5, self.k))
+        elif not 1 <= self.s <= self.k:
+            raise ParamError("s", f"expected an integer in [1, k = {self.k}], got {self.s}")
+
+
 class FrozenPrefixBlend(Strategy):
     """``frozen_prefix_blend``: request every ``s`` steps, blend the overlap into the new chunk."""
 
     kind = "frozen_prefix_blend"
+    Params = FrozenPrefixParams
+    params: FrozenPrefixParams
     verifies = False
 
-    def __init__(self, params: Mapping[str, Any], view: EdgeView) -> None:
+    def __init__(self, params: FrozenPrefixParams, view: EdgeView) -> None:
         super().__init__(params, view)
-        self.k = int(self.params.get("k", 10))
-        self.s = int(self.params.get("s", 5))
-        delay = self.params.get("d", "auto")
-        self.fixed_d = None if delay == "auto" else int(delay)
+        self.k = params.k
+        assert params.s is not None  # filled in by __post_init__
+        self.s: int = params.s
+        self.fixed_d = None if params.d == "auto" else int(params.d)
         self.rtt = RoundTripEstimator()
         self._executed_of_current = 0
 
@@ -89,8 +112,7 @@ class FrozenPrefixBlend(Strategy):
         tick = view.current_tick()
         decision = Decision()
         if self._executed_of_current >= self.s and not view.is_outstanding():
-            decision.request = self._request(from_hold=False)
-            decision.extras = RequestExtras(start_tick=tick)
+            decision.request = RequestSpec(self.k, start_tick=tick)
         if len(view.cache) > 0 and view.cache.peek().tick <= tick:
             entry = view.cache.pop()
             error, outside, culprit = self.check(observation, entry)
@@ -101,13 +123,8 @@ class FrozenPrefixBlend(Strategy):
             self._executed_of_current += 1
         elif decision.request is None and not view.is_outstanding():
             counters.empty_requests += 1
-            decision.request = self._request(from_hold=True)
+            decision.request = RequestSpec(self.k, from_hold=True)
         elif decision.request is None and self.resend_due(now_us):
-            counters.resends += 1
-            decision.request = (self.k, True, True)
+            decision.request = RequestSpec(self.k, from_hold=True)
+            decision.resend = True
         return decision
-
-    def _request(self, *, from_hold: bool) -> tuple[int, bool, bool]:
-        self.view.counters.requests += 1
-        self.view.counters.horizons.append(self.k)
-        return (self.k, from_hold, True)

@@ -18,8 +18,8 @@ empty cache does, and the chunk runs whenever it arrives after that hold.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from typing import Any
+from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -28,32 +28,55 @@ from spo_des.messages import Chunk
 from spo_des.models.protocols import FloatArray
 from spo_des.rtt import RoundTripEstimator
 from spo_des.strategies.ahs import AdaptiveHorizon
-from spo_des.strategies.base import Decision, EdgeView, RequestExtras, Strategy
+from spo_des.strategies.base import Decision, EdgeView, RequestSpec, Strategy
+from spo_des.strategies.params import MAX_K, ParamError, param
 from spo_des.units import ms_to_us
 
 AUTO = "auto"
+
+
+@dataclass(frozen=True)
+class PipelinedParams:
+    """AHS bounds (``k_max`` a number or ``auto``) and the prefetch margin over SRTT."""
+
+    k_min: int = param(2, "smallest horizon; the first request's", min=1, max=MAX_K)
+    k_max: int | Literal["auto"] = param(
+        10, "largest horizon, or `auto`: one chunk covers the RTT estimate", min=1, max=MAX_K
+    )
+    beta: int = param(1, "horizon growth per request after a hit", min=1, max=MAX_K)
+    rttvar_gain: float = param(4.0, "prefetch bound: SRTT + gain·RTTVAR + margin", min=0)
+    margin_ms: float = param(0.0, "prefetch bound's margin (ms)", min=0)
+    k_max_cap: int = param(50, "upper limit of `k_max: auto`", min="k_min", max=MAX_K)
+
+    def __post_init__(self) -> None:
+        if self.k_max != AUTO and int(self.k_max) < self.k_min:
+            raise ParamError("k_max", f"k_min ({self.k_min}) must not exceed k_max ({self.k_max})")
+        if self.k_max_cap < self.k_min:
+            raise ParamError(
+                "k_max_cap", f"expected an integer ≥ {self.k_min}, got {self.k_max_cap}"
+            )
 
 
 class PipelinedSPO(Strategy):
     """``spo_pipelined``: verified, AHS-sized chunks requested one round trip ahead."""
 
     kind = "spo_pipelined"
+    Params = PipelinedParams
+    params: PipelinedParams
 
-    def __init__(self, params: Mapping[str, Any], view: EdgeView) -> None:
+    def __init__(self, params: PipelinedParams, view: EdgeView) -> None:
         super().__init__(params, view)
-        k_min = int(self.params.get("k_min", 2))
-        k_max = self.params.get("k_max", 10)
-        self.auto_k_max = k_max == AUTO
-        self.k_max_cap = int(self.params.get("k_max_cap", 50))
+        self.auto_k_max = params.k_max == AUTO
+        self.k_max_cap = params.k_max_cap
         self.ahs = AdaptiveHorizon(
-            k_min=k_min,
-            k_max=k_min if self.auto_k_max else int(k_max),
-            beta=int(self.params.get("beta", 1)),
+            k_min=params.k_min,
+            k_max=params.k_min if self.auto_k_max else int(params.k_max),
+            beta=params.beta,
             epsilon_base=view.verifier.epsilon_base,
         )
         self.rtt = RoundTripEstimator()
-        self.var_gain = float(self.params.get("rttvar_gain", 4.0))
-        self.margin_us = ms_to_us(float(self.params.get("margin_ms", 0.0)))
+        self.var_gain = params.rttvar_gain
+        self.margin_us = ms_to_us(params.margin_ms)
         self._miss_error: float | None = None
 
     def horizon(self) -> int:
@@ -80,15 +103,14 @@ class PipelinedSPO(Strategy):
                 counters.misses += 1
                 counters.flushed += view.cache.flush()
                 self._miss_error = error
-                extras = RequestExtras(supersede=True)  # a prefetch in flight is now wrong
-                return Decision(None, error, True, culprit, self._new_request(True), extras)
+                # a prefetch in flight is now wrong: supersede it
+                return Decision(None, error, True, culprit, self._new_request(True), supersede=True)
             view.cache.pop()
             counters.hits += 1
             return self._with_prefetch(Decision(entry, error), entry, tick)
         if len(view.cache) > 0 or view.is_outstanding():
             if self.resend_due(now_us) and len(view.cache) == 0:
-                counters.resends += 1
-                return Decision(request=(self.ahs.k, True, True))
+                return Decision(request=RequestSpec(self.ahs.k, from_hold=True), resend=True)
             return Decision()  # a planned hold before a hand-over, or waiting for a reply
         counters.empty_requests += 1
         return Decision(request=self._new_request(True))
@@ -108,18 +130,19 @@ class PipelinedSPO(Strategy):
         on_time = math.ceil(bound / tick_us) <= len(queued) + 1
         actions = np.asarray([entry.action, *(e.action for e in queued)])
         start = tick + 1 + len(queued) + (0 if on_time else 1)
-        decision.request = self._new_request(not on_time)
-        decision.extras = RequestExtras(queued_actions=actions, start_tick=start)
+        decision.request = self._new_request(not on_time, queued_actions=actions, start_tick=start)
         return decision
 
-    def _new_request(self, from_hold: bool) -> tuple[int, bool, bool]:
+    def _new_request(
+        self, from_hold: bool, queued_actions: FloatArray | None = None, start_tick: int = -1
+    ) -> RequestSpec:
         if self.auto_k_max:
             self._size_k_max()
         horizon = self.ahs.next(self._miss_error)
         self._miss_error = None
-        self.view.counters.requests += 1
-        self.view.counters.horizons.append(horizon)
-        return (horizon, from_hold, True)
+        return RequestSpec(
+            horizon, from_hold=from_hold, queued_actions=queued_actions, start_tick=start_tick
+        )
 
     def _size_k_max(self) -> None:
         """``k_max: auto``: one chunk must cover a round trip, K_max·Δt ≥ the estimate (+1 tick)."""

@@ -1,15 +1,20 @@
-"""A fleet on one cloud: N robots, each with its own world, task seed, links and strategy.
+"""An episode's assembly: the robots, their links and the cloud, wired and run to the end.
+
+Per robot, the message path is wired in one place (``_wire``), as the README draws it::
+
+    edge ─▶ uplink ─▶ cloud ─▶ (by robot) ─▶ downlink ─▶ edge
 
 ``cloud.robots`` robots share one ``CloudServer`` (its ``servers`` slots and optional
-batching) and one SimPy environment; everything else is per robot. A single episode is
-a fleet of one, built and run by the same code, so robot 0 of a fleet draws from the
-very streams a lone robot would. ``cloud.shared_outages`` puts the robots in one cell:
-robot 0's outage schedule then gates every robot's links.
+batching) and one SimPy environment; everything else is per robot: world, task seed,
+links, strategy. One robot is the common case, built and run by the same code, so
+robot 0 of a fleet draws from the very streams a lone robot would.
+``cloud.shared_outages`` puts the robots in one cell: robot 0's outage schedule then
+gates every robot's links.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,14 +25,14 @@ import simpy
 from spo_des.cache import EdgeCache
 from spo_des.cloud import BatchCost, CloudServer, InferenceCost
 from spo_des.drift import Drift, Push, random_pushes, scenario_sensor_std
-from spo_des.edge import EdgeLimits, EdgeNode, EdgeState
-from spo_des.kernel import call_at, new_environment, tick_time_us
-from spo_des.messages import Chunk, Request
+from spo_des.edge import EdgeLimits, EdgeNode, EdgeState, RequestDesk
+from spo_des.kernel import new_environment, tick_time_us
 from spo_des.metrics import Accounting, episode_row
 from spo_des.models.protocols import FloatArray
 from spo_des.network import OutageSchedule, build_link
+from spo_des.network.path import Demux, Wire
 from spo_des.seeding import COMPONENTS, episode_streams, generator
-from spo_des.strategies import Counters, EdgeView, make_strategy
+from spo_des.strategies import Counters, EdgeView, Strategy, make_strategy, resolve_strategy
 from spo_des.trace import TickTrace
 from spo_des.units import ms_to_us, s_to_us
 from spo_des.verifier import Verifier
@@ -51,6 +56,7 @@ class RobotRun:
 
     robot: int
     edge: EdgeNode
+    desk: RequestDesk
     state: EdgeState
     cache: EdgeCache
     counters: Counters
@@ -88,12 +94,11 @@ def make_cloud(
         world_model=world_model,
         hold_action=hold,
         predict_last=predict_last,
-        reply=lambda chunk: None,  # every robot registers its own downlink in cloud.replies
         batching=batching,
     )
 
 
-def simulate_fleet(
+def simulate(
     scenario: Any,
     key: Any,
     weights: FloatArray,
@@ -105,16 +110,19 @@ def simulate_fleet(
 ) -> FleetOutcome:
     """Run every robot to its own end on one environment and cloud; one row per robot."""
     env = new_environment()
-    alignment = "pre" if key.kind == "blocking" else scenario.edge.verify_alignment
+    strategy_class = resolve_strategy(key.kind)
+    alignment = strategy_class.cache_alignment or scenario.edge.verify_alignment
     cloud = make_cloud(env, scenario, streams[0]["cloud"], (*models, alignment == "post"), hold)
+    replies = Demux()
+    cloud.out = replies
     runs: list[RobotRun] = []
     for robot, (robot_stream, world) in enumerate(zip(streams, worlds, strict=True)):
         shared = runs[0].outages if runs and scenario.cloud.shared_outages else None
-        runs.append(
-            _build_robot(
-                env, scenario, key, weights, robot_stream, task, world, hold, cloud, shared, robot
-            )
+        run = _build_robot(
+            env, scenario, key, weights, robot_stream, task, world, hold, shared, robot, alignment
         )
+        _wire(env, run, cloud, replies)
+        runs.append(run)
     for event in scenario.events:
         if event.kind == "cloud_speed":
             cloud.set_speed(s_to_us(event.at_s), event.factor)
@@ -144,6 +152,7 @@ def _row(
         key=key,
         task=task,
         edge=run.state,
+        bytes_up=run.desk.bytes_up,
         counters=run.counters,
         accounting=run.accounting,
         cloud=cloud,
@@ -155,8 +164,8 @@ def _row(
     )
 
 
-def _build_robot(env, scenario, key, weights, streams, task, world, hold, cloud, shared, robot):
-    """Links, strategy, drift and edge node of one robot, wired to the shared cloud."""
+def _build_robot(env, scenario, key, weights, streams, task, world, hold, shared, robot, alignment):
+    """Links, strategy, drift and edge node of one robot (wired to the cloud by ``_wire``)."""
     control, edge_cfg = scenario.control, scenario.edge
     horizon_us = s_to_us(control.time_limit_s)
     events = list(scenario.events)
@@ -172,31 +181,30 @@ def _build_robot(env, scenario, key, weights, streams, task, world, hold, cloud,
         for direction in ("uplink", "downlink")
     }
     epsilon = edge_cfg.epsilon_base if edge_cfg.epsilon_base is not None else task.epsilon_default
-    cache = EdgeCache("pre" if key.kind == "blocking" else edge_cfg.verify_alignment)
+    cache = EdgeCache(alignment)
     counters, state, accounting = Counters(), EdgeState(), Accounting()
     verifier = Verifier(weights, epsilon, task.components())
+    desk = RequestDesk(counters, robot)
     strategy = _strategy(scenario, key, EdgeView(
         verifier=verifier,
         cache=cache,
         counters=counters,
         request_timeout_us=ms_to_us(edge_cfg.request_timeout_ms),
-        is_outstanding=lambda: bool(state.outstanding),
-        last_request_us=lambda: state.last_request_us,
+        is_outstanding=desk.is_outstanding,
+        last_request_us=desk.last_sent_us,
         tick_us=control.tick_us,
         current_tick=lambda: state.ticks,
     ))  # fmt: skip
-    edge_holder: list[EdgeNode] = []
-    send_up = _wire(env, links, cloud, accounting, edge_holder, robot)
     pushes = _pushes(scenario, streams["drift"], events)
     trace = TickTrace()
     edge = EdgeNode(
         env,
         world=world,
         strategy=strategy,
+        desk=desk,
         cache=cache,
         drift=_drift(scenario, task, streams["drift"]),
         hold_action=hold,
-        send=send_up,
         limits=EdgeLimits(control.rate_hz, control.max_steps, horizon_us),
         pushes=pushes,
         outage_active=outages.active,
@@ -204,8 +212,9 @@ def _build_robot(env, scenario, key, weights, streams, task, world, hold, cloud,
         state=state,
         robot=robot,
     )
-    edge_holder.append(edge)
-    return RobotRun(robot, edge, state, cache, counters, accounting, trace, outages, links, epsilon)
+    return RobotRun(
+        robot, edge, desk, state, cache, counters, accounting, trace, outages, links, epsilon
+    )
 
 
 def _outages(scenario: Any, streams: Streams, horizon_us: int) -> OutageSchedule:
@@ -214,33 +223,18 @@ def _outages(scenario: Any, streams: Streams, horizon_us: int) -> OutageSchedule
     return OutageSchedule.generate(scenario.outages, streams["outages"], horizon_us, extra)
 
 
-def _wire(
-    env: simpy.Environment,
-    links: dict[str, Any],
-    cloud: CloudServer,
-    accounting: Accounting,
-    edge_holder: list[EdgeNode],
-    robot: int,
-) -> Callable[[Request], None]:
-    """One robot's uplink into the cloud and the cloud's downlink back; returns send_up."""
-
-    def send_down(chunk: Chunk) -> None:
-        accounting.generated_chunks.append(chunk)
-        accounting.bytes_down += chunk.size_bytes()
-        delivery = links["downlink"].transmit(int(env.now), chunk.size_bytes())
-        if delivery is None:
-            accounting.lost += chunk.horizon
-            chunk.discarded += chunk.horizon
-        else:
-            call_at(env, delivery, lambda: edge_holder[0].deliver(chunk), urgent=True)
-
-    def send_up(request: Request) -> None:
-        delivery = links["uplink"].transmit(int(env.now), request.size_bytes())
-        if delivery is not None:
-            call_at(env, delivery, lambda: cloud.receive(request), urgent=True)
-
-    cloud.replies[robot] = send_down
-    return send_up
+def _wire(env: simpy.Environment, run: RobotRun, cloud: CloudServer, replies: Demux) -> None:
+    """edge ─▶ uplink ─▶ cloud ─▶ (by robot) ─▶ meter ─▶ downlink ─▶ edge."""
+    accounting = run.accounting
+    uplink = Wire(env, run.links["uplink"], name=f"robot {run.robot} uplink")
+    downlink = Wire(env, run.links["downlink"], name=f"robot {run.robot} downlink")
+    downlink.on_loss = accounting.lost_chunk
+    meter = accounting.meter()
+    run.edge.out = uplink
+    uplink.out = cloud
+    replies.outs[run.robot] = meter
+    meter.out = downlink
+    downlink.out = run.edge
 
 
 def _drift(scenario: Any, task: Any, rng: np.random.Generator) -> Drift:
@@ -249,11 +243,11 @@ def _drift(scenario: Any, task: Any, rng: np.random.Generator) -> Drift:
     return Drift(rng, actuation_noise_rad_s=actuation, sensor_std=sensor_std)
 
 
-def _strategy(scenario: Any, key: Any, view: EdgeView) -> Any:
+def _strategy(scenario: Any, key: Any, view: EdgeView) -> Strategy:
     """The episode's strategy, with its parameters from the scenario."""
     for spec in scenario.strategies:
         if spec.label == key.strategy:
-            return make_strategy(key.kind, dict(spec.params), view)
+            return make_strategy(spec.kind, dict(spec.params), view)
     raise KeyError(f"strategy {key.strategy!r} is not in the scenario")
 
 
