@@ -44,6 +44,7 @@ class ScriptedEdge:
     kind: str
     params: dict[str, Any]
     epsilon: float = 1.0
+    timeout_ticks: int = 50  # request_timeout_us in ticks
     tick: int = 0
     sent: list[tuple[int, Decision]] = field(default_factory=list)
     requests: dict[int, Request] = field(default_factory=dict)
@@ -57,9 +58,9 @@ class ScriptedEdge:
             verifier=verifier,
             cache=self.cache,
             counters=self.counters,
-            request_timeout_us=1_000_000,
+            request_timeout_us=self.timeout_ticks * TICK_US,
             is_outstanding=self.desk.is_outstanding,
-            last_request_us=lambda: 0,
+            last_request_us=self.desk.last_sent_us,
             tick_us=TICK_US,
             current_tick=lambda: self.tick,
         )
