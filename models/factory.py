@@ -1,10 +1,63 @@
-"""Builds the cloud's policy and world model from a scenario's ``model:`` section."""
+"""Builds the cloud's policy and world model from a scenario's ``model:`` section.
+
+``kind: python`` calls a factory of your own, named by an import path
+(``factory: "my_pkg.models:make_models"``) or by a name registered under the
+``spo_des.models`` entry points: ``factory(task, scenario)`` returns ``(policy,
+world_model)`` satisfying :class:`~spo_des.models.protocols.Policy` and
+:class:`~spo_des.models.protocols.WorldModel` (docs/extending.md).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from spo_des.models.protocols import Policy, WorldModel
+from spo_des.plugins import PluginError, describe_object, entry_point, is_import_path, load_object
+
+MODEL_GROUP = "spo_des.models"
+
+
+class ModelFactoryError(PluginError):
+    """A ``kind: python`` factory that cannot be found or returned the wrong things."""
+
+
+def resolve_factory(name: str) -> Callable[..., Any]:
+    """The model factory ``name`` stands for: an import path or an entry point's name."""
+    try:
+        found = (
+            load_object(name, "make_models")
+            if is_import_path(name)
+            else entry_point(MODEL_GROUP, name)
+        )
+    except PluginError as error:
+        raise ModelFactoryError(str(error)) from None
+    if found is None:
+        raise ModelFactoryError(
+            f"expected 'package.module:make_models' or a name registered under the "
+            f"{MODEL_GROUP!r} entry points; got {name!r}"
+        )
+    if not callable(found):
+        raise ModelFactoryError(f"{name!r} is {describe_object(found)}, not callable")
+    return found
+
+
+def call_factory(scenario: Any, task: Any) -> tuple[Policy, WorldModel]:
+    """``factory(task, scenario)``, checked: a Policy and a WorldModel."""
+    name = scenario.model.factory
+    made = resolve_factory(name)(task, scenario)
+    if not (isinstance(made, tuple) and len(made) == 2):
+        raise ModelFactoryError(
+            f"{name!r} returned {describe_object(made)}; expected a (policy, world_model) tuple"
+        )
+    policy, world_model = made
+    for value, protocol, method in ((policy, Policy, "act"), (world_model, WorldModel, "step")):
+        if not isinstance(value, protocol):
+            raise ModelFactoryError(
+                f"{name!r} returned {describe_object(value)} as its {protocol.__name__}: "
+                f"it has no {method}() method"
+            )
+    return policy, world_model
 
 
 def make_models(scenario: Any, task: Any) -> tuple[Policy, WorldModel]:
@@ -23,17 +76,33 @@ def make_models(scenario: Any, task: Any) -> tuple[Policy, WorldModel]:
         from spo_des.models.learned import load_learned
 
         return load_learned(scenario.model.checkpoint, task, 1.0 / scenario.control.rate_hz)
+    if kind == "python":
+        return call_factory(scenario, task)
     raise ValueError(f"unknown model kind {kind!r}")
 
 
 def prepare_models(scenario: Any) -> None:
     """Work a run needs done once before its episodes start (in the parent process).
 
-    The oracle needs nothing. A learned model whose checkpoint does not exist yet is
+    The oracle needs nothing. A ``python`` factory is called once here, so that one
+    returning the wrong things fails the run before any episode does
+    (:class:`ModelFactoryError`). A learned model whose checkpoint does not exist yet is
     trained here when the scenario's ``model.train`` says how (collection and training
     take 10-30 minutes; see docs/learned_models.md), so that workers only ever load it.
     """
     if scenario.model.kind == "oracle":
+        return
+    if scenario.model.kind == "python":
+        from spo_des.robot import make_task
+
+        task = make_task(scenario.task)
+        try:
+            for model in call_factory(scenario, task):
+                close = getattr(model, "close", None)
+                if close is not None:
+                    close()
+        finally:
+            task.close()
         return
     from spo_des.models.commands import ensure_checkpoint
 

@@ -168,6 +168,18 @@ def manifest(scenario: Any, jobs: list[EpisodeJob], overrides: Sequence[str]) ->
     }
 
 
+def _prepare_models(scenario: Any) -> None:
+    """``prepare_models``; a python factory's fault names where the factory was written."""
+    from spo_des.models.factory import ModelFactoryError, prepare_models
+    from spo_des.scenario.errors import ScenarioError
+
+    try:
+        prepare_models(scenario)
+    except ModelFactoryError as error:
+        file, line = scenario.model.factory_at or (scenario.source, None)
+        raise ScenarioError(file, "model.factory", line, str(error)) from None
+
+
 def run_scenario(
     scenario: Any,
     out_dir: Path,
@@ -187,10 +199,8 @@ def run_scenario(
         dump_yaml(scenario.resolved, sort_keys=False, allow_unicode=True),
     )
     atomic_write_text(out_dir / "overrides.txt", "".join(f"{o}\n" for o in overrides))
-    from spo_des.models.factory import prepare_models
-
     for point in scenario.points():
-        prepare_models(point.scenario)
+        _prepare_models(point.scenario)
     planned = plan_jobs(scenario, Calibrator())
     info = manifest(scenario, planned, overrides)
     info["run_id"] = out_dir.name

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from spo_des.network.config import NetworkConfig, OutagesConfig
     from spo_des.scenario.events import Event
     from spo_des.scenario.scenario import Scenario
-    from spo_des.scenario.sections import EdgeConfig
+    from spo_des.scenario.sections import EdgeConfig, ModelConfig
 
 # An outage source or duration reads only its own kind's fields, so only those are written.
 _OUTAGE_SOURCE_FIELDS = {
@@ -144,6 +144,15 @@ def keep_swept_as_written(
     return resolved
 
 
+def model_document(model: ModelConfig) -> dict[str, Any]:
+    """The model section: ``factory`` only for a python model, never where it was written."""
+    document = plain(model)
+    document.pop("factory_at", None)
+    if document.get("factory") is None:
+        document.pop("factory", None)
+    return document
+
+
 def edge_document(edge: EdgeConfig) -> dict[str, Any]:
     """The edge section as written: ``epsilon_base: auto`` rather than the parsed flag."""
     document = plain(edge)
@@ -163,7 +172,7 @@ def resolved_document(scenario: Scenario) -> dict[str, Any]:
         "outages": outages_document(scenario.outages),
         "events": events_document(scenario.events),
         "cloud": plain(scenario.cloud),
-        "model": plain(scenario.model),
+        "model": model_document(scenario.model),
         "edge": edge_document(scenario.edge),
         "drift": plain(scenario.drift),
         "strategies": strategies_document(scenario.strategies),

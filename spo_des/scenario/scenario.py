@@ -138,9 +138,21 @@ def load_scenario(path: Path, overrides: Sequence[str] = ()) -> Scenario:
     return scenario
 
 
-def parse_scenario(document: Mapping[str, Any], *, source: str, base_dir: Path) -> Scenario:
-    """Validate a scenario document already in memory (errors carry no line numbers)."""
-    scenario = _validate(copy.deepcopy(dict(document)), source, Path(base_dir), Origins(source))
+def parse_scenario(
+    document: Mapping[str, Any],
+    *,
+    source: str,
+    base_dir: Path,
+    overrides: Sequence[str] = (),
+) -> Scenario:
+    """Validate a scenario document already in memory (errors carry no line numbers).
+
+    ``overrides`` are applied as ``load_scenario`` applies them (errors name ``--set``).
+    """
+    written = copy.deepcopy(dict(document))
+    origins = Origins(source)
+    apply_overrides(written, overrides, origins)
+    scenario = _validate(written, source, Path(base_dir), origins)
     scenario.points()
     return scenario
 
@@ -182,7 +194,6 @@ def _header(fields: Fields, source: str) -> tuple[str, str]:
 
 
 def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origins) -> Scenario:
-
     top = Fields(document, "")
     _check_top_level(top)
     name, description = _header(top, source)
@@ -193,6 +204,9 @@ def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origi
     events = parse_events(top, push_targets)
     cloud = parse_cloud(top.mapping("cloud"))
     model = parse_model(top.mapping("model"), base_dir)
+    if model.factory is not None:
+        at = origins.find("model.factory")
+        model = dataclasses.replace(model, factory_at=(at.file, at.line))
     edge = parse_edge(top.mapping("edge"))
     drift = parse_drift(top.mapping("drift"), push_targets)
     strategies = parse_strategies(top)

@@ -15,7 +15,7 @@ from spo_des.schema.fields import FieldError, Fields, check_number, check_string
 from spo_des.schema.files import special_problem
 from spo_des.units import s_to_us
 
-MODEL_KINDS = ("oracle", "learned")
+MODEL_KINDS = ("oracle", "learned", "python")
 VERIFY_ALIGNMENTS = ("pre", "post")
 SAFE_STOPS = ("zero_velocity", "jerk_limited")
 CALIBRATION_KINDS = ("state", "residual")
@@ -81,11 +81,14 @@ class TrainSpec:
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """Policy and world model on the cloud: the oracle, or a learned checkpoint."""
+    """Policy and world model on the cloud: the oracle, a learned checkpoint, or your own."""
 
     kind: str = "oracle"
     checkpoint: str | None = None  # absolute, resolved against the scenario's folder
     train: TrainSpec | None = None  # learned only: train the checkpoint if it is missing
+    factory: str | None = None  # python only: 'package.module:make_models' or an entry point
+    #: Where ``factory`` was written (file, line), for errors found when it is called.
+    factory_at: tuple[str, int | None] | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)
@@ -198,6 +201,16 @@ def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
     train = _parse_train(fields)
     if train is not None and kind != "learned":
         raise FieldError(fields.child("train"), "only a learned model can be trained")
+    factory = fields.string("factory") if kind == "python" else fields.optional_string("factory")
+    if factory is not None and kind != "python":
+        raise FieldError(fields.child("factory"), "only a model of kind python has a factory")
+    if factory is not None:
+        from spo_des.models.factory import ModelFactoryError, resolve_factory
+
+        try:
+            resolve_factory(factory)
+        except ModelFactoryError as error:
+            raise FieldError(fields.child("factory"), str(error)) from None
     checkpoint: str | None = None
     if written is not None:
         path = Path(written).expanduser()
@@ -209,7 +222,7 @@ def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
             raise FieldError(fields.child("checkpoint"), problem)
         checkpoint = str(path)
     fields.finish()
-    return ModelConfig(kind, checkpoint, train)
+    return ModelConfig(kind, checkpoint, train, factory)
 
 
 #: DAgger rounds a ``train.betas`` list may ask for (each round collects and retrains).

@@ -9,10 +9,9 @@ and ``spo-des list``.
 
 from __future__ import annotations
 
-import importlib
-import importlib.metadata
 from typing import Any
 
+from spo_des.plugins import PluginError, describe_object, entry_point, is_import_path, load_object
 from spo_des.strategies.async_inference import AsyncThreshold
 from spo_des.strategies.base import Strategy
 from spo_des.strategies.blocking import Blocking
@@ -46,63 +45,32 @@ STRATEGIES: dict[str, type[Strategy]] = {
 }
 
 
-class NotAStrategy(LookupError):
+class NotAStrategy(PluginError):
     """A strategy name that resolves to nothing usable; the message says why."""
-
-
-def load_object(path: str, what: str) -> Any:
-    """The object an import path ``package.module:attribute`` names."""
-    module_name, _, attribute = path.partition(":")
-    if not module_name or not attribute:
-        raise NotAStrategy(f"{path!r}: an import path is written 'package.module:{what}'")
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as error:
-        raise NotAStrategy(
-            f"{path!r}: module {error.name!r} was not found (is it installed or on sys.path?)"
-        ) from None
-    except Exception as error:  # the module's own code failed: say so, with its error
-        raise NotAStrategy(
-            f"{path!r}: importing {module_name!r} failed: {type(error).__name__}: {error}"
-        ) from None
-    target: Any = module
-    for name in attribute.split("."):
-        if not hasattr(target, name):
-            raise NotAStrategy(f"{path!r}: module {module_name!r} has no {attribute!r}")
-        target = getattr(target, name)
-    return target
-
-
-def entry_point(group: str, name: str) -> Any | None:
-    """What ``name`` is registered as in entry-point ``group``, or None."""
-    for point in importlib.metadata.entry_points(group=group):
-        if point.name == name:
-            try:
-                return point.load()
-            except Exception as error:
-                raise NotAStrategy(
-                    f"{name!r}: loading entry point {point.value!r} ({group}) failed: "
-                    f"{type(error).__name__}: {error}"
-                ) from None
-    return None
 
 
 def resolve_strategy(name: str) -> type[Strategy]:
     """The strategy class a scenario's ``strategy:`` names; NotAStrategy says what is wrong."""
     if name in STRATEGIES:
         return STRATEGIES[name]
-    if ":" in name:
-        found = load_object(name, "StrategyClass")
-    else:
-        found = entry_point(STRATEGY_GROUP, name)
-        if found is None:
-            raise NotAStrategy(
-                f"expected one of {', '.join(STRATEGIES)}, a name registered under the "
-                f"{STRATEGY_GROUP!r} entry points, or 'package.module:StrategyClass'; "
-                f"got {name!r}"
-            )
+    try:
+        found = (
+            load_object(name, "StrategyClass")
+            if is_import_path(name)
+            else entry_point(STRATEGY_GROUP, name)
+        )
+    except PluginError as error:
+        raise NotAStrategy(str(error)) from None
+    if found is None:
+        raise NotAStrategy(
+            f"expected one of {', '.join(STRATEGIES)}, a name registered under the "
+            f"{STRATEGY_GROUP!r} entry points, or 'package.module:StrategyClass'; "
+            f"got {name!r}"
+        )
     if not (isinstance(found, type) and issubclass(found, Strategy)):
-        raise NotAStrategy(f"{name!r} is {_what(found)}, not a subclass of spo_des.Strategy")
+        raise NotAStrategy(
+            f"{name!r} is {describe_object(found)}, not a subclass of spo_des.Strategy"
+        )
     if getattr(found, "__abstractmethods__", None):
         missing = ", ".join(sorted(found.__abstractmethods__))
         raise NotAStrategy(f"{name!r} does not implement {missing}")
@@ -111,12 +79,6 @@ def resolve_strategy(name: str) -> type[Strategy]:
     except TypeError as error:
         raise NotAStrategy(f"{name!r}: its Params: {error}") from None
     return found
-
-
-def _what(value: object) -> str:
-    if isinstance(value, type):
-        return f"the class {value.__module__}.{value.__qualname__}"
-    return f"{type(value).__name__} {value!r}"[:80]
 
 
 def strategy_params(name: str) -> tuple[ParamSpec, ...]:

@@ -10,7 +10,6 @@ TASKS: dict[str, type[Task]] = {
 }
 
 
-
 def make_task(name: str) -> Task:
     """A fresh instance of the task registered as ``name``."""
     if name not in TASKS:
