@@ -68,7 +68,9 @@ class RobotRun:
 
 
 @dataclass
-class FleetOutcome:
+class EpisodeOutcome:
+    """Per robot (robot 0 first): its episode row, its ticks and its joint velocities."""
+
     rows: list[dict[str, Any]]
     ticks: list[pa.Table]
     joint_vel: list[FloatArray]
@@ -107,7 +109,7 @@ def simulate(
     worlds: Sequence[Any],
     models: tuple[Any, Any],
     hold: Any,
-) -> FleetOutcome:
+) -> EpisodeOutcome:
     """Run every robot to its own end on one environment and cloud; one row per robot."""
     env = new_environment()
     strategy_class = resolve_strategy(key.kind)
@@ -138,7 +140,7 @@ def simulate(
         run.trace.to_table(point=key.point, strategy=key.strategy, replicate=key.replicate)
         for run in runs
     ]
-    return FleetOutcome(rows, ticks, [np.asarray(run.state.joint_vel) for run in runs])
+    return EpisodeOutcome(rows, ticks, [np.asarray(run.state.joint_vel) for run in runs])
 
 
 def _row(
