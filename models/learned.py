@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from spo_des.constants import N_ARM_JOINTS
 from spo_des.models.mlp import NormalisedMLP, load_mlp
 from spo_des.models.protocols import FloatArray
 
@@ -33,7 +34,7 @@ CARD_FILE = "model_card.json"
 FIGURE_FILE = "open_loop_error.png"
 
 #: The gripper command's place in the action (after the seven joint velocities).
-GRIPPER = 7
+GRIPPER = N_ARM_JOINTS  # the action's gripper command follows the arm's joints
 
 
 #: A task's ``policy_features``: ``states[N, d_s]`` → ``[N, f]``.

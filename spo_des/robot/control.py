@@ -76,7 +76,7 @@ class CartesianController:
         jac = self.kinematics.jacobian(q)
         # J⁺ = Jᵀ(JJᵀ + λ²I)⁻¹, and (JJᵀ + λ²I) is symmetric, so J⁺ = solve(·, J)ᵀ.
         pinv = np.linalg.solve(jac @ jac.T + self._damping_eye, jac).T
-        null = (self._eye_arm - pinv @ jac) @ (g.null_gain_per_s * (self._rest - q[:7]))
+        null = (self._eye_arm - pinv @ jac) @ (g.null_gain_per_s * (self._rest - q[:N_ARM_JOINTS]))
         dq = pinv @ twist + null
         # Uniform scaling keeps the Cartesian direction when a joint would saturate.
         ratio = np.max(np.abs(dq) / self._limit)

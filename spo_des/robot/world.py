@@ -17,10 +17,11 @@ import numpy as np
 import pybullet as pb
 import pybullet_data
 
+from spo_des.constants import N_ARM_JOINTS
 from spo_des.models.protocols import FloatArray
 from spo_des.robot import panda
 from spo_des.robot.geometry import IDENTITY, canonical
-from spo_des.robot.task import N_ARM_JOINTS, Task
+from spo_des.robot.task import Task
 
 R = TypeVar("R")
 
@@ -247,7 +248,15 @@ class World:
         q = [j[0] for j in joints]
         dq = [j[1] for j in joints]
         ee_q = canonical(link[5], panda.EE_DOWN_QUAT)
-        parts: list[float] = [*q[:7], *dq[:7], *q[7:], *dq[7:], *link[4], *ee_q, self.gripper_cmd]
+        parts: list[float] = [
+            *q[:N_ARM_JOINTS],
+            *dq[:N_ARM_JOINTS],
+            *q[N_ARM_JOINTS:],
+            *dq[N_ARM_JOINTS:],
+            *link[4],
+            *ee_q,
+            self.gripper_cmd,
+        ]
         for body, _, vel in self._bodies:
             pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
             parts += pos

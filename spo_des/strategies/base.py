@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from spo_des.cache import EdgeCache, Entry
+from spo_des.constants import CONTROL_RATE_HZ
 from spo_des.messages import Chunk
 from spo_des.models.protocols import FloatArray
 from spo_des.strategies.params import NoParams
@@ -81,7 +82,7 @@ class EdgeView:
     request_timeout_us: int
     is_outstanding: Callable[[], bool]
     last_request_us: Callable[[], int]
-    tick_us: int = 20_000  # Δt
+    tick_us: int = round(1_000_000 / CONTROL_RATE_HZ)  # Δt (µs)
     current_tick: Callable[[], int] = _tick_zero  # index of the tick being decided
 
 
