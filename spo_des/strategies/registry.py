@@ -86,11 +86,6 @@ def strategy_params(name: str) -> tuple[ParamSpec, ...]:
     return param_specs(resolve_strategy(name).Params)
 
 
-def make_params(name: str, values: dict[str, Any]) -> Any:
-    """The strategy's frozen parameter object from checked ``values`` (a scenario's)."""
-    return resolve_strategy(name).Params(**values)
-
-
 def make_strategy(name: str, values: dict[str, Any], view: Any) -> Strategy:
     """The strategy ``name`` with its scenario parameters."""
     cls = resolve_strategy(name)
