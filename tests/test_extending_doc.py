@@ -64,6 +64,15 @@ def test_the_docs_strategy_runs_from_its_scenario_file(written: Path):
     assert set(results.ticks["strategy"]) == {"nftc", "aged"}
 
 
+def test_the_docs_strategy_gives_the_same_bytes_in_worker_processes(written: Path):
+    """Spawned workers import the strategy by its path too; the bytes do not depend on jobs."""
+    alone = spo_des.run("age_limit.yaml", SMALL, jobs=1, out=written / "one")
+    spread = spo_des.run("age_limit.yaml", SMALL, jobs=2, out=written / "two")
+    assert spread.failures == []
+    for name in ("episodes.parquet", "ticks.parquet"):
+        assert (alone.folder / name).read_bytes() == (spread.folder / name).read_bytes()
+
+
 def test_the_docs_model_runs_from_its_scenario_file(written: Path):
     results = spo_des.run("kinematic.yaml", SMALL, jobs=1, out=written / "out")
     episodes = results.episodes
