@@ -14,13 +14,13 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from spo_des.network.config import NetworkConfig, OutagesConfig, parse_network, parse_outages
 from spo_des.scenario import resolve
 from spo_des.scenario.document import TOP, read_document
 from spo_des.scenario.errors import Origins, ScenarioError
 from spo_des.scenario.events import Event, parse_events
-from spo_des.scenario.fields import FieldError, Fields, describe
 from spo_des.scenario.overrides import apply_overrides
 from spo_des.scenario.sections import (
     CloudConfig,
@@ -38,11 +38,7 @@ from spo_des.scenario.sections import (
 )
 from spo_des.scenario.strategies import StrategySpec, parse_strategies
 from spo_des.scenario.sweep import Sweep, SweepPoint, blame, expand, parse_sweep
-
-if TYPE_CHECKING:
-    # Imported for real inside _build: the network parsers import spo_des.scenario.fields,
-    # and so this package, first.
-    from spo_des.network.config import NetworkConfig, OutagesConfig
+from spo_des.schema.fields import FieldError, Fields, describe
 
 TOP_LEVEL_FIELDS = (
     "name", "description", "task", "control", "network", "outages", "events", "cloud",
@@ -142,9 +138,21 @@ def load_scenario(path: Path, overrides: Sequence[str] = ()) -> Scenario:
     return scenario
 
 
-def parse_scenario(document: Mapping[str, Any], *, source: str, base_dir: Path) -> Scenario:
-    """Validate a scenario document already in memory (errors carry no line numbers)."""
-    scenario = _validate(copy.deepcopy(dict(document)), source, Path(base_dir), Origins(source))
+def parse_scenario(
+    document: Mapping[str, Any],
+    *,
+    source: str,
+    base_dir: Path,
+    overrides: Sequence[str] = (),
+) -> Scenario:
+    """Validate a scenario document already in memory (errors carry no line numbers).
+
+    ``overrides`` are applied as ``load_scenario`` applies them (errors name ``--set``).
+    """
+    written = copy.deepcopy(dict(document))
+    origins = Origins(source)
+    apply_overrides(written, overrides, origins)
+    scenario = _validate(written, source, Path(base_dir), origins)
     scenario.points()
     return scenario
 
@@ -186,8 +194,6 @@ def _header(fields: Fields, source: str) -> tuple[str, str]:
 
 
 def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origins) -> Scenario:
-    from spo_des.network.config import parse_network, parse_outages
-
     top = Fields(document, "")
     _check_top_level(top)
     name, description = _header(top, source)
@@ -198,6 +204,9 @@ def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origi
     events = parse_events(top, push_targets)
     cloud = parse_cloud(top.mapping("cloud"))
     model = parse_model(top.mapping("model"), base_dir)
+    if model.factory is not None:
+        at = origins.find("model.factory")
+        model = dataclasses.replace(model, factory_at=(at.file, at.line))
     edge = parse_edge(top.mapping("edge"))
     drift = parse_drift(top.mapping("drift"), push_targets)
     strategies = parse_strategies(top)
