@@ -26,13 +26,14 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import time
 import traceback
 import uuid
 from collections.abc import Iterator, Sequence
 
 import dask
 from dask.typing import Key
-from distributed import Client, Future, LocalCluster, as_completed
+from distributed import Client, Future, LocalCluster, wait
 from distributed.scheduler import KilledWorker
 
 from spo_des.dask_worker import EpisodeResourcesPlugin, run_job, started_topic
@@ -92,14 +93,22 @@ class _Tasks:
         # still both run, not be deduplicated.
         futures = self.client.map(run_job, list(jobs), plugin_name=self.plugin_name, pure=False)
         self.jobs = {future.key: job for future, job in zip(futures, jobs, strict=True)}
-        finished = as_completed(futures)
-        for future in finished:
-            job = self.jobs.pop(future.key)
-            outcome = self.outcome(future, job)
-            if outcome is None:
-                finished.add(self.submit_again(job))
-            else:
-                yield outcome
+        pending: set[Future] = set(futures)
+        watch = _NoWorkerWatch(self.client)
+        while pending:
+            try:
+                done, not_done = wait(list(pending), timeout=POLL_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                watch.check(len(pending), len(self.dead_in_a_row))
+                continue
+            pending = set(not_done)
+            for future in sorted(done, key=lambda f: str(f.key)):
+                job = self.jobs.pop(future.key)
+                outcome = self.outcome(future, job)
+                if outcome is None:
+                    pending.add(self.submit_again(job))
+                else:
+                    yield outcome
 
     def outcome(self, future: Future, job: EpisodeJob) -> Outcome | None:
         """What ``future`` settles, or None if it died innocent and must run again."""
@@ -142,6 +151,41 @@ class _Tasks:
                 f"{len(self.dead_in_a_row)} Dask workers died in a row without returning an"
                 f" episode (last: {worker}); stopping the run. The episodes committed so"
                 " far are kept (--resume); see the workers' logs"
+            )
+
+
+#: How long ``_Tasks.run`` waits for a finished episode before it looks at the workers.
+POLL_S = 2.0
+#: A run whose cluster has had no live worker for this long stops with an error: workers
+#: that die faster than their nannies restart them, or a scheduler whose workers all
+#: left, would otherwise leave the run waiting for ever (seen once, on a loaded machine,
+#: in the killed-worker test). An adaptive cluster scaling up from zero has this long.
+NO_WORKER_GRACE_S = 120.0
+
+
+class _NoWorkerWatch:
+    """Raises once the scheduler has reported no worker for ``NO_WORKER_GRACE_S``.
+
+    Host time, read between episodes by the run's driver, never inside a simulation.
+    """
+
+    def __init__(self, client: Client) -> None:
+        self.client = client
+        self.since: float | None = None
+
+    def check(self, unfinished: int, died: int) -> None:
+        if self.client.scheduler_info().get("workers"):
+            self.since = None
+            return
+        now = time.monotonic()
+        if self.since is None:
+            self.since = now
+        elif now - self.since >= NO_WORKER_GRACE_S:
+            raise WorkersKeepDying(
+                f"no Dask worker has been alive for {NO_WORKER_GRACE_S:.0f} s with {unfinished}"
+                f" episode(s) unfinished ({died} worker(s) died since the last episode"
+                " returned); stopping the run. The episodes committed so far are kept"
+                " (--resume); see the workers' logs"
             )
 
 

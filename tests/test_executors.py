@@ -157,10 +157,13 @@ def test_dask_workers_that_keep_dying_stop_the_run(jobs, monkeypatch):
     stops with a clear error."""
     monkeypatch.setenv(KILL_EPISODE_ENV, ",".join(job.key.name for job in jobs))
     outcomes = []
-    with pytest.raises(WorkersKeepDying, match=f"{MAX_DEATHS_IN_A_ROW} Dask workers died"):
+    # Either the deaths are counted, or (if the nannies stop restarting the worker) the
+    # cluster is left without one: both stop the run with a clear error, neither hangs.
+    stop = f"{MAX_DEATHS_IN_A_ROW} Dask workers died|no Dask worker has been alive"
+    with pytest.raises(WorkersKeepDying, match=stop):
         for outcome in DaskCluster(1).run(jobs * 2):  # 8 jobs, all fatal
             outcomes.append(outcome)
-    assert len(outcomes) == MAX_DEATHS_IN_A_ROW - 1
+    assert len(outcomes) <= MAX_DEATHS_IN_A_ROW - 1
     assert all(error.startswith("WorkerDied: the Dask worker") for *_, error in outcomes)
 
 
@@ -175,3 +178,18 @@ def test_make_executor_picks_by_name_and_count():
         make_executor("ray", 2)
     with pytest.raises(ValueError, match="--scheduler needs --executor dask"):
         make_executor("local", 2, "tcp://10.0.0.1:8786")
+
+
+def test_a_dask_run_left_without_workers_stops_instead_of_waiting(jobs, monkeypatch):
+    """A scheduler with no worker at all (none started, or every one gone): once the
+    grace period has passed with no worker, the run stops with a clear error."""
+    from distributed import Client, LocalCluster
+
+    from spo_des import dask_run
+
+    monkeypatch.setattr(dask_run, "NO_WORKER_GRACE_S", 0.0)
+    monkeypatch.setattr(dask_run, "POLL_S", 0.2)
+    cluster = LocalCluster(n_workers=0, processes=False, dashboard_address=None)
+    stop = pytest.raises(WorkersKeepDying, match="no Dask worker has been alive")
+    with cluster, Client(cluster) as client, stop:
+        list(dask_run.run_on_dask(client, jobs))
