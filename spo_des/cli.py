@@ -176,7 +176,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from spo_des.executors import WorkersKeepDying, make_executor
+    from spo_des.executors import WorkersKeepDying
+    from spo_des.launch import make_executor
     from spo_des.scenario import load_scenario
     from spo_des.study import default_run_dir, latest_run_dir, run_scenario
 
@@ -299,9 +300,11 @@ def _validate(args: argparse.Namespace) -> int:
 def _list() -> int:
     from spo_des.robot import TASKS
     from spo_des.strategies import STRATEGIES
+    from spo_des.strategies.registry import listing
 
     print("tasks:      " + ", ".join(sorted(TASKS)))
     print("strategies: " + ", ".join(STRATEGIES))
+    print(listing())
     files = sorted(SCENARIO_DIR.glob("*.yaml"))
     print(
         "scenarios:  "

@@ -37,7 +37,7 @@ from spo_des.models.protocols import FloatArray
 from spo_des.resources import EpisodeResources
 from spo_des.results import EPISODE_SCHEMA
 from spo_des.robot import World
-from spo_des.snapshot import Camera, colour_objects, render_world
+from spo_des.robot.camera import Camera, colour_objects, render_world
 
 LOG = logging.getLogger(__name__)
 Image = NDArray[np.uint8]

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spo_des.constants import N_ARM_JOINTS
 from spo_des.models.protocols import FloatArray
 from spo_des.robot import panda
 from spo_des.robot.geometry import from_euler, rotation_error
@@ -55,7 +56,7 @@ class CartesianController:
         self._rest = np.asarray(panda.HOME_Q)
         self._limit = panda.ARM_VEL_LIMIT * gains.vel_limit_fraction
         self._damping_eye = (gains.damping**2) * np.eye(6)
-        self._eye_arm = np.eye(panda.N_ARM)
+        self._eye_arm = np.eye(N_ARM_JOINTS)
 
     def joint_velocities(
         self,
@@ -84,7 +85,7 @@ class CartesianController:
         jac = self.kinematics.jacobian(q)
         # J⁺ = Jᵀ(JJᵀ + λ²I)⁻¹, and (JJᵀ + λ²I) is symmetric, so J⁺ = solve(·, J)ᵀ.
         pinv = np.linalg.solve(jac @ jac.T + self._damping_eye, jac).T
-        null = (self._eye_arm - pinv @ jac) @ (g.null_gain_per_s * (self._rest - q[:7]))
+        null = (self._eye_arm - pinv @ jac) @ (g.null_gain_per_s * (self._rest - q[:N_ARM_JOINTS]))
         dq = pinv @ twist + null
         # Uniform scaling keeps the Cartesian direction when a joint would saturate.
         ratio = np.max(np.abs(dq) / self._limit)

@@ -10,15 +10,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from spo_des.scenario.fields import FieldError, Fields, check_number, check_string, join
-from spo_des.scenario.files import special_problem
+from spo_des.constants import CONTROL_RATE_HZ, N_ARM_JOINTS, PHYSICS_SUBSTEPS
+from spo_des.schema.fields import FieldError, Fields, check_number, check_string, join
+from spo_des.schema.files import special_problem
 from spo_des.units import s_to_us
 
-MODEL_KINDS = ("oracle", "learned")
+MODEL_KINDS = ("oracle", "learned", "python")
 VERIFY_ALIGNMENTS = ("pre", "post")
 SAFE_STOPS = ("zero_velocity", "jerk_limited")
 CALIBRATION_KINDS = ("state", "residual")
-N_ARM_JOINTS = 7
 # Franka Emika Panda joint limits, from the Franka Control Interface documentation
 # ("Robot and interface specifications", joint-space limits q̈_max and q⃛_max).
 PANDA_ACCEL_RAD_S2 = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
@@ -29,8 +29,8 @@ PANDA_JERK_RAD_S3 = (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0)
 class ControlConfig:
     """The edge control loop (design.md §2.3) and the episode caps (design.md §5.1)."""
 
-    rate_hz: float = 50.0
-    physics_substeps: int = 5
+    rate_hz: float = CONTROL_RATE_HZ
+    physics_substeps: int = PHYSICS_SUBSTEPS
     max_steps: int = 600
     time_limit_s: float = 120.0
 
@@ -56,7 +56,7 @@ class CloudConfig:
     base_ms: float = 10.0
     per_step_ms: float = 2.0
     spread: float = 0.0
-    # A fleet served by this cloud (spo_des/fleet.py): robots, each with its own world,
+    # A fleet served by this cloud (spo_des/assembly.py): robots, each with its own world,
     # task seed and links; shared_outages puts them in one cell (one outage schedule).
     robots: int = 1
     shared_outages: bool = False
@@ -83,11 +83,14 @@ class TrainSpec:
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """Policy and world model on the cloud: the oracle, or a learned checkpoint."""
+    """Policy and world model on the cloud: the oracle, a learned checkpoint, or your own."""
 
     kind: str = "oracle"
     checkpoint: str | None = None  # absolute, resolved against the scenario's folder
     train: TrainSpec | None = None  # learned only: train the checkpoint if it is missing
+    factory: str | None = None  # python only: 'package.module:make_models' or an entry point
+    #: Where ``factory`` was written (file, line), for errors found when it is called.
+    factory_at: tuple[str, int | None] | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)
@@ -157,8 +160,8 @@ class ReportConfig:
 
 def parse_control(fields: Fields) -> ControlConfig:
     config = ControlConfig(
-        rate_hz=fields.number("rate_hz", 50.0, min=0, min_exclusive=True, max=10_000),
-        physics_substeps=fields.integer("physics_substeps", 5, min=1, max=1_000),
+        rate_hz=fields.number("rate_hz", CONTROL_RATE_HZ, min=0, min_exclusive=True, max=10_000),
+        physics_substeps=fields.integer("physics_substeps", PHYSICS_SUBSTEPS, min=1, max=1_000),
         max_steps=fields.integer("max_steps", 600, min=1, max=10_000_000),
         time_limit_s=fields.number("time_limit_s", 120.0, min=0, min_exclusive=True, max=86_400),
     )
@@ -200,6 +203,16 @@ def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
     train = _parse_train(fields)
     if train is not None and kind != "learned":
         raise FieldError(fields.child("train"), "only a learned model can be trained")
+    factory = fields.string("factory") if kind == "python" else fields.optional_string("factory")
+    if factory is not None and kind != "python":
+        raise FieldError(fields.child("factory"), "only a model of kind python has a factory")
+    if factory is not None:
+        from spo_des.models.factory import ModelFactoryError, resolve_factory
+
+        try:
+            resolve_factory(factory)
+        except ModelFactoryError as error:
+            raise FieldError(fields.child("factory"), str(error)) from None
     checkpoint: str | None = None
     if written is not None:
         path = Path(written).expanduser()
@@ -211,7 +224,7 @@ def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
             raise FieldError(fields.child("checkpoint"), problem)
         checkpoint = str(path)
     fields.finish()
-    return ModelConfig(kind, checkpoint, train)
+    return ModelConfig(kind, checkpoint, train, factory)
 
 
 #: DAgger rounds a ``train.betas`` list may ask for (each round collects and retrains).
