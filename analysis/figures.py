@@ -16,7 +16,7 @@ import pandas as pd
 from spo_des.analysis import plotting as pl
 from spo_des.analysis import traces
 from spo_des.analysis.load import Results
-from spo_des.analysis.tables import METRIC_BY_COLUMN, METRICS
+from spo_des.analysis.tables import METRIC_BY_COLUMN
 
 
 class FigureFile(NamedTuple):
@@ -113,7 +113,11 @@ def sweep_axis(results: Results) -> tuple[str, dict[int, float], bool]:
     return "sweep point", {p: float(p) for p in results.points}, False
 
 
-SWEPT = [*(m.column for m in METRICS), "success_rate"]
+#: The sweep figure's nine panels (the deviations in metres are in the tables).
+SWEPT = [
+    "sim_time_s", "idle_s", "hit_rate", "mean_K", "pred_discarded", "e_max",
+    "staleness_p99_ms", "bytes_down", "success_rate",
+]  # fmt: skip
 
 
 def sweep_figure(table: pd.DataFrame, results: Results, colours: dict[str, Any]) -> Any:

@@ -35,6 +35,11 @@ METRICS: list[Metric] = [
         "pred_discarded", "discarded predictions", "steps", True, "number of discarded predictions"
     ),
     Metric("e_max", "max tracking error", "", True),
+    # Predicted vs observed position of each executed cached action (spo_des/deviation.py):
+    # the tube's bound in metres, which e (a whitened number) does not give.
+    Metric("dev_ee_max_m", "max end-effector deviation", "m", True),
+    Metric("dev_obj_max_m", "max object deviation", "m", True),
+    Metric("dev_p95_m", "p95 position deviation", "m", True),
     Metric("staleness_p99_ms", "p99 staleness", "ms", True),
     Metric("bytes_down", "downlink traffic", "bytes", True),
 ]

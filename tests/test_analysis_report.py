@@ -22,6 +22,7 @@ import yaml
 from PIL import Image
 
 from spo_des.analysis import holm, load, write_report, write_summary
+from spo_des.analysis.tables import METRICS
 from spo_des.results import EPISODE_SCHEMA, FAILURE_SCHEMA, TICK_SCHEMA
 
 DT_S = 0.05
@@ -243,7 +244,7 @@ def test_paired_difference_has_the_right_sign(reported: Path) -> None:
     assert set(table["baseline"]) == {"blocking", "nftc"}
     pairs = sorted(set(zip(table["baseline"], table["strategy"], strict=True)))
     assert pairs == [("blocking", "nftc"), ("blocking", "spo"), ("nftc", "spo")]
-    assert len(table) == 2 * 3 * 8  # points × comparisons × metrics
+    assert len(table) == 2 * 3 * len(METRICS)  # points × comparisons × metrics
     for _, family in table.groupby("metric"):  # Holm within each metric's 6 comparisons
         expected = holm(family["p_value"].to_numpy())
         np.testing.assert_allclose(family["p_holm"], expected, rtol=1e-9, equal_nan=True)
