@@ -13,7 +13,7 @@ from collections.abc import Callable
 from typing import Any
 
 from spo_des.models.protocols import Policy, WorldModel
-from spo_des.plugins import PluginError, describe_object, entry_point, is_import_path, load_object
+from spo_des.plugins import PluginError, describe_object, find
 
 MODEL_GROUP = "spo_des.models"
 
@@ -25,11 +25,7 @@ class ModelFactoryError(PluginError):
 def resolve_factory(name: str) -> Callable[..., Any]:
     """The model factory ``name`` stands for: an import path or an entry point's name."""
     try:
-        found = (
-            load_object(name, "make_models")
-            if is_import_path(name)
-            else entry_point(MODEL_GROUP, name)
-        )
+        found = find(name, MODEL_GROUP, "make_models")
     except PluginError as error:
         raise ModelFactoryError(str(error)) from None
     if found is None:

@@ -58,6 +58,13 @@ def entry_point(group: str, name: str) -> Any | None:
     return None
 
 
+def find(name: str, group: str, what: str) -> Any | None:
+    """What ``name`` stands for: the object at an import path (``what`` names the
+    attribute in the error's example), or what is registered under it in entry-point
+    ``group``; None if no entry point has that name."""
+    return load_object(name, what) if is_import_path(name) else entry_point(group, name)
+
+
 def describe_object(value: object) -> str:
     """What a found object is, for an error message."""
     if isinstance(value, type):

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from spo_des.plugins import PluginError, describe_object, entry_point, is_import_path, load_object
+from spo_des.plugins import PluginError, describe_object, find
 from spo_des.strategies.async_inference import AsyncThreshold
 from spo_des.strategies.base import Strategy
 from spo_des.strategies.blocking import Blocking
@@ -54,11 +54,7 @@ def resolve_strategy(name: str) -> type[Strategy]:
     if name in STRATEGIES:
         return STRATEGIES[name]
     try:
-        found = (
-            load_object(name, "StrategyClass")
-            if is_import_path(name)
-            else entry_point(STRATEGY_GROUP, name)
-        )
+        found = find(name, STRATEGY_GROUP, "StrategyClass")
     except PluginError as error:
         raise NotAStrategy(str(error)) from None
     if found is None:
