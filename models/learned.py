@@ -146,6 +146,11 @@ class CommandLayer(Protocol):
     def command_action(self, states: FloatArray, commands: FloatArray) -> FloatArray: ...
 
 
+def command_layer(task: Any, head: str) -> CommandLayer | None:
+    """The joint-space layer a policy of ``head`` acts through: the task's, or none."""
+    return task if head == "cartesian" else None
+
+
 class LearnedPolicy:
     """``Policy``: the policy MLP, batched; float64 in and out.
 
@@ -277,6 +282,6 @@ def load_learned(
             f"is not one of {POLICY_HEADS} for this task"
         )
     view = _view_for(policy_net, task, card, folder)
-    policy = LearnedPolicy(policy_net, view, task if head == "cartesian" else None)
+    policy = LearnedPolicy(policy_net, view, command_layer(task, head))
     world_model = LearnedWorldModel(load_mlp(folder / WORLD_MODEL_FILE))
     return policy, world_model

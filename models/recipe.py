@@ -26,7 +26,13 @@ import pyarrow.compute as pc
 
 from spo_des.models.dagger import DaggerConfig, episode_successes, run_round
 from spo_des.models.demonstrations import CollectConfig, Demonstrations, from_table, to_table
-from spo_des.models.learned import POLICY_HEADS, LearnedPolicy, PolicyView, encode_command
+from spo_des.models.learned import (
+    POLICY_HEADS,
+    LearnedPolicy,
+    PolicyView,
+    command_layer,
+    encode_command,
+)
 from spo_des.models.mlp import NormalisedMLP
 from spo_des.models.training import FitResult, TrainConfig, fit, split_by_episode
 from spo_des.robot import Task, World
@@ -67,8 +73,7 @@ def policy_targets(task: Task, head: str, demos: Demonstrations) -> np.ndarray:
 
 def policy_of(model: NormalisedMLP, task: Task, head: str, view: str) -> LearnedPolicy:
     """The ``Policy`` that drives the world with ``model`` under ``head`` and ``view``."""
-    layer = task if head == "cartesian" else None
-    return LearnedPolicy(model, PolicyView(task, view), layer)
+    return LearnedPolicy(model, PolicyView(task, view), command_layer(task, head))
 
 
 def train_policy(
