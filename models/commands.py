@@ -14,6 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from spo_des.models.chunk_dagger import ChunkDaggerConfig
 from spo_des.models.dagger import DaggerConfig
 from spo_des.models.demonstrations import CollectConfig, write_demonstrations
 from spo_des.models.demonstrations import collect as collect_table
@@ -62,6 +63,10 @@ def train(args: argparse.Namespace) -> int:
     if args.epochs is not None:
         config = replace(config, max_epochs=args.epochs)
     episodes = args.episodes if args.episodes is not None else TrainRequest.episodes
+    if args.chunk_rounds < 0:
+        message = f"error: --chunk-rounds: expected 0 or more, got {args.chunk_rounds}"
+        print(message, file=sys.stderr)
+        raise SystemExit(2)
     request = TrainRequest(
         task=args.task,
         out=args.out if args.out is not None else CHECKPOINT_ROOT / args.task,
@@ -73,6 +78,7 @@ def train(args: argparse.Namespace) -> int:
         dagger=_dagger(args),
         policy_head=args.policy_head,
         policy_view=args.policy_view,
+        chunk=replace(ChunkDaggerConfig(), rounds=args.chunk_rounds),
     )
     if args.one_step:
         request = replace(request, multistep=None)
@@ -122,6 +128,7 @@ def ensure_checkpoint(scenario: Any) -> None:
         dagger=replace(DaggerConfig(), betas=spec.betas, episodes_per_round=spec.round_episodes),
         policy_head=spec.policy_head,
         policy_view=spec.policy_view,
+        chunk=replace(ChunkDaggerConfig(), rounds=spec.chunk_rounds),
     )
     if not spec.unrolled:
         request = replace(request, multistep=None)

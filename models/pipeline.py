@@ -19,6 +19,7 @@ import numpy as np
 
 from spo_des.constants import CONTROL_DT_S, PHYSICS_SUBSTEPS
 from spo_des.models import learned
+from spo_des.models.chunk_dagger import ChunkDaggerConfig, train_on_chunks
 from spo_des.models.dagger import DaggerConfig
 from spo_des.models.demonstrations import FILE_NAME as DEMONSTRATIONS_FILE
 from spo_des.models.demonstrations import (
@@ -33,7 +34,7 @@ from spo_des.models.evaluation import evaluate
 from spo_des.models.mlp import save_mlp
 from spo_des.models.model_card import plot_open_loop
 from spo_des.models.multistep import MultiStepConfig, MultiStepResult, fit_multistep
-from spo_des.models.recipe import PolicyRun, train_policy
+from spo_des.models.recipe import PolicyRun, expert_targets, policy_of, train_policy
 from spo_des.models.training import FitResult, TrainConfig, fit
 from spo_des.robot import World, make_task
 from spo_des.storage import atomic_write_json, read_table
@@ -87,6 +88,8 @@ class TrainRequest:
     policy_view: str = "egocentric"
     #: ``None``: the one-step world model is kept (the ablation's other arm).
     multistep: MultiStepConfig | None = field(default_factory=MultiStepConfig)
+    #: The policy's rounds on the world model's predicted states (``rounds = 0``: none).
+    chunk: ChunkDaggerConfig = field(default_factory=ChunkDaggerConfig)
 
 
 @dataclass
@@ -125,6 +128,7 @@ def build_checkpoint(request: TrainRequest, make_bar: BarFactory | None = None) 
         data = from_table(policy_run.table)
         write_demonstrations(tmp, policy_run.table)
         worlds = _train_world_model(request, data, policy_run.validation, calibration, make_bar)
+        policy_run = _train_on_chunks(request, policy_run, data, worlds, world, make_bar)
         save_mlp(policy_run.fit.model, tmp / learned.POLICY_FILE)
         save_mlp(worlds.final.model, tmp / learned.WORLD_MODEL_FILE)
         atomic_write_json(tmp / learned.CALIBRATION_FILE, calibration.to_json())
@@ -196,6 +200,38 @@ def _train_world_model(
     if bar:
         bar.close()
     return WorldModelRun(one_step, unrolled)
+
+
+def _train_on_chunks(
+    request: TrainRequest,
+    policy_run: PolicyRun,
+    data: Demonstrations,
+    worlds: WorldModelRun,
+    world: World,
+    make_bar: BarFactory | None,
+) -> PolicyRun:
+    """The DAgger policy, fine-tuned on the final world model's predicted chunk states."""
+    # ``max_epochs`` caps every fit of the run, the chunk rounds' included.
+    chunk = replace(request.chunk, epochs=min(request.chunk.epochs, request.config.max_epochs))
+    if chunk.rounds == 0:
+        return policy_run
+    task, head, view = world.task, request.policy_head, request.policy_view
+    bar = make_bar("train policy (chunks)", chunk.rounds, "round") if make_bar else None
+    run = train_on_chunks(
+        policy_run.fit,
+        learned.LearnedWorldModel(worlds.final.model),
+        learned.PolicyView(task, view),
+        lambda model: policy_of(model, task, head, view),
+        lambda states: expert_targets(task, head, states),
+        data,
+        policy_run.validation,
+        chunk,
+        replace(request.config, seed=request.seed),
+        bar.update if bar else None,
+    )
+    if bar:
+        bar.close()
+    return replace(policy_run, fit=run.fit, chunk_rounds=run.rounds)
 
 
 def _collect_config(request: TrainRequest) -> CollectConfig:
@@ -277,6 +313,7 @@ def _card(
         "training": {**asdict(config), "torch": torch.__version__,
                      "torch_threads": 1, "python": platform.python_version()},
         "dagger": {**asdict(request.dagger), "rounds": policy_run.rounds},
+        "chunk_dagger": {**asdict(request.chunk), "per_round": policy_run.chunk_rounds},
         "policy": {
             **_fit_summary(policy_run.fit, POLICY_INPUTS[request.policy_view],
                            POLICY_TARGETS[request.policy_head]),

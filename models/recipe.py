@@ -8,6 +8,8 @@
 4. The world model on every row (demonstrations and the learner's own rollouts):
    a one-step fit of normalised state changes, then the unrolled multi-step loss
    (``multistep.py``) with the tube's weights.
+5. The policy fine-tuned on the final world model's predicted chunk states, labelled by
+   the expert (``chunk_dagger.py``, run by ``pipeline.build_checkpoint``).
 
 Which episodes are held out for validation is decided per round and never changes, so
 the early-stopping signal of a later round still measures unseen scenes.
@@ -55,6 +57,8 @@ class PolicyRun:
     table: pa.Table
     validation: np.ndarray
     rounds: list[dict[str, Any]] = field(default_factory=list)
+    #: ``chunk_dagger.train_on_chunks``'s rounds, when ``fit`` came from them.
+    chunk_rounds: list[dict[str, Any]] = field(default_factory=list)
 
 
 def policy_targets(task: Task, head: str, demos: Demonstrations) -> np.ndarray:
@@ -66,8 +70,16 @@ def policy_targets(task: Task, head: str, demos: Demonstrations) -> np.ndarray:
     """
     if head == "joint":
         return demos.label
+    return expert_targets(task, head, demos.state)
+
+
+def expert_targets(task: Task, head: str, states: np.ndarray) -> np.ndarray:
+    """The policy network's target at any ``states``, from the expert (a pure function of
+    the state): its action for ``joint``, its encoded Cartesian command for ``cartesian``."""
+    if head == "joint":
+        return task.expert(states)
     if head == "cartesian":
-        return encode_command(task.expert_command(demos.state))
+        return encode_command(task.expert_command(states))
     raise ValueError(f"policy head must be one of {POLICY_HEADS}, got {head!r}")
 
 

@@ -35,6 +35,7 @@ model:
     max_epochs: 40     # early stopping (patience 6) usually ends both models sooner
     betas: [0.5, 0.2, 0.0, 0.0]   # DAgger: the expert's per-tick share in each round
     round_episodes: 20             # learner-driven episodes per round
+    chunk_rounds: 2                # then the policy on the world model's predicted chunk states
     unrolled: true                 # world model fine-tuned on the 10-step tube loss
     policy_head: cartesian   # the MLP outputs the gripper's twist; the expert's DLS layer maps it to joints
     policy_view: egocentric  # offsets, heights, tilts, fingers: no absolute x, y, yaw or joints

@@ -120,6 +120,12 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--one-step", action="store_true", help="keep the one-step world model (no unrolled loss)"
     )
+    train.add_argument(
+        "--chunk-rounds",
+        type=int,
+        default=2,
+        help="rounds of the policy on the world model's predicted chunk states (0 = none)",
+    )
     sub.add_parser(
         "bench",
         help="real-time factor and kernel overhead (make bench); `spo-des bench --help`",

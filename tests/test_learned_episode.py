@@ -64,6 +64,9 @@ def test_prepare_models_trains_a_missing_checkpoint(trained: Any) -> None:
     assert card["policy"]["sizes"] == [10 + 10 + 3 + 3 * 3 + 2 + 1, 512, 512, 512, 7]
     assert card["world_model"]["sizes"] == [54, 512, 512, 512, 46]
     assert card["policy"]["epochs"] == card["world_model"]["epochs"] == 2
+    # The policy's last fits were the chunk rounds on the world model's predicted states.
+    rounds = card["chunk_dagger"]["per_round"]
+    assert [r["round"] for r in rounds] == [1, 2] and all(r["rows"] > 0 for r in rounds)
     assert card["open_loop"]["horizon"] == list(range(1, 11))
     assert sorted(card["open_loop"]["components"]) == sorted(
         ["joint_pos", "joint_vel", "fingers", "finger_vel", "ee_pose", "gripper_cmd",

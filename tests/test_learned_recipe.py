@@ -10,9 +10,21 @@ import pyarrow as pa
 import pytest
 import torch
 
+from spo_des.models.chunk_dagger import (
+    ChunkDaggerConfig,
+    ChunkDaggerRun,
+    predicted_states,
+    train_on_chunks,
+)
 from spo_des.models.dagger import DaggerConfig, run_round
 from spo_des.models.demonstrations import CollectConfig, collect, from_table
-from spo_des.models.learned import LearnedPolicy, PolicyView, decode_command, encode_command
+from spo_des.models.learned import (
+    LearnedPolicy,
+    LearnedWorldModel,
+    PolicyView,
+    decode_command,
+    encode_command,
+)
 from spo_des.models.mlp import NetSpec, NormalisedMLP, Normaliser, build_net
 from spo_des.models.multistep import (
     MultiStepConfig,
@@ -22,7 +34,7 @@ from spo_des.models.multistep import (
     multistep_loss,
     window_starts,
 )
-from spo_des.models.recipe import policy_of, policy_targets, train_policy
+from spo_des.models.recipe import expert_targets, policy_of, policy_targets, train_policy
 from spo_des.models.training import TrainConfig, fit, split_by_episode
 from spo_des.robot import World, make_task
 
@@ -242,3 +254,46 @@ def test_a_command_decodes_back_and_an_extreme_output_stays_finite() -> None:
     huge = decode_command(np.array([[1e6, -1e6, 0.0, 1e6, 0.0, -1e6, 1.0]]))
     assert np.all(np.isfinite(huge))
     assert np.allclose(np.abs(huge[0, [0, 1, 3, 5]]), [1.0, 1.0, 3.0, 3.0])
+
+
+def test_a_chunk_round_teaches_the_policy_the_experts_answers_on_predicted_states(
+    world: World, table: pa.Table
+) -> None:
+    """``train_on_chunks`` adds the world model's predicted states, labelled by the expert
+    (a pure function of the state), and the fine-tuned policy is closer to the expert on
+    them; the round is a pure function of its inputs."""
+    task = world.task
+    demos = from_table(table)
+    train, validation = split_by_episode(demos.episode, 0.25, 0)
+    view = PolicyView(task, "egocentric")
+    targets = encode_command(task.expert_command(demos.state))
+    start = fit(view(demos.state), targets, train, validation, SMALL)
+    inputs = np.concatenate([demos.state, demos.action], axis=1)
+    model = fit(inputs, demos.next_state - demos.state, train, validation, SMALL).model
+    world_model = LearnedWorldModel(model)
+    config = ChunkDaggerConfig(rounds=1, starts=10**6, horizon=4, epochs=3, patience=3)
+
+    def run() -> ChunkDaggerRun:
+        return train_on_chunks(
+            start, world_model, view,
+            lambda m: policy_of(m, task, "cartesian", "egocentric"),
+            lambda s: expert_targets(task, "cartesian", s),
+            demos, validation, config, SMALL,
+        )  # fmt: skip
+
+    first, second = run(), run()
+    a, b = first.fit.model.net.state_dict(), second.fit.model.net.state_dict()
+    assert all(torch.equal(a[name], b[name]) for name in a)
+    # Every training row that is not a hold starts a chunk: 3 planned states each.
+    starts = demos.state[train & ~demos.hold]
+    assert first.rounds[0]["rows"] == 3 * len(starts)
+    planned = predicted_states(
+        policy_of(start.model, task, "cartesian", "egocentric"), world_model, starts, 4
+    )
+    assert planned.shape == (3 * len(starts), task.d_s)
+    wanted = encode_command(task.expert_command(planned))
+
+    def error(net: NormalisedMLP) -> float:
+        return float(np.mean((net(view(planned)) - wanted)[:, :6] ** 2))
+
+    assert error(first.fit.model) < 0.8 * error(start.model)

@@ -75,6 +75,8 @@ class TrainSpec:
     #: DAgger: the expert's per-tick share in each learner-driven round (() = BC only).
     betas: tuple[float, ...] = (0.5, 0.2, 0.0, 0.0)
     round_episodes: int = 20  # learner-driven episodes per DAgger round
+    #: Rounds of the policy on the world model's predicted chunk states (0: none).
+    chunk_rounds: int = 2
     unrolled: bool = True  # fine-tune the world model on the 10-step unrolled loss
     policy_head: str = "cartesian"  # the policy network's output: joint | cartesian
     policy_view: str = "egocentric"  # what the policy network reads: state | egocentric
@@ -251,6 +253,7 @@ def _parse_train(fields: Fields) -> TrainSpec | None:
         max_epochs=section.integer("max_epochs", 40, min=1, max=100_000),
         betas=_betas(section),
         round_episodes=section.integer("round_episodes", 20, min=1, max=100_000),
+        chunk_rounds=section.integer("chunk_rounds", 2, min=0, max=MAX_DAGGER_ROUNDS),
         unrolled=section.boolean("unrolled", True),
         policy_head=section.string("policy_head", "cartesian", choices=("joint", "cartesian")),
         policy_view=section.string("policy_view", "egocentric", choices=("state", "egocentric")),
