@@ -28,6 +28,7 @@ from spo_des.drift import Drift, Push, random_pushes, scenario_sensor_std
 from spo_des.edge import EdgeLimits, EdgeNode, EdgeState, RequestDesk
 from spo_des.kernel import new_environment, tick_time_us
 from spo_des.metrics import Accounting, episode_row
+from spo_des.models.prediction_noise import PredictionNoise
 from spo_des.models.protocols import FloatArray
 from spo_des.network import OutageSchedule, build_link
 from spo_des.network.path import Demux, Wire
@@ -77,9 +78,18 @@ class EpisodeOutcome:
 
 
 def make_cloud(
-    env: simpy.Environment, scenario: Any, rng: np.random.Generator, models: Any, hold: Any
+    env: simpy.Environment,
+    scenario: Any,
+    streams: Streams,
+    models: Any,
+    hold: Any,
+    weights: FloatArray,
 ) -> CloudServer:
-    """The scenario's cloud; ``models`` is (policy, world model, predict_last)."""
+    """The scenario's cloud; ``models`` is (policy, world model, predict_last).
+
+    Its service times draw from robot 0's ``cloud`` stream; a degraded oracle's errors
+    (design.md §4.8) from its ``prediction_noise`` stream, in units of ``weights``.
+    """
     cfg = scenario.cloud
     batching = None
     if cfg.batch_window_ms > 0:
@@ -91,13 +101,24 @@ def make_cloud(
         env,
         servers=cfg.servers,
         cost=InferenceCost(cfg.base_ms, cfg.per_step_ms, cfg.spread),
-        rng=rng,
+        rng=streams["cloud"],
         policy=policy,
         world_model=world_model,
         hold_action=hold,
         predict_last=predict_last,
         batching=batching,
+        prediction_noise=_prediction_noise(scenario, streams["prediction_noise"], weights),
     )
+
+
+def _prediction_noise(
+    scenario: Any, rng: np.random.Generator, weights: FloatArray
+) -> PredictionNoise | None:
+    """The degraded oracle's error, or None (no noise, or a size of 0: the oracle itself)."""
+    cfg = scenario.model.prediction_noise
+    if cfg is None or cfg.size == 0:
+        return None
+    return PredictionNoise(rng, weights, size=cfg.size, growth=cfg.growth)
 
 
 def simulate(
@@ -114,7 +135,7 @@ def simulate(
     env = new_environment()
     strategy_class = resolve_strategy(key.kind)
     alignment = strategy_class.cache_alignment or scenario.edge.verify_alignment
-    cloud = make_cloud(env, scenario, streams[0]["cloud"], (*models, alignment == "post"), hold)
+    cloud = make_cloud(env, scenario, streams[0], (*models, alignment == "post"), hold, weights)
     replies = Demux()
     cloud.out = replies
     runs: list[RobotRun] = []

@@ -10,6 +10,7 @@ import numpy as np
 import simpy
 
 from spo_des.messages import Request, as_rows, reply_to
+from spo_des.models.prediction_noise import PredictionNoise
 from spo_des.models.protocols import FloatArray, Policy, WorldModel
 from spo_des.network.path import Element, Unwired
 from spo_des.safe_stop import hold_until_rest
@@ -39,6 +40,7 @@ def rollout(
     request: Request,
     *,
     predict_last: bool,
+    noise: PredictionNoise | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """States ŝ_1..ŝ_K(+1) and actions â_1..â_K for one request (design.md §3.5).
 
@@ -47,24 +49,34 @@ def rollout(
     that ŝ_1 is the rest state the chunk will actually arrive at. A pipelined prefetch first
     rolls the observation through the actions the edge still has queued, so that ŝ_1
     is the predicted state at the hand-over tick.
+
+    ``noise`` (the degraded oracle, design.md §4.8) is added to the states the chunk
+    reports, after the rollout: the policy acts on the clean states.
     """
     state = request.observation
     if not request.rollout:
         return as_rows(state), policy.act(as_rows(state))
+    model_steps = 0  # world-model steps behind ``state``
+
+    def predict(s: FloatArray, a: FloatArray) -> FloatArray:
+        nonlocal model_steps
+        model_steps += 1
+        return world_model.step(as_rows(s), as_rows(a))[0]
+
     for queued in () if request.queued_actions is None else request.queued_actions:
-        state = world_model.step(as_rows(state), as_rows(queued))[0]
+        state = predict(state, queued)
     if request.from_hold:
-        state = hold_until_rest(
-            lambda s, a: world_model.step(as_rows(s), as_rows(a))[0], hold_action, state
-        )
-    states, actions = [state], []
+        state = hold_until_rest(predict, hold_action, state)
+    states, actions, steps = [state], [], [model_steps]
     for k in range(request.horizon):
         action = policy.act(as_rows(state))[0]
         actions.append(action)
         if k + 1 < request.horizon or predict_last:
-            state = world_model.step(as_rows(state), as_rows(action))[0]
+            state = predict(state, action)
             states.append(state)
-    return np.asarray(states), np.asarray(actions)
+            steps.append(model_steps)
+    reported = np.asarray(states) if noise is None else noise.perturb(np.asarray(states), steps)
+    return reported, np.asarray(actions)
 
 
 @dataclass(frozen=True)
@@ -116,6 +128,7 @@ class CloudServer:
         hold_action: HoldAction,
         predict_last: bool,
         batching: BatchCost | None = None,
+        prediction_noise: PredictionNoise | None = None,
     ) -> None:
         self.env = env
         self.slots = simpy.Resource(env, capacity=servers)
@@ -132,6 +145,7 @@ class CloudServer:
         self.queue_delays_us: list[int] = []  # arrival to service start, per request served
         self.batch_sizes: list[int] = []  # requests per service (all 1 without batching)
         self.batching = batching
+        self.prediction_noise = prediction_noise
         self._open: list[Entry] | None = None  # the batch collecting requests, if any
         self._waiting: dict[int, list[Request]] = {}
         self._speed_changes: list[tuple[int, float]] = []
@@ -209,6 +223,7 @@ class CloudServer:
                     self.hold_action,
                     request,
                     predict_last=self.predict_last,
+                    noise=self.prediction_noise,
                 )
                 for request in requests
             ]

@@ -8,6 +8,7 @@ ran before it in the worker (docs/design.md §4.7).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 from spo_des.models.protocols import Policy, WorldModel
@@ -51,7 +52,9 @@ class EpisodeResources:
         from spo_des.models.factory import make_models
 
         control = scenario.control
-        key = (scenario.task, control.rate_hz, control.physics_substeps, scenario.model)
+        # The degraded oracle's noise is the cloud's (design.md §4.8): same models without it.
+        model = dataclasses.replace(scenario.model, prediction_noise=None)
+        key = (scenario.task, control.rate_hz, control.physics_substeps, model)
         if key not in self._models:
             self._models[key] = make_models(scenario, self.task(scenario.task))
         return self._models[key]

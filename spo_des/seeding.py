@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-#: The components that draw random numbers, in a fixed order (the order is part of the key).
-COMPONENTS: tuple[str, ...] = ("uplink", "downlink", "outages", "drift", "cloud", "task_init")
+#: The components that draw random numbers, in a fixed order (the order is part of the key;
+#: a new component goes at the end, so every earlier stream stays what it was).
+COMPONENTS: tuple[str, ...] = (
+    "uplink", "downlink", "outages", "drift", "cloud", "task_init", "prediction_noise",
+)  # fmt: skip
 
 
 def episode_streams(seed: int, point: int, replicate: int) -> dict[str, np.random.Generator]:

@@ -145,11 +145,13 @@ def keep_swept_as_written(
 
 
 def model_document(model: ModelConfig) -> dict[str, Any]:
-    """The model section: ``factory`` only for a python model, never where it was written."""
+    """The model section: ``factory`` and ``prediction_noise`` only when set, never where
+    the factory was written."""
     document = plain(model)
     document.pop("factory_at", None)
-    if document.get("factory") is None:
-        document.pop("factory", None)
+    for optional in ("factory", "prediction_noise"):
+        if document.get(optional) is None:
+            document.pop(optional, None)
     return document
 
 

@@ -1,4 +1,6 @@
-"""The smaller sections of a scenario: control loop, cloud, model, edge, drift, report.
+"""The smaller sections of a scenario: control loop, cloud, edge, drift, report.
+
+The model section has its own module (``model_section.py``).
 
 Defaults live here, in the dataclass fields, and nowhere else: a scenario file holds
 only what differs, and the resolved document written beside the results is these
@@ -8,14 +10,26 @@ dataclasses with every field filled in. Field names are the file's keys.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from spo_des.constants import CONTROL_RATE_HZ, N_ARM_JOINTS, PHYSICS_SUBSTEPS
+from spo_des.scenario.model_section import (
+    MODEL_KINDS,
+    ModelConfig,
+    PredictionNoiseConfig,
+    TrainSpec,
+    parse_model,
+)
 from spo_des.schema.fields import FieldError, Fields, check_number, check_string, join
-from spo_des.schema.files import special_problem
 from spo_des.units import s_to_us
 
-MODEL_KINDS = ("oracle", "learned", "python")
+__all__ = [  # with the model section's names, which lived here first
+    "CALIBRATION_KINDS", "MODEL_KINDS", "PANDA_ACCEL_RAD_S2", "PANDA_JERK_RAD_S3",
+    "SAFE_STOPS", "VERIFY_ALIGNMENTS", "BatchCostConfig", "CalibrationConfig",
+    "CloudConfig", "ControlConfig", "DriftConfig", "EdgeConfig", "ModelConfig",
+    "PredictionNoiseConfig", "PushesConfig", "ReportConfig", "SafeStopLimits",
+    "SensorNoiseConfig", "TrainSpec", "parse_cloud", "parse_control", "parse_drift",
+    "parse_edge", "parse_model", "parse_report",
+]  # fmt: skip
 VERIFY_ALIGNMENTS = ("pre", "post")
 SAFE_STOPS = ("zero_velocity", "jerk_limited")
 CALIBRATION_KINDS = ("state", "residual")
@@ -63,34 +77,6 @@ class CloudConfig:
     # Batching: 0 serves each request alone; > 0 collects requests for this long.
     batch_window_ms: float = 0.0
     batch_cost: BatchCostConfig = BatchCostConfig()
-
-
-@dataclass(frozen=True)
-class TrainSpec:
-    """How ``prepare_models`` trains a learned checkpoint that does not exist yet."""
-
-    episodes: int = 60  # noisy expert demonstrations to collect
-    seed: int = 0  # collection, split, initialisation and minibatch order
-    max_epochs: int = 40  # early stopping usually ends sooner
-    #: DAgger: the expert's per-tick share in each learner-driven round (() = BC only).
-    betas: tuple[float, ...] = (0.5, 0.2, 0.0, 0.0)
-    round_episodes: int = 20  # learner-driven episodes per DAgger round
-    unrolled: bool = True  # fine-tune the world model on the 10-step unrolled loss
-    policy_head: str = "cartesian"  # the policy network's output: joint | cartesian
-    policy_view: str = "egocentric"  # what the policy network reads: state | egocentric
-    evaluation_episodes: int = 20  # the model card's closed-loop scenes
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    """Policy and world model on the cloud: the oracle, a learned checkpoint, or your own."""
-
-    kind: str = "oracle"
-    checkpoint: str | None = None  # absolute, resolved against the scenario's folder
-    train: TrainSpec | None = None  # learned only: train the checkpoint if it is missing
-    factory: str | None = None  # python only: 'package.module:make_models' or an entry point
-    #: Where ``factory`` was written (file, line), for errors found when it is called.
-    factory_at: tuple[str, int | None] | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)
@@ -191,73 +177,6 @@ def _parse_batch_cost(fields: Fields) -> BatchCostConfig:
     )
     fields.finish()
     return config
-
-
-def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
-    """The checkpoint must exist only when it is used (``kind: learned``) and cannot be
-    trained on demand (no ``train:`` section)."""
-    kind = fields.string("kind", "oracle", choices=MODEL_KINDS)
-    written = (
-        fields.string("checkpoint") if kind == "learned" else fields.optional_string("checkpoint")
-    )
-    train = _parse_train(fields)
-    if train is not None and kind != "learned":
-        raise FieldError(fields.child("train"), "only a learned model can be trained")
-    factory = fields.string("factory") if kind == "python" else fields.optional_string("factory")
-    if factory is not None and kind != "python":
-        raise FieldError(fields.child("factory"), "only a model of kind python has a factory")
-    if factory is not None:
-        from spo_des.models.factory import ModelFactoryError, resolve_factory
-
-        try:
-            resolve_factory(factory)
-        except ModelFactoryError as error:
-            raise FieldError(fields.child("factory"), str(error)) from None
-    checkpoint: str | None = None
-    if written is not None:
-        path = Path(written).expanduser()
-        path = path if path.is_absolute() else base_dir / path
-        if kind == "learned" and train is None and not path.exists():
-            raise FieldError(fields.child("checkpoint"), f"no such file: {path}")
-        problem = special_problem(path)  # never read a pipe or a device
-        if kind == "learned" and problem is not None:
-            raise FieldError(fields.child("checkpoint"), problem)
-        checkpoint = str(path)
-    fields.finish()
-    return ModelConfig(kind, checkpoint, train, factory)
-
-
-#: DAgger rounds a ``train.betas`` list may ask for (each round collects and retrains).
-MAX_DAGGER_ROUNDS = 100
-
-
-def _betas(section: Fields) -> tuple[float, ...]:
-    """DAgger's schedule: one expert share in [0, 1] per round."""
-    raw = section.sequence("betas", TrainSpec.betas)
-    path = section.child("betas")
-    if len(raw) > MAX_DAGGER_ROUNDS:
-        raise FieldError(path, f"expected at most {MAX_DAGGER_ROUNDS} rounds, got {len(raw)}")
-    return tuple(check_number(b, f"{path}[{i}]", min=0.0, max=1.0) for i, b in enumerate(raw))
-
-
-def _parse_train(fields: Fields) -> TrainSpec | None:
-    """An absent or null ``train:`` means the checkpoint must already exist."""
-    if fields.value("train", None) is None:
-        return None
-    section = fields.mapping("train")
-    spec = TrainSpec(
-        episodes=section.integer("episodes", 60, min=2, max=100_000),
-        seed=section.integer("seed", 0, min=0),
-        max_epochs=section.integer("max_epochs", 40, min=1, max=100_000),
-        betas=_betas(section),
-        round_episodes=section.integer("round_episodes", 20, min=1, max=100_000),
-        unrolled=section.boolean("unrolled", True),
-        policy_head=section.string("policy_head", "cartesian", choices=("joint", "cartesian")),
-        policy_view=section.string("policy_view", "egocentric", choices=("state", "egocentric")),
-        evaluation_episodes=section.integer("evaluation_episodes", 20, min=1, max=100_000),
-    )
-    section.finish()
-    return spec
 
 
 def _parse_calibration(fields: Fields) -> CalibrationConfig:
