@@ -9,6 +9,7 @@ import numpy as np
 import simpy
 
 from spo_des.cache import EdgeCache
+from spo_des.detection import DetectionLog
 from spo_des.deviation import BodyPositions, DeviationLog
 from spo_des.drift import Drift, Push
 from spo_des.kernel import call_at, tick_time_us
@@ -159,6 +160,7 @@ class EdgeState:
     held: list[bool] = field(default_factory=list)  # per tick: SafeStop held
     peak_contact_force_n: float = 0.0
     deviation: DeviationLog = field(default_factory=DeviationLog)  # metres, per cached action
+    detection: DetectionLog = field(default_factory=DetectionLog)  # pushes and their misses
 
 
 class EdgeNode:
@@ -219,6 +221,9 @@ class EdgeNode:
         delivered = self._drain()
         observation = self.drift.observe(self.world.state())
         decision = self.strategy.decide(observation, now)
+        self.state.detection.checked(
+            self.state.ticks, verified=not np.isnan(decision.error), miss=decision.miss
+        )
         request = self.desk.request(decision, observation, now)
         if request is not None:
             self.out.put(request)
@@ -255,6 +260,7 @@ class EdgeNode:
         while self.pushes and self.pushes[0].at_us <= now:
             push = self.pushes.pop(0)
             self.world.push(push.target, push.impulse_ns)
+            self.state.detection.pushed(self.state.ticks)
         self.world.apply(action)
         self.world.step()
         self.state.success, self.state.subgoals_done = self.world.evaluate()

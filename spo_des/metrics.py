@@ -168,6 +168,7 @@ def episode_row(
         **_cloud_columns(cloud, cloud_span_us),
         **edge.deviation.columns(),
         "robot": robot,
+        **edge.detection.columns(),
     }
 
 

@@ -74,6 +74,11 @@ EPISODE_SCHEMA = pa.schema(
         pa.field("dev_obj_max_m", pa.float64()),  # any movable object, largest
         pa.field("dev_p95_m", pa.float64()),  # p95 of the per-action largest of all bodies
         pa.field("robot", pa.int32()),  # 0 … cloud.robots − 1
+        # detection of pushes (spo_des/detection.py): a miss within 3 ticks of the push
+        pa.field("pushes_applied", pa.int64()),
+        pa.field("pushes_verified", pa.int64()),  # a cached action was checked in the window
+        pa.field("pushes_detected", pa.int64()),  # each push counted once
+        pa.field("detect_ticks_mean", pa.float64()),  # push to first miss; NaN if none detected
     ]
 )
 

@@ -143,9 +143,9 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     (
         "system",
         (
-            "spo_des.cache", "spo_des.verifier", "spo_des.deviation", "spo_des.drift",
-            "spo_des.safe_stop", "spo_des.strategies", "spo_des.edge", "spo_des.cloud",
-            "spo_des.metrics", "spo_des.assembly", "spo_des.models",
+            "spo_des.cache", "spo_des.verifier", "spo_des.deviation", "spo_des.detection",
+            "spo_des.drift", "spo_des.safe_stop", "spo_des.strategies", "spo_des.edge",
+            "spo_des.cloud", "spo_des.metrics", "spo_des.assembly", "spo_des.models",
         ),
     ),
     ("scenario", ("spo_des.scenario",)),

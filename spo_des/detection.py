@@ -1,0 +1,83 @@
+"""Detection of real divergences: did the tube notice a push (design.md §5.6)?
+
+A push is a divergence with a known start. It is applied at the end of tick ``n``
+(after that tick's check, before its physics step), so tick ``n + 1`` is the first whose
+observation can show it. The push is *detected* when a check misses at one of the
+ticks ``n + 1 … n + window_ticks``; its detection latency is that first miss's tick
+minus ``n``. It is *verified* when the edge checked any cached action in that window,
+so a push that landed while the robot held, with nothing to check, is told apart from
+one the tube let through. Each push is counted once, however many misses follow it;
+one miss detects every push still open in its window.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+#: Ticks after a push within which a miss counts as its detection.
+DETECTION_WINDOW_TICKS = 3
+
+
+@dataclass
+class OpenPush:
+    """A push still inside its window, not yet detected."""
+
+    tick: int
+    verified: bool = False
+
+
+@dataclass
+class DetectionLog:
+    """Per episode: pushes applied, verified and detected, and each detection's latency."""
+
+    window_ticks: int = DETECTION_WINDOW_TICKS
+    applied: int = 0
+    verified: int = 0
+    latencies: list[int] = field(default_factory=list)  # ticks, one per detected push
+    _open: list[OpenPush] = field(default_factory=list)
+
+    def pushed(self, tick: int) -> None:
+        """A push was applied at the end of ``tick``."""
+        self.applied += 1
+        self._open.append(OpenPush(tick))
+
+    def checked(self, tick: int, *, verified: bool, miss: bool) -> None:
+        """The outcome of ``tick``'s check (``verified``: a cached action was checked)."""
+        still_open = []
+        for push in self._open:
+            since = tick - push.tick
+            if since <= 0:
+                still_open.append(push)
+                continue
+            if since > self.window_ticks:
+                self._close(push)
+                continue
+            push.verified = push.verified or verified
+            if miss:
+                self.latencies.append(since)
+                self._close(push)
+            else:
+                still_open.append(push)
+        self._open = still_open
+
+    def _close(self, push: OpenPush) -> None:
+        self.verified += push.verified
+
+    def columns(self) -> dict[str, Any]:
+        """``pushes_applied``, ``pushes_verified``, ``pushes_detected``, ``detect_ticks_mean``.
+
+        A push whose window the episode did not reach is closed as it stands.
+        """
+        for push in self._open:
+            self._close(push)
+        self._open = []
+        return {
+            "pushes_applied": self.applied,
+            "pushes_verified": self.verified,
+            "pushes_detected": len(self.latencies),
+            "detect_ticks_mean": (
+                sum(self.latencies) / len(self.latencies) if self.latencies else math.nan
+            ),
+        }

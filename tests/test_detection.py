@@ -1,0 +1,87 @@
+"""Detection of pushes (design.md §5.6): a miss within the window, each push counted once."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from helpers import run, scenario
+
+from spo_des.detection import DETECTION_WINDOW_TICKS, DetectionLog
+
+
+def _log(pushes: list[int], checks: dict[int, str], last_tick: int) -> DetectionLog:
+    """Replay ticks 0 … last_tick: at each, the check (``hit``, ``miss`` or none), then pushes."""
+    log = DetectionLog()
+    for tick in range(last_tick + 1):
+        outcome = checks.get(tick)
+        log.checked(tick, verified=outcome is not None, miss=outcome == "miss")
+        if tick in pushes:
+            log.pushed(tick)
+    return log
+
+
+def test_a_push_missed_twice_is_detected_once():
+    log = _log([10], {10: "miss", 11: "hit", 12: "miss", 13: "miss"}, 20)
+    # the miss at tick 10 came before the push: only ticks 11-13 are its window
+    assert log.columns() == {
+        "pushes_applied": 1,
+        "pushes_verified": 1,
+        "pushes_detected": 1,
+        "detect_ticks_mean": 2.0,
+    }
+
+
+def test_windows_count_hits_holds_and_late_misses_apart():
+    checks = {
+        11: "hit", 12: "hit", 13: "hit", 14: "miss",  # push 10: checked, missed too late
+        31: "miss",  # detects push 30; push 31's window starts at 32 and sees no check
+        # push 50: the robot holds through its window, nothing is checked
+    }  # fmt: skip
+    log = _log([10, 30, 31, 50], checks, 60)
+    columns = log.columns()
+    assert DETECTION_WINDOW_TICKS == 3
+    assert columns == {
+        "pushes_applied": 4,
+        "pushes_verified": 2,  # 10 (hits) and 30 (its miss); 31 and 50 saw no check
+        "pushes_detected": 1,
+        "detect_ticks_mean": 1.0,
+    }
+
+
+def test_one_miss_detects_every_push_open_in_its_window():
+    log = _log([5, 6], {8: "miss"}, 12)
+    assert log.columns()["pushes_detected"] == 2
+    assert log.columns()["detect_ticks_mean"] == 2.5  # (8 − 5 + 8 − 6) / 2; idempotent
+
+
+def test_an_episode_without_pushes_has_nan_latency():
+    columns = DetectionLog().columns()
+    assert columns["pushes_applied"] == columns["pushes_detected"] == 0
+    assert math.isnan(columns["detect_ticks_mean"])
+
+
+def _document(impulse_ns: float):
+    return {
+        "task": "insert_onto_square_peg",
+        "control": {"rate_hz": 50, "max_steps": 60, "time_limit_s": 4},
+        "network": {"uplink": "delay 10ms", "downlink": "delay 10ms"},
+        "events": [
+            {"at_s": 0.62, "kind": "push", "target": "arm", "impulse_ns": [impulse_ns, 0, 0]}
+        ],
+        "edge": {"epsilon_base": 1.0},
+        "strategies": {"nftc": {"k": 10}},
+        "replicates": 1,
+    }
+
+
+def test_an_episode_counts_its_push_as_the_trace_shows_it():
+    result = run(scenario(_document(2.0)), "nftc")
+    row, ticks = result.row, result.ticks.to_pandas()
+    push_tick = 31  # at 0.62 s, mid-chunk, applied at the end of tick 31 (Δt = 20 ms)
+    window = ticks[(ticks["tick"] > push_tick) & (ticks["tick"] <= push_tick + 3)]
+    misses = window[window["miss"]]
+    assert row["pushes_applied"] == 1
+    assert row["pushes_verified"] == int(np.isfinite(window["e_t"]).any())
+    assert row["pushes_detected"] == 1 == int(len(misses) > 0)
+    assert row["detect_ticks_mean"] == misses["tick"].iloc[0] - push_tick
