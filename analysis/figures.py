@@ -13,8 +13,8 @@ from typing import Any, NamedTuple
 import numpy as np
 import pandas as pd
 
+from spo_des.analysis import accuracy, traces
 from spo_des.analysis import plotting as pl
-from spo_des.analysis import traces
 from spo_des.analysis.load import Results
 from spo_des.analysis.tables import METRIC_BY_COLUMN
 
@@ -178,7 +178,7 @@ def timeline_strategy(results: Results, baselines: Sequence[str]) -> str:
 Plan = list[tuple[str, str, Any]]  # (file name, caption, draw function)
 FIGURE_ORDER = [
     "horizon_k", "tracking_error", "idle", "discarded", "tradeoff", "staleness_cdf",
-    "timeline", "sweep",
+    "timeline", "sweep", "model_accuracy",
 ]  # fmt: skip
 
 
@@ -223,7 +223,34 @@ def _estimate_plan(
         both = pd.concat([table, success_as_metric(success)], ignore_index=True)
         plan.append(("sweep", "Every metric across the sweep, one line per strategy.",
                      lambda: sweep_figure(both, results, colours)))  # fmt: skip
+    name, sizes, numeric = sweep_axis(results)
+    if name == accuracy.NOISE_PATH and numeric:
+        plan.append(("model_accuracy", _accuracy_caption(results),
+                     lambda: _accuracy(results, sizes, colours)))  # fmt: skip
     return plan
+
+
+def _accuracy(results: Results, sizes: dict[int, float], colours: dict[str, Any]) -> Any:
+    seed = results.manifest.get("seed")
+    table = accuracy.accuracy_table(
+        results.episodes, results.strategies, results.points, seed if isinstance(seed, int) else 0
+    )
+    return accuracy.accuracy_figure(table, sizes, _epsilon(results), results.strategies, colours)
+
+
+def _epsilon(results: Results) -> float:
+    """The run's ε when every episode used the same one, else NaN (x stays in W units)."""
+    values = results.episodes["epsilon_base"].dropna().unique()
+    return float(values[0]) if len(values) == 1 else float("nan")
+
+
+def _accuracy_caption(results: Results) -> str:
+    epsilon = _epsilon(results)
+    unit = f"ε = {epsilon:.3g}" if np.isfinite(epsilon) else "W units"
+    return (
+        "Idle time, discarded predictions per executed step, hit rate and the largest object "
+        f"deviation against the degraded oracle's error per world-model step ({unit})."
+    )
 
 
 def write_figures(

@@ -14,8 +14,8 @@ from typing import Any
 
 import pandas as pd
 
+from spo_des.analysis import detection, tables
 from spo_des.analysis import document as doc
-from spo_des.analysis import tables
 from spo_des.analysis.describe import describe_scenario
 from spo_des.analysis.format import (
     completeness_blocks,
@@ -89,6 +89,11 @@ class _Tables:
         self.success = tables.success_table(eps, strategies, points, seed)
         chosen = self.baselines if paired else []  # the summary shows no comparisons
         self.paired = tables.paired_table(eps, strategies, points, chosen, seed)
+        self.detection = (
+            detection.detection_table(eps, strategies, points)
+            if detection.has_pushes(eps)
+            else None
+        )
 
 
 def _summary_blocks(results: Results, t: _Tables) -> list[doc.Block]:
@@ -124,8 +129,14 @@ def _report_blocks(results: Results, t: _Tables, figures: list[Any]) -> list[doc
         doc.Table(metric_display(results, t.metrics, None, tables.SUMMARY_METRICS)),
         doc.Heading("Fidelity and cost per strategy", 3),
         doc.Table(metric_display(results, t.metrics, None, others)),
-        doc.Heading("Paired comparisons against the baselines"),
     ]
+    if t.detection is not None:
+        blocks += [
+            doc.Heading("Detection of pushes", 3),
+            doc.Paragraph(detection.PARAGRAPH),
+            doc.Table(detection.detection_display(results, t.detection)),
+        ]
+    blocks += [doc.Heading("Paired comparisons against the baselines")]
     if t.paired.empty:
         blocks.append(doc.Paragraph("No baseline ran in this scenario; no paired comparison."))
     else:
@@ -193,6 +204,8 @@ def write_report(run_dir: Path | str, baselines: Sequence[str] | None = None) ->
     _write_csv(t.metrics, out / "tables" / "metrics.csv")
     _write_csv(t.success, out / "tables" / "success.csv")
     _write_csv(t.paired, out / "tables" / "paired.csv")
+    if t.detection is not None:
+        _write_csv(t.detection, out / "tables" / "detection.csv")
     _write_csv(results.missing, out / "tables" / "missing_episodes.csv")
     _write_text(out / "summary.md", doc.to_markdown(_summary_blocks(results, t), out))
     blocks = _report_blocks(results, t, figures)

@@ -85,3 +85,22 @@ def test_an_episode_counts_its_push_as_the_trace_shows_it():
     assert row["pushes_verified"] == int(np.isfinite(window["e_t"]).any())
     assert row["pushes_detected"] == 1 == int(len(misses) > 0)
     assert row["detect_ticks_mean"] == misses["tick"].iloc[0] - push_tick
+
+
+def test_the_report_table_sums_pushes_and_weights_latency_by_detections():
+    import pandas as pd
+
+    from spo_des.analysis.detection import detection_table
+
+    episodes = pd.DataFrame({
+        "point": [0, 0, 0], "strategy": ["spo", "spo", "nftc"],
+        "pushes_applied": [4, 2, 3], "pushes_verified": [3, 2, 0],
+        "pushes_detected": [3, 1, 0], "detect_ticks_mean": [1.0, 3.0, math.nan],
+    })  # fmt: skip
+    table = detection_table(episodes, ["spo", "nftc"], [0]).set_index("strategy")
+    assert table.loc["spo", ["applied", "verified", "detected"]].tolist() == [6, 5, 4]
+    assert table.loc["spo", "detected_share"] == 4 / 6
+    assert table.loc["spo", "of_verified_share"] == 4 / 5
+    assert table.loc["spo", "detect_ticks_mean"] == (3 * 1.0 + 1 * 3.0) / 4
+    assert table.loc["nftc", "detected"] == 0
+    assert math.isnan(table.loc["nftc", "detect_ticks_mean"])

@@ -1,0 +1,81 @@
+"""The model-accuracy figure: what each strategy pays as the world model's error grows.
+
+Drawn for a sweep of ``model.prediction_noise.size`` (the degraded oracle, design.md
+§4.8). The x axis is the error of one world-model step in units of the run's ε, so 1 is
+an error as large as the tube; each panel is a mean with its 95% bootstrap band.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from spo_des.analysis import stats
+
+#: The swept field that makes a run a model-accuracy sweep.
+NOISE_PATH = "model.prediction_noise.size"
+#: (column, axis label) of the four panels.
+PANELS = (
+    ("idle_s", "idle time (s)"),
+    ("discarded_per_step", "discarded per executed step"),
+    ("hit_rate", "cache hit rate"),
+    ("dev_obj_max_m", "max object deviation (m)"),
+)
+
+
+def with_discard_ratio(episodes: pd.DataFrame) -> pd.DataFrame:
+    """``discarded_per_step``: predicted steps thrown away per step executed (NaN at 0)."""
+    executed = episodes["pred_executed"].astype(float).where(episodes["pred_executed"] > 0)
+    return episodes.assign(discarded_per_step=episodes["pred_discarded"] / executed)
+
+
+def accuracy_table(
+    episodes: pd.DataFrame, strategies: Sequence[str], points: Sequence[int], seed: int
+) -> pd.DataFrame:
+    """Mean and 95% bootstrap CI of each panel's column, per point and strategy."""
+    frame = with_discard_ratio(episodes)
+    rows = []
+    for point in points:
+        for strategy in strategies:
+            group = frame[(frame["point"] == point) & (frame["strategy"] == strategy)]
+            for column, _ in PANELS:
+                rng = stats.stream_seed(seed, "accuracy", point, strategy, column)
+                est = stats.bootstrap_ci(group[column].to_numpy(dtype=float), rng)
+                rows.append((point, strategy, column, est.value, est.low, est.high))
+    return pd.DataFrame(rows, columns=["point", "strategy", "metric", "mean", "ci_low", "ci_high"])
+
+
+def accuracy_figure(
+    table: pd.DataFrame,
+    sizes: Mapping[int, float],
+    epsilon: float,
+    strategies: Sequence[str],
+    colours: Mapping[str, Any],
+) -> Any:
+    """Four panels against the model error (``sizes``: each point's size, W units)."""
+    from matplotlib.figure import Figure
+
+    scale = epsilon if np.isfinite(epsilon) and epsilon > 0 else 1.0
+    unit = "ε" if scale != 1.0 else "W units"
+    fig = Figure(figsize=(7.0, 5.6), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True).ravel()
+    for ax, (column, label) in zip(axes, PANELS, strict=True):
+        rows = table[table["metric"] == column]
+        for strategy in strategies:
+            own = rows[rows["strategy"] == strategy].copy()
+            own["x"] = own["point"].map(sizes) / scale
+            own = own.dropna(subset=["x"]).sort_values("x")
+            colour = colours[strategy]
+            ax.plot(own["x"], own["mean"], "o-", ms=4, color=colour, label=strategy)
+            ax.fill_between(own["x"], own["ci_low"], own["ci_high"], color=colour, alpha=0.18, lw=0)
+        ax.axvline(1.0 if scale != 1.0 else np.nan, color="0.5", lw=0.8, ls=":")
+        ax.set_ylabel(label)
+    for ax in axes[-2:]:
+        ax.set_xlabel(f"model error per world-model step ({unit})")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside upper right", ncols=len(labels), fontsize="small")
+    fig.suptitle("What a less accurate world model costs (mean, 95% CI)", fontweight="bold")
+    return fig

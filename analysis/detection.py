@@ -1,0 +1,71 @@
+"""Detection of pushes per point and strategy (the episode columns of design.md §5.6).
+
+Counts are summed over the episodes of a (point, strategy); the shares carry a 95%
+Wilson interval that treats every push as one trial (pushes of one episode are not
+independent, so the interval is somewhat narrow).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from spo_des.analysis import stats
+from spo_des.analysis.format import DASH, rate_with_ci
+from spo_des.analysis.load import Results
+
+COLUMNS = [
+    "point", "strategy", "applied", "verified", "detected", "detected_share",
+    "detected_low", "detected_high", "of_verified_share", "detect_ticks_mean",
+]  # fmt: skip
+PARAGRAPH = (
+    "A push is detected when a check misses within 3 ticks of it, each push counted once; "
+    "verified when a cached action was checked in that window at all (design.md §5.6). "
+    "Shares of all pushes applied carry a 95% Wilson interval; latency is push to first "
+    "miss, in ticks."
+)
+
+
+def has_pushes(episodes: pd.DataFrame) -> bool:
+    return bool(episodes["pushes_applied"].sum() > 0) if len(episodes) else False
+
+
+def detection_table(
+    episodes: pd.DataFrame, strategies: Sequence[str], points: Sequence[int]
+) -> pd.DataFrame:
+    """Pushes applied, verified and detected, the detected share and the mean latency."""
+    rows = []
+    for point in points:
+        for strategy in strategies:
+            group = episodes[(episodes["point"] == point) & (episodes["strategy"] == strategy)]
+            applied = int(group["pushes_applied"].sum())
+            verified = int(group["pushes_verified"].sum())
+            detected = int(group["pushes_detected"].sum())
+            share = stats.wilson_interval(detected, applied)
+            latency = group["detect_ticks_mean"] * group["pushes_detected"]
+            rows.append((
+                point, strategy, applied, verified, detected, share.value, share.low, share.high,
+                detected / verified if verified else np.nan,
+                float(np.nansum(latency)) / detected if detected else np.nan,
+            ))  # fmt: skip
+    return pd.DataFrame(rows, columns=COLUMNS)
+
+
+def detection_display(results: Results, table: pd.DataFrame) -> pd.DataFrame:
+    """The table as the report prints it."""
+    rows = []
+    for r in table.to_dict("records"):
+        row = {"strategy": f"`{r['strategy']}`"}
+        if len(results.points) > 1:
+            row = {"point": results.point_label(int(r["point"])), **row}
+        row["pushes"] = str(r["applied"])
+        row["verified"] = str(r["verified"])
+        row["detected"] = rate_with_ci(r["detected_share"], r["detected_low"], r["detected_high"])
+        of_verified = r["of_verified_share"]
+        row["of verified"] = DASH if not np.isfinite(of_verified) else f"{100 * of_verified:.0f}%"
+        latency = r["detect_ticks_mean"]
+        row["latency (ticks)"] = DASH if not np.isfinite(latency) else f"{latency:.2f}"
+        rows.append(row)
+    return pd.DataFrame(rows)
