@@ -73,9 +73,12 @@ def accuracy_figure(
             ax.fill_between(own["x"], own["ci_low"], own["ci_high"], color=colour, alpha=0.18, lw=0)
         ax.axvline(1.0 if scale != 1.0 else np.nan, color="0.5", lw=0.8, ls=":")
         ax.set_ylabel(label)
+        if column == "discarded_per_step":  # from a fraction of a step to hundreds
+            ax.set_yscale("symlog", linthresh=0.1)
+            ax.set_ylim(bottom=0.0)
     for ax in axes[-2:]:
         ax.set_xlabel(f"model error per world-model step ({unit})")
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside upper right", ncols=len(labels), fontsize="small")
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize="small")
     fig.suptitle("What a less accurate world model costs (mean, 95% CI)", fontweight="bold")
     return fig

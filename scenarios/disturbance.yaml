@@ -1,6 +1,6 @@
 # Disturbance: does the ε-tube notice a real divergence as soon as it happens?
 #
-# Question: a push on the arm is a divergence with a known start. With the paper's
+# Question: a push on a task object is a divergence with a known start. With the paper's
 # state tube (ε = 20) and with the residual tube (ε auto), what share of small, medium
 # and large pushes does a verified strategy catch with a miss within 3 ticks (60 ms),
 # and how soon (design.md §5.6)? The report's "Detection of pushes" table answers it;
@@ -10,10 +10,10 @@
 name: disturbance
 description: >
   insert_onto_square_peg and put_groceries_in_cupboard at 50 Hz, RTT 150 ms +- 30 ms,
-  the paper's edge drift, Poisson pushes on the end effector (1 per second, random
-  horizontal direction) of 0.05, 0.2 and 0.5 N s (5, 20 and 50 cm/s on its 1 kg), NFTC
-  and SPO under the state tube (epsilon 20) and the residual tube (epsilon auto); the
-  first 15 s of each episode.
+  the paper's edge drift, Poisson pushes on the task's movable objects (1 per second,
+  random horizontal direction) of 0.004, 0.015 and 0.04 N s (5, 19 and 50 cm/s on the
+  80 g ring), NFTC and SPO under the state tube (epsilon 20) and the residual tube
+  (epsilon auto); the first 15 s of each episode.
 task: insert_onto_square_peg   # swept below
 
 control:
@@ -34,7 +34,9 @@ drift:                 # paper_oracle's drift, and the pushes
   sensor_noise: {joint_pos_rad: 0.0005, joint_vel_rad_s: 0.002, object_pos_m: 0.001}
   friction_scale: 0.8
   mass_scale: 1.2
-  pushes: {rate_hz: 1.0, impulse_ns: 0.2, targets: [arm]}
+  # An object, not the arm: the arm's velocity servo undoes most of a push on the end
+  # effector within the tick (this file's first form measured it; docs/strategies.md).
+  pushes: {rate_hz: 1.0, impulse_ns: 0.015, targets: [ring]}
 
 strategies:
   nftc: {k: 10}
@@ -47,8 +49,11 @@ report:
   baselines: [nftc]
 
 sweep:
-  task: [insert_onto_square_peg, put_groceries_in_cupboard]
   zip:
+    - task: [insert_onto_square_peg, put_groceries_in_cupboard]
+      drift.pushes.targets:
+        - [ring]
+        - [crackers, chocolate_jello, strawberry_jello, soup, spam, mustard, sugar]
     - edge.calibration.kind: [state, residual]
       edge.epsilon_base: [20, auto]
-  drift.pushes.impulse_ns: [0.05, 0.2, 0.5]   # small, medium, large
+  drift.pushes.impulse_ns: [0.004, 0.015, 0.04]   # small, medium, large

@@ -82,3 +82,60 @@ def test_short_form_runs_and_the_manifest_lists_the_points(name: str, tmp_path: 
         (p.index, p.label) for p in scenario.points()
     ]
     assert len(manifest["expected_episodes"]) == 6
+
+
+def test_model_accuracy_sweep_grid():
+    scenario = load_scenario(SCENARIOS / "model_accuracy_sweep.yaml")
+    sizes = [p.scenario.model.prediction_noise.size for p in scenario.points()]
+    assert sizes == [0, 1, 2, 3, 4, 8, 16]
+    assert {p.scenario.model.prediction_noise.growth for p in scenario.points()} == {"random_walk"}
+    assert [s.label for s in scenario.strategies] == ["blocking", "nftc", "spo", "spo_pipelined"]
+    assert len(plan_jobs(scenario, _no_calibration)) == 7 * 4 * 2
+
+
+def test_disturbance_grid():
+    scenario = load_scenario(SCENARIOS / "disturbance.yaml")
+    grid = [
+        (p.scenario.task, p.scenario.edge.calibration.kind, p.scenario.edge.epsilon_auto,
+         p.scenario.drift.pushes.impulse_ns)
+        for p in scenario.points()
+    ]  # fmt: skip
+    assert len(grid) == 12
+    assert grid[:4] == [
+        ("insert_onto_square_peg", "state", False, 0.004),
+        ("insert_onto_square_peg", "state", False, 0.015),
+        ("insert_onto_square_peg", "state", False, 0.04),
+        ("insert_onto_square_peg", "residual", True, 0.004),
+    ]
+    assert {task for task, *_ in grid} == {"insert_onto_square_peg", "put_groceries_in_cupboard"}
+
+
+def test_model_accuracy_short_form_draws_its_figure(tmp_path: Path):
+    overrides = [
+        "control.max_steps=10", "replicates=1", "edge.calibration.episodes=1",
+        "sweep={model.prediction_noise.size: [0, 16]}",
+        "strategies={blocking: {}, spo: {k_min: 2, k_max: 10, beta: 1}}",
+    ]  # fmt: skip
+    scenario = load_scenario(SCENARIOS / "model_accuracy_sweep.yaml", overrides)
+    summary = run_scenario(scenario, tmp_path, jobs=1, report=True)
+    assert (summary.ran, summary.failures) == (4, [])
+    assert (tmp_path / "report" / "figures" / "model_accuracy.png").is_file()
+    assert "model_accuracy.png" in (tmp_path / "report" / "report.md").read_text()
+
+
+def test_disturbance_short_form_reports_its_pushes(tmp_path: Path):
+    overrides = [
+        "task=insert_onto_square_peg", "control.time_limit_s=2", "replicates=1",
+        "edge.calibration.episodes=1", "drift.pushes.rate_hz=5", "drift.pushes.targets=[ring]",
+        "sweep={zip: [{edge.calibration.kind: [state, residual], edge.epsilon_base: [20, auto]}]}",
+        "strategies={nftc: {k: 10}}", "report.baselines=[nftc]",
+    ]  # fmt: skip
+    scenario = load_scenario(SCENARIOS / "disturbance.yaml", overrides)
+    summary = run_scenario(scenario, tmp_path, jobs=1, report=True)
+    assert (summary.ran, summary.failures) == (2, [])
+    episodes = pq.read_table(tmp_path / "episodes.parquet").to_pydict()
+    assert all(n > 0 for n in episodes["pushes_applied"])
+    table = (tmp_path / "report" / "tables" / "detection.csv").read_text().splitlines()
+    assert table[0].startswith("point,strategy,applied,verified,detected")
+    assert len(table) == 3  # a row per tube
+    assert "Detection of pushes" in (tmp_path / "report" / "report.md").read_text()
