@@ -74,3 +74,21 @@ def _run_file(out, jobs, name, overrides):
     summary = run_scenario(scn, out, jobs=jobs, report=False)
     assert summary.failures == []
     return {n: (out / n).read_bytes() for n in ("episodes.parquet", "ticks.parquet")}
+
+
+#: The degraded oracle (design.md §4.8): its errors come from each episode's own stream.
+NOISY = [
+    "sweep={model.prediction_noise.size: [2, 6]}",
+    "control.max_steps=40",
+    "replicates=2",
+    "strategies={nftc: {k: 10}, spo: {k_min: 2, k_max: 10, beta: 1}}",
+    "edge.calibration.episodes=1",
+    "report.baselines=[nftc]",
+]
+
+
+def test_the_degraded_oracle_gives_the_same_bytes_with_one_worker_and_two(tmp_path):
+    def run(out, jobs):
+        return _run_file(out, jobs, "model_accuracy_sweep.yaml", NOISY)
+
+    assert run(tmp_path / "one", 1) == run(tmp_path / "two", 2)
