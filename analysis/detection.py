@@ -29,7 +29,11 @@ PARAGRAPH = (
 
 
 def has_pushes(episodes: pd.DataFrame) -> bool:
-    return bool(episodes["pushes_applied"].sum() > 0) if len(episodes) else False
+    """Whether any episode was pushed (a run folder written before the detection columns
+    existed has none)."""
+    if not len(episodes) or "pushes_applied" not in episodes:
+        return False
+    return bool(episodes["pushes_applied"].sum() > 0)
 
 
 def detection_table(

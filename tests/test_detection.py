@@ -104,3 +104,15 @@ def test_the_report_table_sums_pushes_and_weights_latency_by_detections():
     assert table.loc["spo", "detect_ticks_mean"] == (3 * 1.0 + 1 * 3.0) / 4
     assert table.loc["nftc", "detected"] == 0
     assert math.isnan(table.loc["nftc", "detect_ticks_mean"])
+
+
+def test_a_run_folder_from_before_the_detection_columns_still_reports() -> None:
+    """Results written before ``pushes_applied`` existed have no pushes to report."""
+    import pandas as pd
+
+    from spo_des.analysis.detection import has_pushes
+
+    older = pd.DataFrame({"strategy": ["spo"], "success": [True]})
+    assert not has_pushes(older)
+    assert has_pushes(older.assign(pushes_applied=[2]))
+    assert not has_pushes(older.assign(pushes_applied=[0]))
