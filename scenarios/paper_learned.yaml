@@ -10,7 +10,7 @@ description: >
   150 ms +- 30 ms (netem 75 ms +- 15 ms each way), K_min 2, K_max 10, beta 1, the
   the paper's epsilon 20 with W calibrated on the training data (state variance);
   blocking, T1SC, NFTC, SPO and pipelined SPO, 10 replicates each. The checkpoint is
-  trained on first use (DAgger policy, unrolled world model; about 8 minutes on 2 cores).
+  trained on first use (DAgger policy, unrolled world model, chunk rounds; 16-17 CPU-minutes).
 task: insert_onto_square_peg
 
 control:
