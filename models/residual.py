@@ -66,6 +66,18 @@ def auto_epsilon(alpha: float, components: float) -> float:
     return float(np.sqrt(chi2.ppf(1.0 - alpha, components)))
 
 
+def conformal_epsilon(errors: FloatArray, alpha: float) -> float:
+    """The split-conformal (1−α) quantile of nominal ``e``: the ⌈(n+1)(1−α)⌉-th smallest
+    of the n calibration errors (the largest when that rank passes n). It makes no
+    assumption on their distribution: a fresh nominal error exceeds it with chance at
+    most α if it is exchangeable with the calibration ones."""
+    ordered = np.sort(np.asarray(errors, dtype=np.float64).ravel())
+    if ordered.size == 0:
+        raise ValueError("conformal ε needs at least one calibration error")
+    rank = int(np.ceil((ordered.size + 1) * (1.0 - alpha)))
+    return float(ordered[min(rank, ordered.size) - 1])
+
+
 def collect_residuals(
     world: World,
     model: WorldModel,

@@ -73,7 +73,7 @@ class Calibrator:
 
 def _calibration_key(scenario: Any) -> tuple[Any, ...]:
     control, cal, drift = scenario.control, scenario.edge.calibration, scenario.drift
-    residual: tuple[Any, ...] = (cal.kind, cal.alpha, cal.horizon)
+    residual: tuple[Any, ...] = (cal.kind, cal.alpha, cal.horizon, cal.epsilon_rule)
     if cal.kind == "residual":  # the nominal drift the residuals are measured under
         residual += (drift.friction_scale, drift.mass_scale, drift.actuation_noise_rad_s,
                      drift.sensor_noise)  # fmt: skip
@@ -106,8 +106,13 @@ def _state_tube(scenario: Any) -> np.ndarray:
 
 def _residual_tube(scenario: Any) -> tuple[np.ndarray, float]:
     """W of the cloud models' residuals (the oracle's, or a learned checkpoint's, on its
-    own policy's actions) and the χ² ε that goes with it."""
-    from spo_des.models.residual import auto_epsilon, calibrate_residual, nominal_drift
+    own policy's actions) and the ε ``calibration.epsilon_rule`` reads from them."""
+    from spo_des.models.residual import (
+        auto_epsilon,
+        calibrate_residual,
+        conformal_epsilon,
+        nominal_drift,
+    )
 
     control, cal = scenario.control, scenario.edge.calibration
     checkpoint = scenario.model.checkpoint if scenario.model.kind == "learned" else None
@@ -122,6 +127,8 @@ def _residual_tube(scenario: Any) -> tuple[np.ndarray, float]:
         variance_floor=cal.variance_floor,
         checkpoint=checkpoint,
     )
+    if cal.epsilon_rule == "conformal":
+        return tube.weights, conformal_epsilon(tube.errors(), cal.alpha)
     return tube.weights, auto_epsilon(cal.alpha, tube.effective_components)
 
 

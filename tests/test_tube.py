@@ -8,7 +8,12 @@ from helpers import ROOT
 from scipy.stats import chi2
 
 from spo_des.deviation import BodyPositions, DeviationLog
-from spo_des.models.residual import RESIDUAL_FLOOR_SCALE, NominalDrift, calibrate_residual
+from spo_des.models.residual import (
+    RESIDUAL_FLOOR_SCALE,
+    NominalDrift,
+    calibrate_residual,
+    conformal_epsilon,
+)
 from spo_des.robot import NO_MISMATCH, World, make_task
 from spo_des.scenario import ScenarioError, parse_scenario
 from spo_des.study import Calibrator
@@ -108,3 +113,38 @@ def test_auto_epsilon_is_the_chi2_quantile_of_the_effective_dimension():
 def test_auto_epsilon_needs_the_residual_tube():
     with pytest.raises(ScenarioError, match=r"epsilon_base.*calibration.kind: residual"):
         parse_scenario(_document(epsilon_base="auto"), source="<test>", base_dir=ROOT)
+
+
+def test_the_conformal_epsilon_is_the_ranked_calibration_error():
+    """n = 9 errors, α = 0.2: rank ⌈10 · 0.8⌉ = 8, the 8th smallest; α small: the largest."""
+    errors = np.array([5.0, 1.0, 9.0, 3.0, 7.0, 2.0, 8.0, 4.0, 6.0])
+    assert conformal_epsilon(errors, 0.2) == 8.0
+    assert conformal_epsilon(errors, 0.01) == 9.0
+    assert conformal_epsilon(errors, 0.5) == 5.0
+
+
+def test_auto_epsilon_by_the_conformal_rule_reads_the_calibration_chunks_errors():
+    calibration = {"kind": "residual", "episodes": 1, "horizon": 5, "alpha": 0.05,
+                   "epsilon_rule": "conformal"}  # fmt: skip
+    scn = parse_scenario(_document(epsilon_base="auto", calibration=calibration),
+                         source="<test>", base_dir=ROOT)  # fmt: skip
+    calibrator = Calibrator()
+    weights = calibrator(scn)
+    resolved = calibrator.resolve(scn)
+    tube = calibrate_residual(
+        TASK, control_dt_s=DT_S, physics_substeps=5,
+        drift=NominalDrift(NO_MISMATCH, 0.05, np.zeros(len(weights))), episodes=1,
+        seed=1234, horizon=5, variance_floor=None,
+    )  # fmt: skip
+    errors = np.sort(tube.errors())
+    rank = math.ceil((errors.size + 1) * 0.95)
+    assert resolved.edge.epsilon_base == errors[min(rank, errors.size) - 1]
+    # About 95% of the calibration errors lie inside it, whatever their distribution.
+    assert np.mean(errors <= resolved.edge.epsilon_base) >= 0.95
+
+
+def test_the_epsilon_rule_is_checked():
+    calibration = {"kind": "residual", "epsilon_rule": "gaussian"}
+    with pytest.raises(ScenarioError, match=r"epsilon_rule.*chi2.*conformal"):
+        parse_scenario(_document(epsilon_base="auto", calibration=calibration),
+                       source="<test>", base_dir=ROOT)  # fmt: skip

@@ -33,6 +33,8 @@ __all__ = [  # with the model section's names, which lived here first
 VERIFY_ALIGNMENTS = ("pre", "post")
 SAFE_STOPS = ("zero_velocity", "jerk_limited")
 CALIBRATION_KINDS = ("state", "residual")
+#: How ``epsilon_base: auto`` reads the residual tube's nominal errors (design.md §3.4).
+EPSILON_RULES = ("chi2", "conformal")
 # Franka Emika Panda joint limits, from the Franka Control Interface documentation
 # ("Robot and interface specifications", joint-space limits q̈_max and q⃛_max).
 PANDA_ACCEL_RAD_S2 = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
@@ -89,6 +91,9 @@ class CalibrationConfig:
     kind: str = "state"  # state: W from expert states (the paper's); residual: from errors
     alpha: float = 0.01  # residual + epsilon_base auto: nominal miss chance per check
     horizon: int = 10  # residual: steps per calibration chunk
+    #: residual + epsilon_base auto: chi2, sqrt(χ²_{d, 1−α}); conformal, the (1−α)
+    #: conformal quantile of the calibration chunks' own e.
+    epsilon_rule: str = "chi2"
 
 
 @dataclass(frozen=True)
@@ -187,6 +192,7 @@ def _parse_calibration(fields: Fields) -> CalibrationConfig:
         kind=fields.string("kind", "state", choices=CALIBRATION_KINDS),
         alpha=fields.number("alpha", 0.01, min=0, max=0.5, min_exclusive=True),
         horizon=fields.integer("horizon", 10, min=2, max=1000),
+        epsilon_rule=fields.string("epsilon_rule", "chi2", choices=EPSILON_RULES),
     )
     fields.finish()
     return config
