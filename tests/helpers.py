@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import copy
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 
 from spo_des.episode import EpisodeKey, EpisodeResult, run_episode
 from spo_des.scenario import Scenario, parse_scenario
@@ -26,3 +28,12 @@ def run(scn: Scenario, label: str, *, replicate: int = 0, weights: Any = None) -
 
         weights = np.ones(make_task(scn.task).d_s)
     return run_episode(scn, EpisodeKey(0, "", label, spec.kind, replicate), weights)
+
+
+def table_rows(table: pa.Table) -> list[dict[str, Any]]:
+    """``table``'s rows with NaN as ``None``: NaN never equals NaN, so rows that hold the
+    same values would otherwise compare unequal (``detect_ticks_mean`` with no push)."""
+    return [
+        {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in row.items()}
+        for row in table.to_pylist()
+    ]

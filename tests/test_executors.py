@@ -7,7 +7,7 @@ import logging
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from helpers import scenario
+from helpers import scenario, table_rows
 
 from spo_des.dask_run import DaskCluster
 from spo_des.executors import (
@@ -52,7 +52,7 @@ def _files(folder_path) -> dict[str, bytes]:
 
 def _rows(files: dict[str, bytes]) -> list[dict]:
     """The episode rows of result files held in memory."""
-    return pq.read_table(pa.BufferReader(files["episodes.parquet"])).to_pylist()
+    return table_rows(pq.read_table(pa.BufferReader(files["episodes.parquet"])))
 
 
 def _run(folder_path, jobs, executor):

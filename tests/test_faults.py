@@ -20,6 +20,7 @@ from typing import Any
 
 import pyarrow.parquet as pq
 import pytest
+from helpers import table_rows
 
 from spo_des.faults import FAIL_EPISODE_ENV, KILL_EPISODE_ENV, STALL_EPISODE_ENV
 from spo_des.scenario import load_scenario
@@ -167,9 +168,9 @@ def test_a_failing_episode_is_recorded_and_the_run_exits_non_zero(
     assert "Traceback (most recent call last)" in failures[0]["traceback"]
     # The other seven episodes are intact: the reference's rows without the failed one.
     (tmp_path / "ref.parquet").write_bytes(reference["episodes.parquet"])
-    expected = pq.read_table(tmp_path / "ref.parquet").to_pylist()
+    expected = table_rows(pq.read_table(tmp_path / "ref.parquet"))
     expected = [r for r in expected if (r["point"], r["strategy"], r["replicate"]) != (1, "spo", 0)]
-    assert pq.read_table(out / "episodes.parquet").to_pylist() == expected
+    assert table_rows(pq.read_table(out / "episodes.parquet")) == expected
     # Rerun without the fault: only the failed episode runs; the failure record goes.
     again = _run_cli(_command(scenario_file, out, "--jobs", "1", "--resume"))
     assert again.returncode == 0, again.stderr
