@@ -213,6 +213,7 @@ def _build_robot(env, scenario, key, weights, streams, task, world, hold, shared
         trace=trace,
         state=state,
         robot=robot,
+        rest=control.quiescence if control.quiescence.skip_holds else None,
     )
     return RobotRun(
         robot, edge, desk, state, cache, counters, accounting, trace, outages, links, epsilon

@@ -15,3 +15,17 @@ CONTROL_RATE_HZ = 50.0
 PHYSICS_SUBSTEPS = 5
 #: Δt at the default rate (s).
 CONTROL_DT_S = 1.0 / CONTROL_RATE_HZ
+
+# A held world at rest (``control.quiescence``, design.md §4.8): speeds below these count
+# as still. Measured on paper_oracle's blocking holds (docs/performance.md): the arm's
+# velocity motors let it creep against gravity at 3e-4 to 3.1e-3 rad/s, carrying a
+# grasped object at about 1e-3 m/s; held fingers move at 1e-6 to 3e-5 m/s; resting
+# objects settle below 1e-9 m/s, the groceries' cans jitter at about 1e-3 rad/s.
+#: Arm joint speed (rad/s).
+REST_JOINT_VEL_RAD_S = 0.005
+#: Finger speed (m/s).
+REST_FINGER_VEL_M_S = 0.001
+#: Linear speed of a task object (m/s).
+REST_LINEAR_M_S = 0.002
+#: Angular speed of a task object (rad/s).
+REST_ANGULAR_RAD_S = 0.02

@@ -121,7 +121,7 @@ class _Tasks:
                 return None
             return _died(job, worker, killed)
         except Exception:  # the task never returned for another reason
-            return job.key, None, None, traceback.format_exc()
+            return job.key, None, None, traceback.format_exc(), (0, 0)
         self.dead_in_a_row.clear()
         return outcome
 
@@ -195,7 +195,7 @@ def _died(job: EpisodeJob, worker: str, killed: KilledWorker) -> Outcome:
         f" before returning it (KilledWorker after {killed.allowed_failures + 1} death(s))"
     )
     log.warning("%s", message)
-    return job.key, None, None, message
+    return job.key, None, None, message, (0, 0)
 
 
 class DaskCluster:

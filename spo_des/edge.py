@@ -184,6 +184,7 @@ class EdgeNode:
         trace: TickTrace,
         state: EdgeState,
         robot: int = 0,
+        rest: object | None = None,
     ) -> None:
         self.env = env
         self.world = world
@@ -199,6 +200,8 @@ class EdgeNode:
         self.trace = trace
         self.state = state
         self.robot = robot
+        #: Speeds of a world at rest (``World.hold_at_rest``); None: every tick is stepped.
+        self.rest = rest
         self.done = simpy.Event(env)
         self._joint_vel = world.task.components()["joint_vel"]
         self._bodies = BodyPositions.of(world.task.components())
@@ -251,12 +254,18 @@ class EdgeNode:
         else:
             # the robot's own controller stops from what its sensors read
             action = self.hold_action(observation)
-        self.state.held.append(decision.entry is None)
+        held = decision.entry is None
+        self.state.held.append(held)
+        pushed = False
         while self.pushes and self.pushes[0].at_us <= now:
             push = self.pushes.pop(0)
             self.world.push(push.target, push.impulse_ns)
-        self.world.apply(action)
-        self.world.step()
+            pushed = True
+        # A quiescent hold (design.md §4.8) carries the world over unstepped.
+        quiescent = held and not pushed and self.rest is not None
+        if not (quiescent and self.world.hold_at_rest(action, self.rest)):
+            self.world.apply(action)
+            self.world.step()
         self.state.success, self.state.subgoals_done = self.world.evaluate()
         self.state.joint_vel.append(self.world.state()[self._joint_vel])
         force_n = self.world.peak_contact_force_n()

@@ -33,6 +33,7 @@ class EpisodeResult:
     row: dict[str, Any]
     ticks: pa.Table
     physics_steps: int = 0  # stepSimulation calls, edge world and cloud replica together
+    physics_skipped: int = 0  # edge substeps quiescent holds left out (design.md §4.8)
     # executed arm joint velocities (rad/s), before the first tick then after each tick
     joint_vel: FloatArray | None = None
     rows: list[dict[str, Any]] = field(default_factory=list)  # one per robot (a fleet)
@@ -65,6 +66,7 @@ def run_episode(
     ]
     try:
         steps_before = sum(w.physics_steps for w in worlds) + _physics_steps(world_model)
+        skipped_before = sum(w.physics_skipped for w in worlds)
         for world, robot_stream in zip(worlds, streams, strict=True):
             world.make_fresh()  # no Bullet state carried over from an earlier episode
             world.reset(robot_stream["task_init"])
@@ -76,6 +78,7 @@ def run_episode(
             scenario, key, weights, streams, task, worlds, (policy, world_model), hold
         )
         steps = sum(w.physics_steps for w in worlds) + _physics_steps(world_model) - steps_before
+        skipped = sum(w.physics_skipped for w in worlds) - skipped_before
     finally:
         for world in worlds[1:]:
             world.close()
@@ -83,6 +86,7 @@ def run_episode(
         outcome.rows[0],
         outcome.ticks[0],
         physics_steps=steps,
+        physics_skipped=skipped,
         joint_vel=outcome.joint_vel[0],
         rows=outcome.rows,
         robot_joint_vel=outcome.joint_vel,

@@ -58,8 +58,10 @@ class EpisodeJob:
     weights: Any
 
 
-#: (key, episode row table, ticks table, traceback); the tables are None when it failed.
-Outcome = tuple[EpisodeKey, pa.Table | None, pa.Table | None, str]
+#: (key, episode row table, ticks table, traceback, physics substeps (stepped, skipped));
+#: the tables are None when it failed. The counts go to the manifest, not the tables,
+#: so a run's result bytes do not depend on them.
+Outcome = tuple[EpisodeKey, pa.Table | None, pa.Table | None, str, tuple[int, int]]
 
 
 class WorkersKeepDying(RuntimeError):
@@ -72,11 +74,11 @@ def execute(job: EpisodeJob, resources: EpisodeResources) -> Outcome:
         check_injected_fault(job.key)
         result = run_episode(job.scenario, job.key, job.weights, resources)
     except Exception:  # the sweep goes on; the error is recorded with its traceback
-        return job.key, None, None, traceback.format_exc()
+        return job.key, None, None, traceback.format_exc(), (0, 0)
     # One row and one tick table per robot (a lone robot is a fleet of one).
     ticks = pa.concat_tables(result.robot_ticks)
     episode = pa.Table.from_pylist(result.rows, schema=EPISODE_SCHEMA)
-    return job.key, episode, ticks, ""
+    return job.key, episode, ticks, "", (result.physics_steps, result.physics_skipped)
 
 
 def single_threaded() -> None:
@@ -273,4 +275,4 @@ def _died(job: EpisodeJob, process: BaseProcess) -> Outcome:
         f" {job.key.name} ended with exit code {process.exitcode} before returning it"
     )
     log.warning("%s", message)
-    return job.key, None, None, message
+    return job.key, None, None, message, (0, 0)

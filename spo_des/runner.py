@@ -48,6 +48,10 @@ class RunSummary:
     skipped: int
     failures: list[tuple[str, str]] = field(default_factory=list)  # (episode, last line)
     executor: str = ""
+    #: stepSimulation calls of the episodes run (edge and replica), and the edge
+    #: substeps quiescent holds did not step (design.md §4.8)
+    substeps_stepped: int = 0
+    substeps_skipped: int = 0
 
 
 def plan_jobs(scenario: Any, calibrate: Callable[[Any], Any]) -> list[EpisodeJob]:
@@ -105,7 +109,7 @@ def run_jobs(
 
 
 def _commit(folder: RunFolder, outcome: Outcome, summary: RunSummary) -> None:
-    key, episode, ticks, error = outcome
+    key, episode, ticks, error, (stepped, skipped) = outcome
     if episode is None or ticks is None:
         folder.record_failure(key, error)
         last = error.strip().splitlines()[-1] if error.strip() else "unknown error"
@@ -114,6 +118,8 @@ def _commit(folder: RunFolder, outcome: Outcome, summary: RunSummary) -> None:
     else:
         folder.commit_part(key.name, episode, ticks)
         summary.ran += 1
+        summary.substeps_stepped += stepped
+        summary.substeps_skipped += skipped
 
 
 def join_parts(folder: RunFolder, jobs: list[EpisodeJob]) -> None:

@@ -212,6 +212,8 @@ def run_scenario(
         "ran": summary.ran,
         "skipped": summary.skipped,
         "failed": len(summary.failures),
+        "physics_substeps_stepped": summary.substeps_stepped,
+        "physics_substeps_skipped": summary.substeps_skipped,
     }
     atomic_write_json(out_dir / "manifest.json", info)
     if report:

@@ -21,6 +21,7 @@ from spo_des.constants import N_ARM_JOINTS
 from spo_des.models.protocols import FloatArray
 from spo_des.robot import panda
 from spo_des.robot.geometry import IDENTITY, canonical
+from spo_des.robot.rest import RestThresholds, at_rest
 from spo_des.robot.task import Task
 
 R = TypeVar("R")
@@ -47,6 +48,16 @@ def hold_action(task: Task, state: FloatArray) -> FloatArray:
     return np.concatenate([np.zeros(N_ARM_JOINTS), gripper])
 
 
+def _servo_command(action: FloatArray) -> tuple[list[float], float]:
+    """The arm joint velocities (clipped to the limits) and gripper sign ``action`` commands."""
+    velocities = [
+        min(max(v, -limit), limit)  # np.clip's result, without its per-call cost
+        for v, limit in zip(action[:N_ARM_JOINTS].tolist(), _ARM_VEL_LIMIT, strict=True)
+    ]
+    gripper = float(action[N_ARM_JOINTS])
+    return velocities, panda.GRIPPER_OPEN if gripper > 0 else panda.GRIPPER_CLOSED
+
+
 def _changes_world(method: Callable[..., R]) -> Callable[..., R]:
     """Mark a World method that changes the simulation: the kept state copy is stale
     before it runs and after it returns (a task hook inside may read the state), and
@@ -56,6 +67,7 @@ def _changes_world(method: Callable[..., R]) -> Callable[..., R]:
     def wrapper(self: World, *args: Any, **kwargs: Any) -> R:
         self._state = None
         self._pristine = False
+        self._settled = False  # only ``step`` leaves the world as a tick left it
         try:
             return method(self, *args, **kwargs)
         finally:
@@ -88,6 +100,7 @@ class World:
         self.d_a = task.d_a
         self.physics_substeps = physics_substeps
         self.physics_steps = 0
+        self.physics_skipped = 0  # substeps of quiescent holds not stepped (hold_at_rest)
         self.rebuilds = 0  # scenes built again by make_fresh
         self.dynamics = dynamics
         self._control_dt_s = control_dt_s
@@ -112,6 +125,8 @@ class World:
         self.objects: dict[str, int] = {}
         self.gripper_cmd = panda.GRIPPER_OPEN
         self._finger_target: float | None = None  # what the finger motors were last given
+        self._commanded: tuple[list[float], float] | None = None  # the arm and gripper command
+        self._settled = False  # the last change to the world was a ``step``
         self._state: FloatArray | None = None
         task = self.task
         task.build_scene(self)
@@ -128,6 +143,7 @@ class World:
             for name in self._names
         )
         self._movable_bodies = frozenset(body for body, _, vel in self._bodies if vel is not None)
+        self._body_vels = tuple(vel for _, _, vel in self._bodies if vel is not None)
         self._set_robot(np.asarray(panda.HOME_Q), np.zeros(N_ARM_JOINTS), panda.GRIPPER_OPEN)
         # Every reset and set_state starts from this snapshot, so no contact cache or
         # solver warm start survives from an earlier query within an episode.
@@ -202,6 +218,7 @@ class World:
         """The clean snapshot's bodies and motors; the finger target kept is stale."""
         pb.restoreState(self._clean, physicsClientId=self.client)
         self._finger_target = None
+        self._commanded = None
 
     def _restore_clean(self) -> None:
         """Back to the clean snapshot, with no contact manifold of a task object left.
@@ -304,11 +321,7 @@ class World:
     @_changes_world
     def apply(self, action: FloatArray) -> None:
         """Command the servo for the next ``step``: arm joint velocities, gripper open/close."""
-        velocities = [
-            min(max(v, -limit), limit)  # np.clip's result, without its per-call cost
-            for v, limit in zip(action[:N_ARM_JOINTS].tolist(), _ARM_VEL_LIMIT, strict=True)
-        ]
-        self._command(velocities, float(action[N_ARM_JOINTS]))
+        self._command(*_servo_command(action))
 
     def _command(self, velocities: list[float], gripper: float) -> None:
         """Arm joint velocities (already within the limits) and the gripper's sign."""
@@ -322,6 +335,7 @@ class World:
             physicsClientId=cid,
         )
         self.gripper_cmd = panda.GRIPPER_OPEN if gripper > 0 else panda.GRIPPER_CLOSED
+        self._commanded = (velocities, self.gripper_cmd)
         target = panda.FINGER_OPEN_M if self.gripper_cmd > 0 else panda.FINGER_CLOSED_M
         if target == self._finger_target:
             return  # the finger motors already hold this target (forgotten on restoreState)
@@ -349,6 +363,27 @@ class World:
         for _ in range(self.physics_substeps):
             pb.stepSimulation(physicsClientId=self.client)
         self.physics_steps += self.physics_substeps
+        self._settled = True
+
+    def hold_at_rest(self, action: FloatArray, rest: RestThresholds) -> bool:
+        """Carry the tick over unstepped if the world is quiescent under ``action``.
+
+        Quiescent (design.md §4.8): the last change to the world was a tick's ``step``
+        (no push, reset or set_state since), ``action`` is exactly the servo command
+        already given, and every speed of the state that step left is below ``rest``.
+        Then the state, the contacts and Bullet's own caches stay exactly as they are,
+        and True is returned; otherwise nothing is done (the caller applies and steps).
+        """
+        if not self._settled or _servo_command(action) != self._commanded:
+            return False
+        if self._state is None:
+            self._state = self._read_state()
+        c = self._comp
+        values = self._state.tolist()
+        if not at_rest(values, c["joint_vel"], c["finger_vel"], self._body_vels, rest):
+            return False
+        self.physics_skipped += self.physics_substeps
+        return True
 
     def peak_contact_force_n(self) -> float:
         """Largest normal force (N) between the robot or a held object and the scene.

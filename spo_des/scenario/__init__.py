@@ -19,6 +19,7 @@ from spo_des.scenario.sections import (
     EdgeConfig,
     ModelConfig,
     PushesConfig,
+    QuiescenceConfig,
     ReportConfig,
     SensorNoiseConfig,
 )
@@ -44,6 +45,7 @@ __all__ = [
     "OutageEvent",
     "PushEvent",
     "PushesConfig",
+    "QuiescenceConfig",
     "ReportConfig",
     "Scenario",
     "ScenarioError",

@@ -10,7 +10,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from spo_des.constants import CONTROL_RATE_HZ, N_ARM_JOINTS, PHYSICS_SUBSTEPS
+from spo_des.constants import (
+    CONTROL_RATE_HZ,
+    N_ARM_JOINTS,
+    PHYSICS_SUBSTEPS,
+    REST_ANGULAR_RAD_S,
+    REST_FINGER_VEL_M_S,
+    REST_JOINT_VEL_RAD_S,
+    REST_LINEAR_M_S,
+)
 from spo_des.schema.fields import FieldError, Fields, check_number, check_string, join
 from spo_des.schema.files import special_problem
 from spo_des.units import s_to_us
@@ -26,6 +34,20 @@ PANDA_JERK_RAD_S3 = (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0)
 
 
 @dataclass(frozen=True)
+class QuiescenceConfig:
+    """Held ticks of a world at rest carry its state over unstepped (design.md §4.8).
+
+    Off by default. The speeds are those below which the world counts as at rest.
+    """
+
+    skip_holds: bool = False
+    joint_vel_rad_s: float = REST_JOINT_VEL_RAD_S
+    finger_vel_m_s: float = REST_FINGER_VEL_M_S
+    linear_m_s: float = REST_LINEAR_M_S
+    angular_rad_s: float = REST_ANGULAR_RAD_S
+
+
+@dataclass(frozen=True)
 class ControlConfig:
     """The edge control loop (design.md §2.3) and the episode caps (design.md §5.1)."""
 
@@ -33,6 +55,7 @@ class ControlConfig:
     physics_substeps: int = PHYSICS_SUBSTEPS
     max_steps: int = 600
     time_limit_s: float = 120.0
+    quiescence: QuiescenceConfig = QuiescenceConfig()
 
     @property
     def tick_us(self) -> int:
@@ -164,6 +187,24 @@ def parse_control(fields: Fields) -> ControlConfig:
         physics_substeps=fields.integer("physics_substeps", PHYSICS_SUBSTEPS, min=1, max=1_000),
         max_steps=fields.integer("max_steps", 600, min=1, max=10_000_000),
         time_limit_s=fields.number("time_limit_s", 120.0, min=0, min_exclusive=True, max=86_400),
+        quiescence=_parse_quiescence(fields.mapping("quiescence")),
+    )
+    fields.finish()
+    return config
+
+
+def _parse_quiescence(fields: Fields) -> QuiescenceConfig:
+    """Each speed must be > 0: at 0 no world would ever count as at rest."""
+
+    def speed(name: str, default: float) -> float:
+        return fields.number(name, default, min=0, min_exclusive=True, max=1.0)
+
+    config = QuiescenceConfig(
+        skip_holds=fields.boolean("skip_holds", False),
+        joint_vel_rad_s=speed("joint_vel_rad_s", REST_JOINT_VEL_RAD_S),
+        finger_vel_m_s=speed("finger_vel_m_s", REST_FINGER_VEL_M_S),
+        linear_m_s=speed("linear_m_s", REST_LINEAR_M_S),
+        angular_rad_s=speed("angular_rad_s", REST_ANGULAR_RAD_S),
     )
     fields.finish()
     return config
