@@ -13,7 +13,10 @@ the robot's other PyBullet work are shown apart.
 ``spo-des run --jobs N`` runs it: episodes per second, the start-up before the first
 episode returns, and the speedup. (d) The peak resident memory of any worker process.
 (e) The cost of one call of each World method. (f) 100,000 packets through a
-backlogged trace-driven link (``--only-network`` runs (f) alone).
+backlogged trace-driven link (``--only-network`` runs (f) alone). (g) A fixed
+30-episode slice of paper_oracle on two workers, quiescent holds off and on: wall
+time, physics share, substeps skipped (``spo_des.bench_slice``). The quiescent holds'
+fidelity table comes before (c) (``spo_des.bench_quiescence``).
 Figures are measured in this one run on a shared machine: compare ratios.
 """
 
@@ -39,6 +42,8 @@ import numpy as np
 import pybullet as pb
 
 from spo_des.bench_network import print_trace_backlog
+from spo_des.bench_quiescence import print_fidelity
+from spo_des.bench_slice import print_slice
 from spo_des.constants import CONTROL_DT_S, PHYSICS_SUBSTEPS
 from spo_des.episode import EpisodeKey, run_episode
 from spo_des.executors import LocalProcesses
@@ -65,7 +70,9 @@ SWEEP_OVERRIDES = [
     "strategies={blocking: {}, nftc: {k: 10}, spo: {}}",
     "report.baselines=[blocking]",
 ]  # 24 episodes
-TARGETS = {"overhead": 0.15, "speedup": 1.7, "rss_mb": 500.0}
+#: ceiling_share: the sweep's 2-worker speedup as a share of the machine ceiling
+#: measured in the same run (two bare stepping loops against one).
+TARGETS = {"overhead": 0.15, "ceiling_share": 0.9, "rss_mb": 500.0}
 
 
 class Stopwatch:
@@ -340,14 +347,19 @@ def _print_sweep() -> None:
     one, two = figures[1], figures[2]
     ceilings = machine_ceiling()
     ceiling = float(np.median(ceilings))
+    whole, steady = two.rate / one.rate, two.steady / one.steady
     print(
-        f"  speedup 2 vs 1 worker: {two.rate / one.rate:.2f}× over the whole sweep,"
-        f" {two.steady / one.steady:.2f}× once started (target ≥ {TARGETS['speedup']}×)"
+        f"  speedup 2 vs 1 worker: {whole:.2f}× over the whole sweep (start-up included),"
+        f" {steady:.2f}× once started"
     )
     print(
         f"  machine ceiling: two bare stepSimulation loops at once run {ceiling:.2f}× as"
         f" fast as one alone ({CEILING_STEPS} steps each, no simulator around them; median"
         f" of {', '.join(f'{c:.2f}' for c in ceilings)})"
+    )
+    print(
+        f"  share of the ceiling: {whole / ceiling:.0%} over the whole sweep,"
+        f" {steady / ceiling:.0%} once started (target ≥ {TARGETS['ceiling_share']:.0%})"
     )
     print(
         "  start = until the first episode returns (spawn, imports, worlds, one episode);"
@@ -422,6 +434,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--profile", default="", help="strategy to profile (default: none)")
     parser.add_argument("--no-sweep", action="store_true", help="skip (c) and (d)")
     parser.add_argument("--only-network", action="store_true", help="run (f) alone")
+    parser.add_argument("--no-slice", action="store_true", help="skip (g), the paper_oracle slice")
     args = parser.parse_args(argv)
     if args.only_network:
         print_trace_backlog()
@@ -432,9 +445,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     _print_strategies(scenario, weights)
     _print_calls()
     print_trace_backlog()
+    print_fidelity()
     if not args.no_sweep:
         _print_sweep()
-        print(f"load average {os.getloadavg()[0]:.1f} at the end")
+    if not args.no_slice:
+        print_slice(args.scenario)
+    print(f"load average {os.getloadavg()[0]:.1f} at the end")
     if args.profile:
         _profile(scenario, weights, args.profile)
     return 0

@@ -27,7 +27,7 @@ import signal
 import sys
 import traceback
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
@@ -162,8 +162,9 @@ class LocalProcesses:
     takes the dead one's place, and the run goes on.
     """
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, serve: Callable[[Connection, int], None] = serve) -> None:
         self._workers = max(1, workers)
+        self._serve = serve  # what a worker runs: ``serve``, or a tool's timed copy of it
 
     @property
     def workers(self) -> int:
@@ -173,7 +174,7 @@ class LocalProcesses:
         return f"local processes ({self._workers})"
 
     def run(self, jobs: Sequence[EpisodeJob]) -> Iterator[Outcome]:
-        pool = _Pool(deque(jobs))
+        pool = _Pool(deque(jobs), self._serve)
         try:
             for _ in range(min(self._workers, len(jobs))):
                 pool.start()
@@ -186,16 +187,19 @@ class LocalProcesses:
 class _Pool:
     """The local workers of one run and the jobs they have not been given yet."""
 
-    def __init__(self, pending: deque[EpisodeJob]) -> None:
+    def __init__(
+        self, pending: deque[EpisodeJob], serve: Callable[[Connection, int], None]
+    ) -> None:
         self.context = multiprocessing.get_context("spawn")  # no forked PyBullet state
         self.pending = pending
+        self.serve = serve
         self.workers: list[_Worker] = []
         self.deaths_in_a_row = 0
 
     def start(self) -> None:
         """A new worker, given the next pending job."""
         ours, theirs = self.context.Pipe()
-        process = self.context.Process(target=serve, args=(theirs, os.getpid()), daemon=True)
+        process = self.context.Process(target=self.serve, args=(theirs, os.getpid()), daemon=True)
         process.start()
         theirs.close()  # only the worker holds its end now: its death reads as end of file
         worker = _Worker(process, ours)
