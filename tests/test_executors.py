@@ -148,7 +148,7 @@ def test_local_workers_that_keep_dying_stop_the_run(jobs, monkeypatch):
         for outcome in LocalProcesses(1).run(jobs * 2):  # 8 jobs, all fatal
             outcomes.append(outcome)
     assert len(outcomes) == MAX_DEATHS_IN_A_ROW - 1
-    assert all(error.startswith("WorkerDied:") for *_, error in outcomes)
+    assert all(error.startswith("WorkerDied:") for _, _, _, error, _ in outcomes)
 
 
 def test_dask_workers_that_keep_dying_stop_the_run(jobs, monkeypatch):
@@ -164,7 +164,7 @@ def test_dask_workers_that_keep_dying_stop_the_run(jobs, monkeypatch):
         for outcome in DaskCluster(1).run(jobs * 2):  # 8 jobs, all fatal
             outcomes.append(outcome)
     assert len(outcomes) <= MAX_DEATHS_IN_A_ROW - 1
-    assert all(error.startswith("WorkerDied: the Dask worker") for *_, error in outcomes)
+    assert all(error.startswith("WorkerDied: the Dask worker") for _, _, _, error, _ in outcomes)
 
 
 def test_make_executor_picks_by_name_and_count():
