@@ -74,6 +74,13 @@ class RecordingWorld(World):
         super().step()
         self.states.append(self.state())
 
+    def hold_at_rest(self, action: FloatArray, rest: Any) -> bool:
+        """A quiescent hold's tick is recorded too: its state is the one carried over."""
+        skipped = super().hold_at_rest(action, rest)
+        if skipped:
+            self.states.append(self.state())
+        return skipped
+
 
 @dataclass
 class Replay:

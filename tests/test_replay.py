@@ -17,7 +17,14 @@ import pyarrow.parquet as pq
 import pytest
 from helpers import ROOT
 
-from spo_des.replay import Look, ReplayError, frame_ticks, overlay, replay_to_file
+from spo_des.replay import (
+    Look,
+    ReplayError,
+    frame_ticks,
+    overlay,
+    replay_episode,
+    replay_to_file,
+)
 from spo_des.results import EPISODE_SCHEMA
 from spo_des.scenario import load_scenario
 from spo_des.study import run_scenario
@@ -125,3 +132,17 @@ def test_frames_are_written_as_mp4_and_gif(tmp_path) -> None:
         assert back.shape == (6, 48, 64, 3)
         assert back[5].mean() > back[0].mean() + 150  # the frames kept their order
     assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.gif", "clip.mp4"]  # no temporaries
+
+
+def test_a_replay_with_quiescent_holds_keeps_one_state_per_tick(tmp_path):
+    overrides = [*OVERRIDES, "strategies={blocking: {}}", "control.quiescence.skip_holds=true"]
+    out = tmp_path / "run"
+    scenario = load_scenario(ROOT / "scenarios" / "handover.yaml", overrides)
+    run_scenario(scenario, out, overrides=overrides, jobs=1, report=False)
+    replay = replay_episode(out, "p000-blocking-r000")
+    try:
+        ticks = int(_row(out, "blocking")["ticks"])
+        assert replay.result.physics_skipped > 0  # some holds were carried over
+        assert len(replay.states) == ticks + 1
+    finally:
+        replay.close()
