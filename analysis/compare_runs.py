@@ -1,7 +1,7 @@
 """Two runs of one scenario on the same seeds, compared episode by episode.
 
 A change to the simulator that is not byte-identical (a quiescent hold, design.md
-§4.8) is judged by what it does to the results: each episode of run B is paired with
+§4.9) is judged by what it does to the results: each episode of run B is paired with
 the episode of run A that has the same key, and for each metric the mean paired
 difference (B − A) gets a bootstrap interval per sweep point and strategy. The report
 also says whether B's mean lies inside A's own interval of the mean, which is how

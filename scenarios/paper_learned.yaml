@@ -10,7 +10,7 @@ description: >
   150 ms +- 30 ms (netem 75 ms +- 15 ms each way), K_min 2, K_max 10, beta 1, the
   the paper's epsilon 20 with W calibrated on the training data (state variance);
   blocking, T1SC, NFTC, SPO and pipelined SPO, 10 replicates each. The checkpoint is
-  trained on first use (DAgger policy, unrolled world model; about 8 minutes on 2 cores).
+  trained on first use (DAgger policy, unrolled world model, chunk rounds; 16-17 CPU-minutes).
 task: insert_onto_square_peg
 
 control:
@@ -35,6 +35,7 @@ model:
     max_epochs: 40     # early stopping (patience 6) usually ends both models sooner
     betas: [0.5, 0.2, 0.0, 0.0]   # DAgger: the expert's per-tick share in each round
     round_episodes: 20             # learner-driven episodes per round
+    chunk_rounds: 2                # then the policy on the world model's predicted chunk states
     unrolled: true                 # world model fine-tuned on the 10-step tube loss
     policy_head: cartesian   # the MLP outputs the gripper's twist; the expert's DLS layer maps it to joints
     policy_view: egocentric  # offsets, heights, tilts, fingers: no absolute x, y, yaw or joints

@@ -1,4 +1,4 @@
-"""What skipping a quiescent hold changes (design.md §4.8): stepped against carried over.
+"""What skipping a quiescent hold changes (design.md §4.9): stepped against carried over.
 
 For each task, two resting held worlds: the arm at home with the objects on the table,
 and the arm holding its first grasped object (the expert run until the gripper has

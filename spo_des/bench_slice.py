@@ -2,7 +2,7 @@
 
 Replicates 0 and 1 of every task and strategy of ``paper_oracle.yaml`` (3 × 5 × 2 = 30
 episodes) run as ``spo-des run --jobs 2`` runs them, with quiescent holds off and then
-on (design.md §4.8). ``control.time_limit_s`` is cut to ``SLICE_TIME_LIMIT_S`` so the
+on (design.md §4.9). ``control.time_limit_s`` is cut to ``SLICE_TIME_LIMIT_S`` so the
 slice takes minutes, not the full study's half hour: that caps the blocking and T1SC
 episodes of insert and groceries, which would otherwise run 95 s and 300 s of
 simulated time. Each worker times its ``World.step`` calls (edge and replica) in the

@@ -16,7 +16,7 @@ PHYSICS_SUBSTEPS = 5
 #: Δt at the default rate (s).
 CONTROL_DT_S = 1.0 / CONTROL_RATE_HZ
 
-# A held world at rest (``control.quiescence``, design.md §4.8): speeds below these count
+# A held world at rest (``control.quiescence``, design.md §4.9): speeds below these count
 # as still. Measured on paper_oracle's blocking holds (docs/performance.md): the arm's
 # velocity motors let it creep against gravity at 3e-4 to 3.1e-3 rad/s, carrying a
 # grasped object at about 1e-3 m/s; held fingers move at 1e-6 to 3e-5 m/s; resting

@@ -9,6 +9,7 @@ import numpy as np
 import simpy
 
 from spo_des.cache import EdgeCache
+from spo_des.detection import DetectionLog
 from spo_des.deviation import BodyPositions, DeviationLog
 from spo_des.drift import Drift, Push
 from spo_des.kernel import call_at, tick_time_us
@@ -159,6 +160,7 @@ class EdgeState:
     held: list[bool] = field(default_factory=list)  # per tick: SafeStop held
     peak_contact_force_n: float = 0.0
     deviation: DeviationLog = field(default_factory=DeviationLog)  # metres, per cached action
+    detection: DetectionLog = field(default_factory=DetectionLog)  # pushes and their misses
 
 
 class EdgeNode:
@@ -222,6 +224,9 @@ class EdgeNode:
         delivered = self._drain()
         observation = self.drift.observe(self.world.state())
         decision = self.strategy.decide(observation, now)
+        self.state.detection.checked(
+            self.state.ticks, verified=not np.isnan(decision.error), miss=decision.miss
+        )
         request = self.desk.request(decision, observation, now)
         if request is not None:
             self.out.put(request)
@@ -260,8 +265,9 @@ class EdgeNode:
         while self.pushes and self.pushes[0].at_us <= now:
             push = self.pushes.pop(0)
             self.world.push(push.target, push.impulse_ns)
+            self.state.detection.pushed(self.state.ticks)
             pushed = True
-        # A quiescent hold (design.md §4.8) carries the world over unstepped.
+        # A quiescent hold (design.md §4.9) carries the world over unstepped.
         quiescent = held and not pushed and self.rest is not None
         if not (quiescent and self.world.hold_at_rest(action, self.rest)):
             self.world.apply(action)

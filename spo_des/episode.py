@@ -33,7 +33,7 @@ class EpisodeResult:
     row: dict[str, Any]
     ticks: pa.Table
     physics_steps: int = 0  # stepSimulation calls, edge world and cloud replica together
-    physics_skipped: int = 0  # edge substeps quiescent holds left out (design.md §4.8)
+    physics_skipped: int = 0  # edge substeps quiescent holds left out (design.md §4.9)
     # executed arm joint velocities (rad/s), before the first tick then after each tick
     joint_vel: FloatArray | None = None
     rows: list[dict[str, Any]] = field(default_factory=list)  # one per robot (a fleet)

@@ -49,7 +49,7 @@ class RunSummary:
     failures: list[tuple[str, str]] = field(default_factory=list)  # (episode, last line)
     executor: str = ""
     #: stepSimulation calls of the episodes run (edge and replica), and the edge
-    #: substeps quiescent holds did not step (design.md §4.8)
+    #: substeps quiescent holds did not step (design.md §4.9)
     substeps_stepped: int = 0
     substeps_skipped: int = 0
 

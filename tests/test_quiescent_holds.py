@@ -1,4 +1,4 @@
-"""Quiescent holds (design.md §4.8): a held world at rest is carried over unstepped."""
+"""Quiescent holds (design.md §4.9): a held world at rest is carried over unstepped."""
 
 from __future__ import annotations
 

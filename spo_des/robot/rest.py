@@ -6,7 +6,7 @@ for as long as a hold lasts, carrying a grasped object with it. Resting objects 
 the table settle to 1e-9 m/s and below. The defaults (``spo_des.constants``) sit just
 above that creep, so a hold that has stopped the arm counts as at rest; a scenario
 that wants the creep simulated leaves ``control.quiescence.skip_holds`` off
-(design.md §4.8).
+(design.md §4.9).
 """
 
 from __future__ import annotations

@@ -368,7 +368,7 @@ class World:
     def hold_at_rest(self, action: FloatArray, rest: RestThresholds) -> bool:
         """Carry the tick over unstepped if the world is quiescent under ``action``.
 
-        Quiescent (design.md §4.8): the last change to the world was a tick's ``step``
+        Quiescent (design.md §4.9): the last change to the world was a tick's ``step``
         (no push, reset or set_state since), ``action`` is exactly the servo command
         already given, and every speed of the state that step left is below ``rest``.
         Then the state, the contacts and Bullet's own caches stay exactly as they are,
