@@ -27,7 +27,7 @@ import signal
 import sys
 import traceback
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
@@ -58,8 +58,10 @@ class EpisodeJob:
     weights: Any
 
 
-#: (key, episode row table, ticks table, traceback); the tables are None when it failed.
-Outcome = tuple[EpisodeKey, pa.Table | None, pa.Table | None, str]
+#: (key, episode row table, ticks table, traceback, physics substeps (stepped, skipped));
+#: the tables are None when it failed. The counts go to the manifest, not the tables,
+#: so a run's result bytes do not depend on them.
+Outcome = tuple[EpisodeKey, pa.Table | None, pa.Table | None, str, tuple[int, int]]
 
 
 class WorkersKeepDying(RuntimeError):
@@ -72,11 +74,11 @@ def execute(job: EpisodeJob, resources: EpisodeResources) -> Outcome:
         check_injected_fault(job.key)
         result = run_episode(job.scenario, job.key, job.weights, resources)
     except Exception:  # the sweep goes on; the error is recorded with its traceback
-        return job.key, None, None, traceback.format_exc()
+        return job.key, None, None, traceback.format_exc(), (0, 0)
     # One row and one tick table per robot (a lone robot is a fleet of one).
     ticks = pa.concat_tables(result.robot_ticks)
     episode = pa.Table.from_pylist(result.rows, schema=EPISODE_SCHEMA)
-    return job.key, episode, ticks, ""
+    return job.key, episode, ticks, "", (result.physics_steps, result.physics_skipped)
 
 
 def single_threaded() -> None:
@@ -160,8 +162,9 @@ class LocalProcesses:
     takes the dead one's place, and the run goes on.
     """
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, serve: Callable[[Connection, int], None] = serve) -> None:
         self._workers = max(1, workers)
+        self._serve = serve  # what a worker runs: ``serve``, or a tool's timed copy of it
 
     @property
     def workers(self) -> int:
@@ -171,7 +174,7 @@ class LocalProcesses:
         return f"local processes ({self._workers})"
 
     def run(self, jobs: Sequence[EpisodeJob]) -> Iterator[Outcome]:
-        pool = _Pool(deque(jobs))
+        pool = _Pool(deque(jobs), self._serve)
         try:
             for _ in range(min(self._workers, len(jobs))):
                 pool.start()
@@ -184,16 +187,19 @@ class LocalProcesses:
 class _Pool:
     """The local workers of one run and the jobs they have not been given yet."""
 
-    def __init__(self, pending: deque[EpisodeJob]) -> None:
+    def __init__(
+        self, pending: deque[EpisodeJob], serve: Callable[[Connection, int], None]
+    ) -> None:
         self.context = multiprocessing.get_context("spawn")  # no forked PyBullet state
         self.pending = pending
+        self.serve = serve
         self.workers: list[_Worker] = []
         self.deaths_in_a_row = 0
 
     def start(self) -> None:
         """A new worker, given the next pending job."""
         ours, theirs = self.context.Pipe()
-        process = self.context.Process(target=serve, args=(theirs, os.getpid()), daemon=True)
+        process = self.context.Process(target=self.serve, args=(theirs, os.getpid()), daemon=True)
         process.start()
         theirs.close()  # only the worker holds its end now: its death reads as end of file
         worker = _Worker(process, ours)
@@ -273,4 +279,4 @@ def _died(job: EpisodeJob, process: BaseProcess) -> Outcome:
         f" {job.key.name} ended with exit code {process.exitcode} before returning it"
     )
     log.warning("%s", message)
-    return job.key, None, None, message
+    return job.key, None, None, message, (0, 0)

@@ -20,6 +20,7 @@ from spo_des.scenario.sections import (
     ModelConfig,
     PredictionNoiseConfig,
     PushesConfig,
+    QuiescenceConfig,
     ReportConfig,
     SensorNoiseConfig,
 )
@@ -46,6 +47,7 @@ __all__ = [
     "PredictionNoiseConfig",
     "PushEvent",
     "PushesConfig",
+    "QuiescenceConfig",
     "ReportConfig",
     "Scenario",
     "ScenarioError",
