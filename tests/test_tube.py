@@ -92,8 +92,10 @@ def _document(**edge):
     }
 
 
-def test_auto_epsilon_is_the_chi2_quantile_of_the_effective_dimension():
-    calibration = {"kind": "residual", "episodes": 1, "horizon": 5, "alpha": 0.05}
+def _auto_and_by_hand(**calibration):
+    """A residual ``auto`` scenario resolved by the Calibrator, and the same tube computed
+    directly: (the Calibrator's weights, the resolved scenario, the tube)."""
+    calibration = {"kind": "residual", "episodes": 1, "horizon": 5, "alpha": 0.05, **calibration}
     scn = parse_scenario(_document(epsilon_base="auto", calibration=calibration),
                          source="<test>", base_dir=ROOT)  # fmt: skip
     calibrator = Calibrator()
@@ -104,6 +106,11 @@ def test_auto_epsilon_is_the_chi2_quantile_of_the_effective_dimension():
         drift=NominalDrift(NO_MISMATCH, 0.05, np.zeros(len(weights))), episodes=1,
         seed=1234, horizon=5, variance_floor=None,
     )  # fmt: skip
+    return weights, resolved, tube
+
+
+def test_auto_epsilon_is_the_chi2_quantile_of_the_effective_dimension():
+    weights, resolved, tube = _auto_and_by_hand()
     np.testing.assert_array_equal(weights, tube.weights)
     d = float(np.sum(tube.variance * tube.weights))
     assert resolved.edge.epsilon_base == pytest.approx(math.sqrt(chi2.ppf(0.95, d)), rel=1e-12)
@@ -124,18 +131,8 @@ def test_the_conformal_epsilon_is_the_ranked_calibration_error():
 
 
 def test_auto_epsilon_by_the_conformal_rule_reads_the_calibration_chunks_errors():
-    calibration = {"kind": "residual", "episodes": 1, "horizon": 5, "alpha": 0.05,
-                   "epsilon_rule": "conformal"}  # fmt: skip
-    scn = parse_scenario(_document(epsilon_base="auto", calibration=calibration),
-                         source="<test>", base_dir=ROOT)  # fmt: skip
-    calibrator = Calibrator()
-    weights = calibrator(scn)
-    resolved = calibrator.resolve(scn)
-    tube = calibrate_residual(
-        TASK, control_dt_s=DT_S, physics_substeps=5,
-        drift=NominalDrift(NO_MISMATCH, 0.05, np.zeros(len(weights))), episodes=1,
-        seed=1234, horizon=5, variance_floor=None,
-    )  # fmt: skip
+    weights, resolved, tube = _auto_and_by_hand(epsilon_rule="conformal")
+    np.testing.assert_array_equal(weights, tube.weights)
     errors = np.sort(tube.errors())
     rank = math.ceil((errors.size + 1) * 0.95)
     assert resolved.edge.epsilon_base == errors[min(rank, errors.size) - 1]
