@@ -24,15 +24,10 @@ class ModelFactoryError(PluginError):
 
 def resolve_factory(name: str) -> Callable[..., Any]:
     """The model factory ``name`` stands for: an import path or an entry point's name."""
-    try:
-        found = find(name, MODEL_GROUP, "make_models")
-    except PluginError as error:
-        raise ModelFactoryError(str(error)) from None
-    if found is None:
-        raise ModelFactoryError(
-            f"expected 'package.module:make_models' or a name registered under the "
-            f"{MODEL_GROUP!r} entry points; got {name!r}"
-        )
+    expected = (
+        f"'package.module:make_models' or a name registered under the {MODEL_GROUP!r} entry points"
+    )
+    found = find(name, MODEL_GROUP, "make_models", expected, ModelFactoryError)
     if not callable(found):
         raise ModelFactoryError(f"{name!r} is {describe_object(found)}, not callable")
     return found

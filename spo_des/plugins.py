@@ -58,11 +58,20 @@ def entry_point(group: str, name: str) -> Any | None:
     return None
 
 
-def find(name: str, group: str, what: str) -> Any | None:
+def find(
+    name: str, group: str, what: str, expected: str, error: type[PluginError] = PluginError
+) -> Any:
     """What ``name`` stands for: the object at an import path (``what`` names the
     attribute in the error's example), or what is registered under it in entry-point
-    ``group``; None if no entry point has that name."""
-    return load_object(name, what) if is_import_path(name) else entry_point(group, name)
+    ``group``. Every failure raises ``error``; a name that is neither says it expected
+    ``expected``."""
+    try:
+        found = load_object(name, what) if is_import_path(name) else entry_point(group, name)
+    except PluginError as problem:
+        raise error(str(problem)) from None
+    if found is None:
+        raise error(f"expected {expected}; got {name!r}")
+    return found
 
 
 def describe_object(value: object) -> str:

@@ -53,16 +53,11 @@ def resolve_strategy(name: str) -> type[Strategy]:
     """The strategy class a scenario's ``strategy:`` names; NotAStrategy says what is wrong."""
     if name in STRATEGIES:
         return STRATEGIES[name]
-    try:
-        found = find(name, STRATEGY_GROUP, "StrategyClass")
-    except PluginError as error:
-        raise NotAStrategy(str(error)) from None
-    if found is None:
-        raise NotAStrategy(
-            f"expected one of {', '.join(STRATEGIES)}, a name registered under the "
-            f"{STRATEGY_GROUP!r} entry points, or 'package.module:StrategyClass'; "
-            f"got {name!r}"
-        )
+    expected = (
+        f"one of {', '.join(STRATEGIES)}, a name registered under the "
+        f"{STRATEGY_GROUP!r} entry points, or 'package.module:StrategyClass'"
+    )
+    found = find(name, STRATEGY_GROUP, "StrategyClass", expected, NotAStrategy)
     if not (isinstance(found, type) and issubclass(found, Strategy)):
         raise NotAStrategy(
             f"{name!r} is {describe_object(found)}, not a subclass of spo_des.Strategy"
