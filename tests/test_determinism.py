@@ -62,13 +62,6 @@ MIXED = [
 ]
 
 
-def test_every_task_gives_the_same_bytes_with_one_worker_and_two(tmp_path):
-    def run(out, jobs):
-        return _run_file(out, jobs, "paper_oracle.yaml", MIXED)
-
-    assert run(tmp_path / "one", 1) == run(tmp_path / "two", 2)
-
-
 def _run_file(out, jobs, name, overrides):
     scn = load_scenario(ROOT / "scenarios" / name, overrides)
     summary = run_scenario(scn, out, jobs=jobs, report=False)
@@ -87,8 +80,11 @@ NOISY = [
 ]
 
 
-def test_the_degraded_oracle_gives_the_same_bytes_with_one_worker_and_two(tmp_path):
-    def run(out, jobs):
-        return _run_file(out, jobs, "model_accuracy_sweep.yaml", NOISY)
-
-    assert run(tmp_path / "one", 1) == run(tmp_path / "two", 2)
+@pytest.mark.parametrize(
+    ("name", "overrides"),
+    [("paper_oracle.yaml", MIXED), ("model_accuracy_sweep.yaml", NOISY)],
+    ids=["every_task", "degraded_oracle"],
+)
+def test_the_same_bytes_with_one_worker_and_two(tmp_path, name, overrides):
+    one = _run_file(tmp_path / "one", 1, name, overrides)
+    assert one == _run_file(tmp_path / "two", 2, name, overrides)
