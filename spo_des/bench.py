@@ -29,7 +29,6 @@ import multiprocessing
 import os
 import pstats
 import resource
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -43,13 +42,12 @@ import pybullet as pb
 
 from spo_des.bench_network import print_trace_backlog
 from spo_des.bench_quiescence import print_fidelity
-from spo_des.bench_slice import print_slice
+from spo_des.bench_slice import print_slice, timed_run
 from spo_des.constants import CONTROL_DT_S, PHYSICS_SUBSTEPS
 from spo_des.episode import EpisodeKey, run_episode
 from spo_des.executors import LocalProcesses
 from spo_des.resources import EpisodeResources
-from spo_des.run_folder import RunFolder
-from spo_des.runner import plan_jobs, run_jobs
+from spo_des.runner import plan_jobs
 from spo_des.scenario import load_scenario
 from spo_des.seeding import generator
 from spo_des.study import Calibrator
@@ -241,12 +239,7 @@ def sweep_throughput(workers: int, jobs: list[Any]) -> SweepFigures:
     """The jobs run as ``spo-des run --jobs workers`` would run them."""
     cpu_before = _children_cpu_s()
     executor = _Clocked(LocalProcesses(workers))
-    with tempfile.TemporaryDirectory() as folder:
-        start = time.perf_counter()
-        summary = run_jobs(RunFolder(Path(folder)), jobs, executor=executor)
-        wall = time.perf_counter() - start
-    if summary.failures:
-        raise RuntimeError(f"bench sweep failed: {summary.failures}")
+    _, start, wall = timed_run(jobs, executor, "bench sweep")
     first, last = executor.returned[0], executor.returned[-1]
     return SweepFigures(
         wall_s=wall,

@@ -94,14 +94,22 @@ def slice_jobs(scenario_path: Path, skip_holds: bool) -> list[EpisodeJob]:
     return plan_jobs(load_scenario(scenario_path, overrides), Calibrator())
 
 
-def run_slice(jobs: list[EpisodeJob], workers: int = SLICE_WORKERS) -> SliceFigures:
-    executor = TimedWorkers(workers)
+def timed_run(jobs: list[Any], executor: Any, what: str) -> tuple[Any, float, float]:
+    """``jobs`` on ``executor`` into a throwaway run folder, as ``spo-des run`` would:
+    (the summary, the ``perf_counter`` reading at the start, the wall seconds). A failed
+    episode makes the figures meaningless, so it is an error naming ``what`` ran."""
     with tempfile.TemporaryDirectory() as folder:
         start = time.perf_counter()
         summary = run_jobs(RunFolder(Path(folder)), jobs, executor=executor)
         wall = time.perf_counter() - start
     if summary.failures:
-        raise RuntimeError(f"bench slice failed: {summary.failures}")
+        raise RuntimeError(f"{what} failed: {summary.failures}")
+    return summary, start, wall
+
+
+def run_slice(jobs: list[EpisodeJob], workers: int = SLICE_WORKERS) -> SliceFigures:
+    executor = TimedWorkers(workers)
+    summary, _, wall = timed_run(jobs, executor, "bench slice")
     return SliceFigures(
         wall_s=wall,
         episodes=len(jobs),
