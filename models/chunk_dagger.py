@@ -76,6 +76,7 @@ def train_on_chunks(
     policy_of: PolicyOf,
     targets: Targets,
     demos: Demonstrations,
+    demo_targets: FloatArray,
     validation: BoolArray,
     config: ChunkDaggerConfig,
     train_config: TrainConfig,
@@ -84,11 +85,13 @@ def train_on_chunks(
     """``config.rounds`` rounds of relabelled chunks on top of the policy's real rows.
 
     ``demos`` are the rows the policy trained on (the demonstrations and the DAgger
-    rounds), ``validation`` its held-out rows; chunk starts are drawn from the other
-    rows that are not holds (a chunk requested on a hold starts with a SafeStop step).
+    rounds), ``demo_targets`` what it was trained to output on them, ``validation`` its
+    held-out rows; chunk starts are drawn from the other rows that are not holds (a
+    chunk requested on a hold starts with a SafeStop step). ``targets`` labels the
+    predicted states.
     """
     states, train = demos.state, ~validation
-    inputs, outputs = [view(states)], [targets(states)]
+    inputs, outputs = [view(states)], [demo_targets]
     train_masks, validation_masks = [train], [validation]
     candidates = np.flatnonzero(train & ~demos.hold)
     round_config = replace(train_config, max_epochs=config.epochs, patience=config.patience)

@@ -224,6 +224,7 @@ def _train_on_chunks(
         lambda model: policy_of(model, task, head, view),
         lambda states: expert_targets(task, head, states),
         data,
+        policy_run.targets,
         policy_run.validation,
         chunk,
         replace(request.config, seed=request.seed),

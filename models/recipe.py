@@ -56,6 +56,8 @@ class PolicyRun:
     bc_fit: FitResult
     table: pa.Table
     validation: np.ndarray
+    #: What the policy network was trained to output on each row of ``table``.
+    targets: np.ndarray
     rounds: list[dict[str, Any]] = field(default_factory=list)
     #: ``chunk_dagger.train_on_chunks``'s rounds, when ``fit`` came from them.
     chunk_rounds: list[dict[str, Any]] = field(default_factory=list)
@@ -144,11 +146,10 @@ def train_policy(
         rounds.append(_round_record(i, beta, episodes, successes, current))
         log.info("dagger round %d (beta %.2f): %d/%d succeeded", i, beta, sum(successes),
                  len(successes))  # fmt: skip
-    final = fit(
-        inputs, np.concatenate(targets), ~validation, validation, config, init=current.model
-    )
+    outputs = np.concatenate(targets)
+    final = fit(inputs, outputs, ~validation, validation, config, init=current.model)
     _tick(progress)
-    return PolicyRun(final, bc_fit, pa.concat_tables(tables), validation, rounds)
+    return PolicyRun(final, bc_fit, pa.concat_tables(tables), validation, outputs, rounds)
 
 
 def _canonical(table: pa.Table) -> pa.Table:

@@ -278,7 +278,7 @@ def test_a_chunk_round_teaches_the_policy_the_experts_answers_on_predicted_state
             start, world_model, view,
             lambda m: policy_of(m, task, "cartesian", "egocentric"),
             lambda s: expert_targets(task, "cartesian", s),
-            demos, validation, config, SMALL,
+            demos, targets, validation, config, SMALL,
         )  # fmt: skip
 
     first, second = run(), run()
