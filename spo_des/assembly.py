@@ -70,11 +70,13 @@ class RobotRun:
 
 @dataclass
 class EpisodeOutcome:
-    """Per robot (robot 0 first): its episode row, its ticks and its joint velocities."""
+    """Per robot (robot 0 first): its episode row, its ticks, its joint velocities and
+    what its edge recorded."""
 
     rows: list[dict[str, Any]]
     ticks: list[pa.Table]
     joint_vel: list[FloatArray]
+    edges: list[EdgeState]
 
 
 def make_cloud(
@@ -130,12 +132,21 @@ def simulate(
     worlds: Sequence[Any],
     models: tuple[Any, Any],
     hold: Any,
+    runtime: Any = None,
 ) -> EpisodeOutcome:
-    """Run every robot to its own end on one environment and cloud; one row per robot."""
+    """Run every robot to its own end on one environment and cloud; one row per robot.
+
+    ``runtime`` runs the episode live instead (``spo_des.live.edge.LiveRuntime``): it
+    supplies the cloud (a remote one), paces the environment by the host clock, and says
+    whether the scenario's links shape the messages. Everything else is this code.
+    """
     env = new_environment()
     strategy_class = resolve_strategy(key.kind)
     alignment = strategy_class.cache_alignment or scenario.edge.verify_alignment
-    cloud = make_cloud(env, scenario, streams[0], (*models, alignment == "post"), hold, weights)
+    if runtime is None:
+        cloud = make_cloud(env, scenario, streams[0], (*models, alignment == "post"), hold, weights)
+    else:
+        cloud = runtime.make_cloud(env)
     replies = Demux()
     cloud.out = replies
     runs: list[RobotRun] = []
@@ -144,7 +155,9 @@ def simulate(
         run = _build_robot(
             env, scenario, key, weights, robot_stream, task, world, hold, shared, robot, alignment
         )
-        _wire(env, run, cloud, replies)
+        if runtime is not None:
+            run.edge.clock = runtime.clock.now_us
+        _wire(env, run, cloud, replies, shaped=runtime is None or runtime.shaped)
         runs.append(run)
     for event in scenario.events:
         if event.kind == "cloud_speed":
@@ -154,18 +167,22 @@ def simulate(
     for run in runs:
         run.edge.start()
     done = runs[0].edge.done if len(runs) == 1 else simpy.AllOf(env, [r.edge.done for r in runs])
-    env.run(until=done)
+    if runtime is None:
+        env.run(until=done)
+    else:
+        runtime.run(env, done, runs[0].state)
     span_us = int(env.now)
     rows = [_row(run, scenario, key, task, cloud, span_us) for run in runs]
     ticks = [
         run.trace.to_table(point=key.point, strategy=key.strategy, replicate=key.replicate)
         for run in runs
     ]
-    return EpisodeOutcome(rows, ticks, [np.asarray(run.state.joint_vel) for run in runs])
+    joint_vel = [np.asarray(run.state.joint_vel) for run in runs]
+    return EpisodeOutcome(rows, ticks, joint_vel, [run.state for run in runs])
 
 
 def _row(
-    run: RobotRun, scenario: Any, key: Any, task: Any, cloud: CloudServer, span_us: int
+    run: RobotRun, scenario: Any, key: Any, task: Any, cloud: Any, span_us: int
 ) -> dict[str, Any]:
     """One robot's episode row, once the whole fleet has ended."""
     run.accounting.close(run.cache, run.counters)
@@ -247,16 +264,26 @@ def _outages(scenario: Any, streams: Streams, horizon_us: int) -> OutageSchedule
     return OutageSchedule.generate(scenario.outages, streams["outages"], horizon_us, extra)
 
 
-def _wire(env: simpy.Environment, run: RobotRun, cloud: CloudServer, replies: Demux) -> None:
-    """edge ─▶ uplink ─▶ cloud ─▶ (by robot) ─▶ meter ─▶ downlink ─▶ edge."""
+def _wire(
+    env: simpy.Environment, run: RobotRun, cloud: Any, replies: Demux, *, shaped: bool = True
+) -> None:
+    """edge ─▶ uplink ─▶ cloud ─▶ (by robot) ─▶ meter ─▶ downlink ─▶ edge.
+
+    Unshaped (live mode over a real network), the links are left out: the edge sends
+    straight to the cloud and the meter hands replies straight to the edge.
+    """
     accounting = run.accounting
+    meter = accounting.meter()
+    replies.outs[run.robot] = meter
+    if not shaped:
+        run.edge.out = cloud
+        meter.out = run.edge
+        return
     uplink = Wire(env, run.links["uplink"], name=f"robot {run.robot} uplink")
     downlink = Wire(env, run.links["downlink"], name=f"robot {run.robot} downlink")
     downlink.on_loss = accounting.lost_chunk
-    meter = accounting.meter()
     run.edge.out = uplink
     uplink.out = cloud
-    replies.outs[run.robot] = meter
     meter.out = downlink
     downlink.out = run.edge
 

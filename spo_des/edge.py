@@ -161,6 +161,9 @@ class EdgeState:
     peak_contact_force_n: float = 0.0
     deviation: DeviationLog = field(default_factory=DeviationLog)  # metres, per cached action
     detection: DetectionLog = field(default_factory=DetectionLog)  # pushes and their misses
+    # live mode only (EdgeNode.clock): each tick's start − n·Δt, and its wall time (µs)
+    tick_late_us: list[int] = field(default_factory=list)
+    tick_busy_us: list[int] = field(default_factory=list)
 
 
 class EdgeNode:
@@ -204,6 +207,8 @@ class EdgeNode:
         self.robot = robot
         #: Speeds of a world at rest (``World.hold_at_rest``); None: every tick is stepped.
         self.rest = rest
+        #: Live mode: wall µs since the episode began (None in the DES, which has no wall).
+        self.clock: Callable[[], int] | None = None
         self.done = simpy.Event(env)
         self._joint_vel = world.task.components()["joint_vel"]
         self._bodies = BodyPositions.of(world.task.components())
@@ -221,6 +226,7 @@ class EdgeNode:
     def _tick(self) -> None:
         """Control tick ``n`` at ``n·Δt`` (µs); schedules the next one unless the episode ended."""
         now = int(self.env.now)
+        started_us = self.clock() if self.clock is not None else 0
         delivered = self._drain()
         observation = self.drift.observe(self.world.state())
         decision = self.strategy.decide(observation, now)
@@ -232,6 +238,9 @@ class EdgeNode:
             self.out.put(request)
         self._act(decision, observation, now)
         self._record(decision, now, delivered)
+        if self.clock is not None:
+            self.state.tick_late_us.append(started_us - now)
+            self.state.tick_busy_us.append(self.clock() - started_us)
         if not self._finished(now):
             self.state.ticks += 1
             call_at(self.env, tick_time_us(self.state.ticks, self.limits.rate_hz), self._tick)
