@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from spo_des.scenario.errors import ScenarioError
 
@@ -126,6 +128,31 @@ def _parser() -> argparse.ArgumentParser:
         default=2,
         help="rounds of the policy on the world model's predicted chunk states (0 = none)",
     )
+    serve = sub.add_parser(
+        "serve", help="host a scenario's cloud (policy and world model) for live edges"
+    )
+    serve.add_argument("scenario", type=Path)
+    serve.add_argument("--bind", default="tcp://*:5555", help="ZeroMQ address to bind")
+    serve.add_argument("--profile", type=Path, help="record every request's service time here")
+    serve.add_argument("--set", dest="overrides", action="append", default=[])
+    live = sub.add_parser("live", help="run a scenario live: a real-time edge, a real server")
+    live.add_argument("scenario", type=Path)
+    where = live.add_mutually_exclusive_group(required=True)
+    where.add_argument("--server", metavar="ADDRESS", help="e.g. tcp://gpu-host:5555")
+    where.add_argument(
+        "--serve-local", action="store_true", help="start `spo-des serve` here, on loopback"
+    )
+    live.add_argument(
+        "--shaper",
+        choices=("scenario", "none"),
+        default="scenario",
+        help="apply the scenario's links in user space (default), or send as the network is",
+    )
+    live.add_argument("--set", dest="overrides", action="append", default=[])
+    live.add_argument("--replicates", type=int, help="shorthand for --set replicates=N")
+    live.add_argument("--out", type=Path, help="results folder (exactly this path)")
+    live.add_argument("--resume", action="store_true", help="continue the live run in --out")
+    live.add_argument("--no-report", action="store_true", help="skip the summary")
     sub.add_parser(
         "bench",
         help="real-time factor and kernel overhead (make bench); `spo-des bench --help`",
@@ -171,6 +198,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from spo_des.models import commands
 
             return commands.collect(args) if args.command == "collect" else commands.train(args)
+        if args.command == "serve":
+            return _serve(args)
+        if args.command == "live":
+            return _live(args)
         if args.command == "bench":
             from spo_des.bench import main as bench_main
 
@@ -251,6 +282,92 @@ def _run(args: argparse.Namespace) -> int:
             print(f"  {name}: {last_line}", file=sys.stderr)
         return EXIT_FAILURES
     return 0
+
+
+def _serve(args: argparse.Namespace) -> int:
+    from spo_des.live.server import serve
+    from spo_des.scenario import load_scenario
+    from spo_des.study import prepare_scenario_models
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    for point in scenario.points():
+        prepare_scenario_models(point.scenario)
+    serve(scenario, args.bind, args.profile)
+    return 0
+
+
+def _live(args: argparse.Namespace) -> int:
+    from spo_des.live.study import PROFILE_FILE, local_server, run_live
+    from spo_des.live.transport import ServerLost
+    from spo_des.scenario import load_scenario
+    from spo_des.study import default_run_dir
+
+    overrides = list(args.overrides)
+    if args.replicates is not None:
+        overrides.append(f"replicates={args.replicates}")
+    scenario = load_scenario(args.scenario, overrides)
+    _check_live(scenario)
+    out = args.out or default_run_dir(scenario, Path("results") / "live")
+    if (out / "manifest.json").exists() and not args.resume:
+        print(
+            f"spo-des: error: {out} already holds a run; use --resume or another --out",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    bar = _Bar(f"{scenario.name} (live)")
+    try:
+        with contextlib.ExitStack() as stack:
+            address = args.server
+            if args.serve_local:
+                out.mkdir(parents=True, exist_ok=True)
+                profile = out / PROFILE_FILE
+                server = stack.enter_context(local_server(args.scenario, overrides, profile))
+                address = server.address
+            summary = run_live(
+                scenario,
+                out,
+                address=address,
+                shaper=args.shaper,
+                overrides=overrides,
+                progress=bar.update,
+                report=not args.no_report,
+            )
+    except ServerLost as error:
+        bar.close()
+        print(f"spo-des: error: {error}", file=sys.stderr)
+        return EXIT_FAILURES
+    except KeyboardInterrupt:
+        bar.close()
+        print(
+            f"spo-des: interrupted; the episodes committed so far are kept in {out}:"
+            f" continue with `spo-des live {args.scenario} --out {out} --resume ...`",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+    bar.close()
+    print(f"results: {summary.folder}")
+    if summary.late_ms:
+        late = summary.late_ms
+        print(f"tick lateness: p50 {late['p50']:.3f} ms, p99 {late['p99']:.3f} ms, "
+              f"max {late['max']:.3f} ms")  # fmt: skip
+    for name, error in summary.failures:
+        print(f"spo-des: error: episode {name}: {error}", file=sys.stderr)
+    return EXIT_FAILURES if summary.failures else 0
+
+
+def _check_live(scenario: Any) -> None:
+    """What live mode cannot run, refused before any episode starts."""
+    from spo_des.scenario.errors import ScenarioError
+
+    if scenario.cloud.robots != 1:
+        raise ScenarioError(
+            scenario.source, "cloud.robots", None, "live mode runs one robot per edge process"
+        )
+    for event in scenario.events:
+        if event.kind == "cloud_speed":
+            raise ScenarioError(
+                scenario.source, "events", None, "a cloud_speed event cannot slow a live server"
+            )
 
 
 class Terminated(Exception):

@@ -174,7 +174,7 @@ def manifest(scenario: Any, jobs: list[EpisodeJob], overrides: Sequence[str]) ->
     }
 
 
-def _prepare_models(scenario: Any) -> None:
+def prepare_scenario_models(scenario: Any) -> None:
     """``prepare_models``; a python factory's fault names where the factory was written."""
     from spo_des.models.factory import ModelFactoryError, prepare_models
     from spo_des.scenario.errors import ScenarioError
@@ -206,7 +206,7 @@ def run_scenario(
     )
     atomic_write_text(out_dir / "overrides.txt", "".join(f"{o}\n" for o in overrides))
     for point in scenario.points():
-        _prepare_models(point.scenario)
+        prepare_scenario_models(point.scenario)
     planned = plan_jobs(scenario, Calibrator())
     info = manifest(scenario, planned, overrides)
     info["run_id"] = out_dir.name

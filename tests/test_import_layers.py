@@ -157,6 +157,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
             "spo_des.run_folder", "spo_des.study",
         ),
     ),
+    ("live", ("spo_des.live",)),
     (
         "tools",
         (

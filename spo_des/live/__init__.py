@@ -1,0 +1,1 @@
+"""Live mode: the cloud as a server process and the edge as a real-time loop (docs/live.md)."""

@@ -1,0 +1,166 @@
+"""``spo-des live``: every episode of a scenario, live, one after another, into a run folder.
+
+The folder is a DES run folder (design.md §6.4): the same planned episodes, committed
+part by part (an interrupted live study resumes), joined into ``episodes.parquet`` and
+``ticks.parquet`` with the DES's columns. The ticks carry two more: ``tick_late_ms``
+(the tick's real start − n·Δt) and ``tick_busy_ms`` (the edge's wall time inside the
+tick). The manifest says ``mode: live``, the server and the shaper.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+import time
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from spo_des.live.edge import run_live_episode
+from spo_des.live.transport import ServerLost
+from spo_des.resources import EpisodeResources
+from spo_des.results import EPISODE_SCHEMA
+from spo_des.run_folder import RunFolder
+from spo_des.runner import join_parts, plan_jobs
+from spo_des.scenario.loader import dump_yaml
+from spo_des.storage import atomic_write_json, atomic_write_text, read_table
+from spo_des.study import Calibrator, manifest, prepare_scenario_models
+
+PROFILE_FILE = "service_profile.parquet"
+#: How long ``--serve-local`` waits for its server to load the models and bind.
+SERVER_START_S = 120.0
+
+
+@dataclass
+class LiveSummary:
+    folder: Path
+    total: int
+    ran: int = 0
+    skipped: int = 0
+    failures: list[tuple[str, str]] = field(default_factory=list)
+    late_ms: dict[str, float] = field(default_factory=dict)  # p50, p99, max over the run
+
+
+@dataclass
+class LocalServer:
+    address: str
+    process: subprocess.Popen[str]
+
+
+@contextlib.contextmanager
+def local_server(
+    scenario_path: Path, overrides: Sequence[str], profile: Path | None
+) -> Iterator[LocalServer]:
+    """A ``spo-des serve`` child process on a free loopback port, stopped at the end."""
+    command = [sys.executable, "-m", "spo_des.cli", "serve", str(scenario_path)]
+    command += ["--bind", "tcp://127.0.0.1:*"]
+    for override in overrides:
+        command += ["--set", override]
+    if profile is not None:
+        command += ["--profile", str(profile)]
+    child = subprocess.Popen(
+        command, stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"}
+    )
+    try:
+        yield LocalServer(_wait_for_address(child), child)
+    finally:
+        if child.poll() is None:
+            child.terminate()
+            try:
+                child.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                child.wait()
+
+
+def _wait_for_address(child: subprocess.Popen[str]) -> str:
+    """The address the child prints once it serves (``serving NAME on ADDRESS``)."""
+    assert child.stdout is not None
+    deadline = time.monotonic() + SERVER_START_S
+    for line in child.stdout:
+        if line.startswith("serving ") and " on " in line:
+            return line.rsplit(" on ", 1)[1].strip()
+        if time.monotonic() > deadline:
+            break
+    child.kill()
+    raise ServerLost(f"the local server did not start (exit status {child.wait()})")
+
+
+def run_live(
+    scenario: Any,
+    out_dir: Path,
+    *,
+    address: str,
+    shaper: str = "scenario",
+    overrides: Sequence[str] = (),
+    progress: Callable[[int, int, int], None] | None = None,
+    report: bool = True,
+) -> LiveSummary:
+    """Run (or resume) ``scenario`` live against ``address``; stops at a lost server."""
+    folder = RunFolder(out_dir)
+    folder.scenario_name = scenario.name
+    folder.remove_temporaries()
+    atomic_write_text(
+        out_dir / "scenario.yaml",
+        dump_yaml(scenario.resolved, sort_keys=False, allow_unicode=True),
+    )
+    atomic_write_text(out_dir / "overrides.txt", "".join(f"{o}\n" for o in overrides))
+    for point in scenario.points():
+        prepare_scenario_models(point.scenario)
+    planned = plan_jobs(scenario, Calibrator())
+    info = manifest(scenario, planned, overrides)
+    info.update(run_id=out_dir.name, mode="live", live={"server": address, "shaper": shaper})
+    atomic_write_json(out_dir / "manifest.json", info)
+    todo = [job for job in planned if not folder.has_part(job.key.name)]
+    summary = LiveSummary(out_dir, len(planned), skipped=len(planned) - len(todo))
+    started = time.time()  # the manifest's timing only
+    if progress:
+        progress(summary.skipped, 0, summary.total)
+    with EpisodeResources() as resources:
+        for job in todo:
+            try:
+                episode = run_live_episode(
+                    job.scenario, job.key, job.weights, resources, address, shaper=shaper
+                )
+            except ServerLost as error:
+                folder.record_failure(job.key, traceback.format_exc())
+                summary.failures.append((job.key.name, str(error)))
+                break
+            table = pa.Table.from_pylist([episode.row], schema=EPISODE_SCHEMA)
+            folder.commit_part(job.key.name, table, episode.ticks)
+            summary.ran += 1
+            if progress:
+                progress(summary.skipped + summary.ran, 0, summary.total)
+    join_parts(folder, planned)
+    summary.late_ms = lateness(out_dir)
+    info["timings"] = {"wall_s": round(time.time() - started, 3), "ran": summary.ran}
+    info["live"]["tick_late_ms"] = summary.late_ms
+    atomic_write_json(out_dir / "manifest.json", info)
+    if report and not summary.failures:
+        from spo_des.analysis import write_report
+
+        write_report(out_dir)
+    return summary
+
+
+def lateness(out_dir: Path) -> dict[str, float]:
+    """p50, p99 and max of the run's tick lateness (ms), over every tick."""
+    ticks = out_dir / "ticks.parquet"
+    if not ticks.exists():
+        return {}
+    table = read_table(ticks)
+    if "tick_late_ms" not in table.column_names or table.num_rows == 0:
+        return {}
+    late = np.asarray(table.column("tick_late_ms").to_numpy(), dtype=np.float64)
+    return {
+        "p50": round(float(np.percentile(late, 50)), 4),
+        "p99": round(float(np.percentile(late, 99)), 4),
+        "max": round(float(late.max()), 4),
+    }
