@@ -9,7 +9,7 @@ ARGS   ?=
 # pytest-xdist workers for `make test`: one per core (`make test TEST_JOBS=0` runs in-process)
 TEST_JOBS ?= auto
 
-.PHONY: install scenario train test lint format bench clean
+.PHONY: install scenario train test lint format bench live-check clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -48,6 +48,17 @@ format: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m spo_des.bench
+
+## make live-check: scenarios/live_check.yaml live (a local server over loopback, the
+## shaper on), then in the DES with the live server's service profile; the comparison
+## goes into docs/live.md (about 10 minutes, most of it real time)
+LIVE_CHECK := results/live_check
+live-check: $(STAMP)
+	rm -rf $(LIVE_CHECK)
+	$(BIN)/spo-des live scenarios/live_check.yaml --serve-local --out $(LIVE_CHECK)/live
+	$(BIN)/spo-des run scenarios/live_check.yaml --out $(LIVE_CHECK)/des \
+		--set cloud.service.samples_file=$(CURDIR)/$(LIVE_CHECK)/live/service_profile.parquet
+	$(BIN)/python -m spo_des.analysis.live_check $(LIVE_CHECK)/live $(LIVE_CHECK)/des --doc docs/live.md
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,146 @@
+"""Live mode with its real parts: a `spo-des serve` process, ZeroMQ over loopback, the
+PyBullet world paced by the host clock, the scenario's links as the shaper.
+
+Nothing here asserts a time: the live episode's facts that do not depend on the
+machine's speed (every tick ran, the server answered, the schema, the end of the
+episode) are checked, and lateness is reported by `make live-check`, not tested.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+from spo_des.episode import EpisodeKey
+from spo_des.live import protocol
+from spo_des.live.edge import RemoteCloud, run_live_episode
+from spo_des.live.study import local_server, run_live
+from spo_des.live.transport import ServerLost
+from spo_des.messages import Chunk, Request
+from spo_des.resources import EpisodeResources
+from spo_des.results import EPISODE_SCHEMA, TICK_SCHEMA
+from spo_des.scenario import load_scenario
+from spo_des.study import Calibrator
+
+SECONDS = 2.0  # of real time per live episode
+
+SCENARIO = {
+    "name": "live_test",
+    "task": "stack_blocks",
+    "control": {"rate_hz": 50, "max_steps": 600, "time_limit_s": SECONDS},
+    "network": {"uplink": "delay 20ms 5ms", "downlink": "delay 20ms 5ms"},
+    "model": {"kind": "oracle"},
+    "edge": {"epsilon_base": 20},
+    "strategies": {"spo": {"k_min": 2, "k_max": 10, "beta": 1}},
+    "seed": 0,
+    "replicates": 1,
+}
+
+
+@pytest.fixture(scope="module")
+def scenario_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("live") / "live_test.yaml"
+    path.write_text(yaml.safe_dump(SCENARIO), encoding="utf-8")
+    return path
+
+
+def _job(path: Path) -> tuple[Any, Any, Any]:
+    scenario = load_scenario(path)
+    point = scenario.points()[0].scenario
+    spec = point.strategies[0]
+    return point, EpisodeKey(0, "", spec.label, spec.kind, 0), Calibrator()(point)
+
+
+def test_a_request_and_a_reply_cross_the_wire_in_the_sizes_the_des_charges() -> None:
+    rng = np.random.default_rng(0)
+    queued = rng.normal(size=(3, 8))
+    request = Request(7, 120_000, rng.normal(size=31), 6, True, queued_actions=queued,
+                      start_tick=42, replaceable=True, label=9)  # fmt: skip
+    frame = protocol.encode_request(request)
+    assert len(frame) == request.size_bytes()
+    back = protocol.decode_request(frame)
+    assert (back.request_id, back.obs_time_us, back.horizon, back.start_tick, back.label) == (
+        7, 120_000, 6, 42, 9,
+    )  # fmt: skip
+    assert back.from_hold and back.rollout and back.replaceable
+    np.testing.assert_array_equal(back.observation, request.observation.astype(np.float32))
+    assert back.queued_actions is not None
+    np.testing.assert_array_equal(back.queued_actions, request.queued_actions.astype(np.float32))
+    states, actions = rng.normal(size=(6, 31)), rng.normal(size=(6, 8))
+    reply = protocol.encode_reply(7, states, actions, service_us=1234, queue_us=5, batch=2)
+    assert len(reply) == Chunk(7, 0, states, actions).size_bytes()
+    got = protocol.decode_reply(reply)
+    assert (got.request_id, got.service_us, got.queue_us, got.batch) == (7, 1234, 5, 2)
+    np.testing.assert_array_equal(got.states, states.astype(np.float32))
+    with pytest.raises(protocol.ProtocolError, match="version"):
+        protocol.message_type(reply[:1] + bytes([99]) + reply[2:])
+    with pytest.raises(protocol.ProtocolError, match="header says"):
+        protocol.decode_reply(reply[:-4])
+
+
+def test_a_live_study_runs_against_a_real_server_and_writes_the_des_schema(
+    scenario_file: Path, tmp_path: Path
+) -> None:
+    scenario = load_scenario(scenario_file)
+    out = tmp_path / "run"
+    profile = tmp_path / "profile.parquet"
+    with local_server(scenario_file, [], profile) as server:
+        summary = run_live(scenario, out, address=server.address, report=True)
+    assert summary.failures == [] and summary.ran == 1
+    episodes = pq.read_table(out / "episodes.parquet")
+    assert episodes.schema == EPISODE_SCHEMA
+    row = episodes.to_pylist()[0]
+    # every tick of the time limit ran, and the real server's chunks were executed
+    assert row["ticks"] == round(SECONDS * 50) and row["end_reason"] == "time_limit"
+    assert row["requests"] > 0 and row["pred_generated"] > 0 and row["exec_steps"] > 0
+    assert row["cloud_busy_s"] > 0  # the server measured its compute and said so
+    ticks = pq.read_table(out / "ticks.parquet")
+    assert ticks.column_names == [*TICK_SCHEMA.names, "tick_late_ms", "tick_busy_ms"]
+    assert ticks.num_rows == row["ticks"]
+    late = np.asarray(ticks.column("tick_late_ms"))
+    assert np.all(late >= 0)  # no tick ran before its time
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["mode"] == "live" and manifest["live"]["shaper"] == "scenario"
+    assert set(manifest["live"]["tick_late_ms"]) == {"p50", "p99", "max"}
+    assert (out / "report" / "summary.md").exists()  # `spo-des report` works unchanged
+    served = pq.read_table(profile).to_pylist()
+    # what the server served, each with its real compute time (requests still on the
+    # uplink when the episode ended were never sent)
+    assert 1 <= len(served) <= row["requests"]
+    assert all(r["service_us"] > 0 and 2 <= r["horizon"] <= 10 for r in served)
+
+
+def test_a_server_that_dies_mid_episode_gives_a_clean_hold_and_a_clear_error(
+    scenario_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    scenario, key, weights = _job(scenario_file)
+    with local_server(scenario_file, [], None) as server:
+        receive = RemoteCloud.receive
+        replies = []
+
+        def receive_then_kill(self: RemoteCloud, frame: bytes) -> None:
+            receive(self, frame)
+            replies.append(frame)
+            if len(replies) == 3:  # the server dies after its third reply
+                server.process.kill()
+
+        monkeypatch.setattr(RemoteCloud, "receive", receive_then_kill)
+        with EpisodeResources() as resources, pytest.raises(ServerLost) as lost:
+            run_live_episode(scenario, key, weights, resources, server.address)
+    message = str(lost.value)
+    assert "closed" in message and "the robot was held" in message
+    assert len(replies) == 3
+
+
+def test_an_edge_with_no_server_fails_with_the_address_not_a_hang(scenario_file: Path) -> None:
+    scenario, key, weights = _job(scenario_file)
+    with EpisodeResources() as resources, pytest.raises(ServerLost, match="no cloud server"):
+        run_live_episode(
+            scenario, key, weights, resources, "tcp://127.0.0.1:9", connect_timeout_s=0.5
+        )
