@@ -135,7 +135,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
         (
             "spo_des.constants", "spo_des.units", "spo_des.seeding", "spo_des.kernel",
             "spo_des.messages", "spo_des.rtt", "spo_des.results", "spo_des.storage",
-            "spo_des.trace", "spo_des.schema", "spo_des.plugins", "spo_des.models.protocols",
+            "spo_des.service_profile", "spo_des.trace", "spo_des.schema", "spo_des.plugins",
+            "spo_des.models.protocols",
             "spo_des.models$",  # the package itself only re-exports the protocols
         ),
     ),
