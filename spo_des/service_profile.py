@@ -53,8 +53,10 @@ def read_profile(path: str | Path) -> ServiceProfile:
     """The profile in ``path``; ProfileError naming the file if it cannot be used."""
     try:
         table = pq.read_table(path)
+    except pa.ArrowInvalid:
+        raise ProfileError(path, "not a Parquet file, or a damaged one") from None
     except (pa.ArrowException, OSError) as error:
-        raise ProfileError(path, f"not a readable Parquet profile ({error})") from None
+        raise ProfileError(path, f"cannot be read: {error}") from None
     missing = [name for name in PROFILE_SCHEMA.names if name not in table.column_names]
     if missing:
         raise ProfileError(path, f"missing column(s) {', '.join(missing)}")

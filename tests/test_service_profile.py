@@ -84,8 +84,9 @@ def test_a_broken_profile_names_the_file_and_the_problem(
 def test_a_file_that_is_not_parquet_names_the_file(tmp_path: Path) -> None:
     path = tmp_path / "profile.parquet"
     path.write_text("steps,service_us\n1,100\n")
-    with pytest.raises(ProfileError, match=f"^{path}: not a readable Parquet profile"):
+    with pytest.raises(ProfileError) as caught:
         read_profile(path)
+    assert str(caught.value) == f"{path}: not a Parquet file, or a damaged one"
 
 
 def _draws(loaded: ServiceProfile, steps: int, n: int = 200, **options: int) -> list[int]:
