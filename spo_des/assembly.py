@@ -33,6 +33,7 @@ from spo_des.models.protocols import FloatArray
 from spo_des.network import OutageSchedule, build_link
 from spo_des.network.path import Demux, Wire
 from spo_des.seeding import COMPONENTS, episode_streams, generator
+from spo_des.service_profile import ServiceProfile, read_profile
 from spo_des.strategies import Counters, EdgeView, Strategy, make_strategy, resolve_strategy
 from spo_des.trace import TickTrace
 from spo_des.units import ms_to_us, s_to_us
@@ -100,7 +101,7 @@ def make_cloud(
     return CloudServer(
         env,
         servers=cfg.servers,
-        cost=InferenceCost(cfg.base_ms, cfg.per_step_ms, cfg.spread),
+        cost=_service_cost(cfg),
         rng=streams["cloud"],
         policy=policy,
         world_model=world_model,
@@ -109,6 +110,13 @@ def make_cloud(
         batching=batching,
         prediction_noise=_prediction_noise(scenario, streams["prediction_noise"], weights),
     )
+
+
+def _service_cost(cfg: Any) -> InferenceCost | ServiceProfile:
+    """The cost model, or the recorded profile that replaces it (design.md §2.8)."""
+    if cfg.service.samples_file is not None:
+        return read_profile(cfg.service.samples_file)
+    return InferenceCost(cfg.base_ms, cfg.per_step_ms, cfg.spread)
 
 
 def _prediction_noise(

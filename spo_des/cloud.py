@@ -14,6 +14,7 @@ from spo_des.models.prediction_noise import PredictionNoise
 from spo_des.models.protocols import FloatArray, Policy, WorldModel
 from spo_des.network.path import Element, Unwired
 from spo_des.safe_stop import hold_until_rest
+from spo_des.service_profile import ServiceProfile
 from spo_des.units import ms_to_us
 
 HoldAction = Callable[[FloatArray], FloatArray]
@@ -112,6 +113,9 @@ Entry = tuple[list[Request], int]
 class CloudServer:
     """Requests queue for one of ``servers`` slots (a simpy.Resource), FIFO, alone or batched.
 
+    Service times come from ``cost``: the cost model (design.md §2.6), or a profile
+    recorded on a real server (design.md §2.8), which also prices batches itself.
+
     A path element: requests come in through ``put``; every reply leaves through ``out``
     (a fleet's ``Demux`` routes it to the robot's downlink).
     """
@@ -121,7 +125,7 @@ class CloudServer:
         env: simpy.Environment,
         *,
         servers: int,
-        cost: InferenceCost,
+        cost: InferenceCost | ServiceProfile,
         rng: np.random.Generator,
         policy: Policy,
         world_model: WorldModel,
@@ -199,6 +203,8 @@ class CloudServer:
             r.horizon + (0 if r.queued_actions is None else len(r.queued_actions)) for r in requests
         ]
         speed = self.speed_factor(int(self.env.now))
+        if isinstance(self.cost, ServiceProfile):  # recorded on a real server (design.md §2.8)
+            return self.cost.sample_us(max(steps), self.rng, speed, batch=len(requests))
         if self.batching is None:
             return self.cost.sample_us(steps[0], self.rng, speed)
         return self.batching.sample_us(len(requests), max(steps), self.cost, self.rng, speed)

@@ -57,6 +57,23 @@ EXPECTED: dict[str, tuple[str, int | None, str]] = {
         "expected an integer ≥ 1, got 0 (sweep point 1: strategies.spo.k_min=0)",
     ),
     "duplicate_key.yaml": ("replicates", 5, "duplicate key (first written on line 3)"),
+    "missing_profile.yaml": (
+        "cloud.service.samples_file",
+        5,
+        f"no such file: {BAD.resolve() / 'profiles' / 'no_such_profile.parquet'}",
+    ),
+    "broken_profile.yaml": (
+        "cloud.service.samples_file",
+        5,
+        f"{BAD.resolve() / 'profiles' / 'not_parquet.parquet'}: "
+        "not a Parquet file, or a damaged one",
+    ),
+    "unknown_key_cloud.yaml": (
+        "cloud.base_msec",
+        4,
+        "unknown field (known fields: base_ms, batch_cost, batch_window_ms, per_step_ms, robots, "
+        "servers, service, shared_outages, spread)",
+    ),
 }
 
 

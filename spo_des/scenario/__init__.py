@@ -14,6 +14,7 @@ from spo_des.scenario.scenario import Scenario, load_scenario, parse_scenario
 from spo_des.scenario.sections import (
     CalibrationConfig,
     CloudConfig,
+    CloudServiceConfig,
     ControlConfig,
     DriftConfig,
     EdgeConfig,
@@ -33,6 +34,7 @@ __all__ = [
     "STRATEGY_PARAMS",
     "CalibrationConfig",
     "CloudConfig",
+    "CloudServiceConfig",
     "CloudSpeedEvent",
     "ControlConfig",
     "DriftConfig",

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from spo_des.network.config import NetworkConfig, OutagesConfig
     from spo_des.scenario.events import Event
     from spo_des.scenario.scenario import Scenario
-    from spo_des.scenario.sections import EdgeConfig, ModelConfig
+    from spo_des.scenario.sections import CloudConfig, EdgeConfig, ModelConfig
 
 # An outage source or duration reads only its own kind's fields, so only those are written.
 _OUTAGE_SOURCE_FIELDS = {
@@ -155,6 +155,18 @@ def model_document(model: ModelConfig) -> dict[str, Any]:
     return document
 
 
+def cloud_document(cloud: CloudConfig) -> dict[str, Any]:
+    """The cloud section with only the service-time source that is used (design.md §2.8):
+    no ``service`` without a profile, no cost-model fields with one."""
+    document = plain(cloud)
+    if cloud.service.samples_file is None:
+        del document["service"]
+    else:
+        for unused in ("base_ms", "per_step_ms", "spread", "batch_cost"):
+            del document[unused]
+    return document
+
+
 def edge_document(edge: EdgeConfig) -> dict[str, Any]:
     """The edge section as written: ``epsilon_base: auto`` rather than the parsed flag."""
     document = plain(edge)
@@ -173,7 +185,7 @@ def resolved_document(scenario: Scenario) -> dict[str, Any]:
         "network": network_document(scenario.network),
         "outages": outages_document(scenario.outages),
         "events": events_document(scenario.events),
-        "cloud": plain(scenario.cloud),
+        "cloud": cloud_document(scenario.cloud),
         "model": model_document(scenario.model),
         "edge": edge_document(scenario.edge),
         "drift": plain(scenario.drift),

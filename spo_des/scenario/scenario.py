@@ -202,7 +202,7 @@ def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origi
     network = parse_network(top.mapping("network"), base_dir=base_dir)
     outages = parse_outages(top.mapping("outages"), base_dir=base_dir)
     events = parse_events(top, push_targets)
-    cloud = parse_cloud(top.mapping("cloud"))
+    cloud = parse_cloud(top.mapping("cloud"), base_dir)
     model = parse_model(top.mapping("model"), base_dir)
     if model.factory is not None:
         at = origins.find("model.factory")

@@ -9,7 +9,9 @@ dataclasses with every field filled in. Field names are the file's keys.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from spo_des.constants import (
     CONTROL_RATE_HZ,
@@ -28,15 +30,17 @@ from spo_des.scenario.model_section import (
     parse_model,
 )
 from spo_des.schema.fields import FieldError, Fields, check_number, check_string, join
+from spo_des.schema.files import resolve_file
+from spo_des.service_profile import read_profile
 from spo_des.units import s_to_us
 
 __all__ = [  # with the model section's names, which lived here first
     "CALIBRATION_KINDS", "MODEL_KINDS", "PANDA_ACCEL_RAD_S2", "PANDA_JERK_RAD_S3",
     "SAFE_STOPS", "VERIFY_ALIGNMENTS", "BatchCostConfig", "CalibrationConfig",
-    "CloudConfig", "ControlConfig", "DriftConfig", "EdgeConfig", "ModelConfig",
-    "PredictionNoiseConfig", "PushesConfig", "QuiescenceConfig", "ReportConfig", "SafeStopLimits",
-    "SensorNoiseConfig", "TrainSpec", "parse_cloud", "parse_control", "parse_drift",
-    "parse_edge", "parse_model", "parse_report",
+    "CloudConfig", "CloudServiceConfig", "ControlConfig", "DriftConfig", "EdgeConfig",
+    "ModelConfig", "PredictionNoiseConfig", "PushesConfig", "QuiescenceConfig", "ReportConfig",
+    "SafeStopLimits", "SensorNoiseConfig", "TrainSpec", "parse_cloud", "parse_control",
+    "parse_drift", "parse_edge", "parse_model", "parse_report",
 ]  # fmt: skip
 VERIFY_ALIGNMENTS = ("pre", "post")
 SAFE_STOPS = ("zero_velocity", "jerk_limited")
@@ -88,8 +92,16 @@ class BatchCostConfig:
 
 
 @dataclass(frozen=True)
+class CloudServiceConfig:
+    """Where service times come from: the cost model, or a recorded profile (design.md §2.8)."""
+
+    samples_file: str | None = None  # absolute, resolved against the scenario's folder
+
+
+@dataclass(frozen=True)
 class CloudConfig:
-    """Inference cost model: service = (base_ms + per_step_ms·K)·LogNormal(0, spread)."""
+    """Inference cost model: service = (base_ms + per_step_ms·K)·LogNormal(0, spread),
+    unless ``service.samples_file`` names a recorded profile to draw from (design.md §2.8)."""
 
     servers: int = 1
     base_ms: float = 10.0
@@ -102,6 +114,7 @@ class CloudConfig:
     # Batching: 0 serves each request alone; > 0 collects requests for this long.
     batch_window_ms: float = 0.0
     batch_cost: BatchCostConfig = BatchCostConfig()
+    service: CloudServiceConfig = CloudServiceConfig()
 
 
 @dataclass(frozen=True)
@@ -201,7 +214,11 @@ def _parse_quiescence(fields: Fields) -> QuiescenceConfig:
     return config
 
 
-def parse_cloud(fields: Fields) -> CloudConfig:
+def parse_cloud(fields: Fields, base_dir: Path) -> CloudConfig:
+    """A profile takes precedence over the cost model (design.md §2.8): the cost fields
+    are still checked but set back to their defaults, so that a sweep over them is
+    refused as sweeping nothing (§6.2)."""
+    service = _parse_service(fields.mapping("service"), base_dir)
     config = CloudConfig(
         servers=fields.integer("servers", 1, min=1, max=1_000),
         base_ms=fields.number("base_ms", 10.0, min=0),
@@ -211,9 +228,28 @@ def parse_cloud(fields: Fields) -> CloudConfig:
         shared_outages=fields.boolean("shared_outages", False),
         batch_window_ms=fields.number("batch_window_ms", 0.0, min=0),
         batch_cost=_parse_batch_cost(fields.mapping("batch_cost")),
+        service=service,
     )
     fields.finish()
-    return config
+    if service.samples_file is None:
+        return config
+    default = CloudConfig()
+    return dataclasses.replace(
+        config,
+        base_ms=default.base_ms,
+        per_step_ms=default.per_step_ms,
+        spread=default.spread,
+        batch_cost=default.batch_cost,
+    )
+
+
+def _parse_service(fields: Fields, base_dir: Path) -> CloudServiceConfig:
+    """The profile is read and checked now, so a broken one is refused before any work."""
+    samples_file = None
+    if fields.value("samples_file", None) is not None:
+        samples_file = resolve_file(fields, "samples_file", base_dir, read_profile)
+    fields.finish()
+    return CloudServiceConfig(samples_file)
 
 
 def _parse_batch_cost(fields: Fields) -> BatchCostConfig:
