@@ -127,14 +127,23 @@ def _drift(drift: object) -> str:
     return "Drift: " + "; ".join(f"{k} {show(v)}" for k, v in drift.items())
 
 
+def _service(scenario: dict[str, Any]) -> str:
+    """Where service times came from: a recorded profile (design.md §2.8) or the cost model."""
+    profile = pick(scenario, "cloud.service.samples_file")
+    if profile is not None:
+        return f"service times drawn from the recorded profile {profile}"
+    return (
+        f"inference {show(pick(scenario, 'cloud.base_ms'), 'ms')} + "
+        f"{show(pick(scenario, 'cloud.per_step_ms'), 'ms')} per predicted step "
+        f"(spread {show(pick(scenario, 'cloud.spread'))})"
+    )
+
+
 def _compute_lines(scenario: dict[str, Any], epsilon_used: Sequence[float]) -> list[str]:
     """Cloud, model and edge verifier: who computes what, and how it is checked."""
     checkpoint = pick(scenario, "model.checkpoint")
     return [
-        f"Cloud: {show(pick(scenario, 'cloud.servers'))} server(s), inference "
-        f"{show(pick(scenario, 'cloud.base_ms'), 'ms')} + "
-        f"{show(pick(scenario, 'cloud.per_step_ms'), 'ms')} per predicted step "
-        f"(spread {show(pick(scenario, 'cloud.spread'))})",
+        f"Cloud: {show(pick(scenario, 'cloud.servers'))} server(s), {_service(scenario)}",
         f"Model: {show(pick(scenario, 'model.kind'))}"
         + (f", checkpoint {checkpoint}" if checkpoint else ""),
         f"Edge: ε_base {_epsilon(scenario, epsilon_used)}, verify alignment "

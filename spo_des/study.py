@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import hashlib
 import os
 import platform
 import time
@@ -17,6 +18,7 @@ from spo_des.executors import Executor
 from spo_des.run_folder import RunFolder
 from spo_des.runner import EpisodeJob, Progress, RunSummary, plan_jobs, run_jobs
 from spo_des.scenario.loader import dump_yaml
+from spo_des.service_profile import read_profile
 from spo_des.storage import atomic_write_json, atomic_write_text
 
 
@@ -170,7 +172,23 @@ def manifest(scenario: Any, jobs: list[EpisodeJob], overrides: Sequence[str]) ->
             {"point": j.key.point, "strategy": j.key.strategy, "replicate": j.key.replicate}
             for j in jobs
         ],
+        "cloud_service": [_service_source(p.index, p.scenario) for p in scenario.points()],
         "versions": _versions(),
+    }
+
+
+def _service_source(point: int, scenario: Any) -> dict[str, Any]:
+    """Where a point's cloud service times come from (design.md §2.8): the cost model, or a
+    recorded profile, named with its content hash so that a changed file is noticed."""
+    path = scenario.cloud.service.samples_file
+    if path is None:
+        return {"point": point, "source": "cost_model"}
+    return {
+        "point": point,
+        "source": "profile",
+        "samples_file": path,
+        "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest(),
+        "samples": read_profile(path).samples,
     }
 
 
