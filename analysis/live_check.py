@@ -8,7 +8,7 @@ on the means (docs/live.md).
 
 ``python -m spo_des.analysis.live_check LIVE_RUN DES_RUN [--doc docs/live.md]`` prints
 the table, draws the figure and, with ``--doc``, writes both into the document between
-its ``live-check`` markers.
+its ``live-check`` markers (``--section NAME``: its ``NAME`` markers).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ METRICS = (
     "staleness_p99_ms",
     "pred_discarded",
 )
-BEGIN, END = "<!-- live-check:begin -->", "<!-- live-check:end -->"
+MARKER = "live-check"  # the document's section: <!-- live-check:begin --> … :end -->
 SEED = 0
 #: The validity check's tolerances: idle within 5%, hit rate within 0.03, staleness p50
 #: within one 20 ms tick.
@@ -143,14 +143,15 @@ def figure(table: pd.DataFrame, out: Path) -> Path:
     return out
 
 
-def write_into(doc: Path, section: str) -> None:
-    """Replace the text between the document's markers by ``section``."""
+def write_into(doc: Path, section: str, marker: str = MARKER) -> None:
+    """Replace the text between the document's ``marker`` comments by ``section``."""
     text = doc.read_text(encoding="utf-8")
-    if BEGIN not in text or END not in text:
-        raise ValueError(f"{doc}: no {BEGIN} … {END} markers to write between")
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    doc.write_text(f"{head}{BEGIN}\n{section}{END}{tail}", encoding="utf-8")
+    begin, end = f"<!-- {marker}:begin -->", f"<!-- {marker}:end -->"
+    if begin not in text or end not in text:
+        raise ValueError(f"{doc}: no {begin} … {end} markers to write between")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    doc.write_text(f"{head}{begin}\n{section}{end}{tail}", encoding="utf-8")
 
 
 def main(argv: list[str]) -> int:
@@ -158,11 +159,14 @@ def main(argv: list[str]) -> int:
     parser.add_argument("live_run", type=Path)
     parser.add_argument("des_run", type=Path)
     parser.add_argument("--doc", type=Path, help="write the section into this document")
+    parser.add_argument(
+        "--section", default=MARKER, help="the document's markers and the figure's name"
+    )
     args = parser.parse_args(argv)
     table = compare(args.live_run, args.des_run)
     name = None
     if args.doc is not None:
-        png = figure(table, args.doc.parent / "img" / "live_check.png")
+        png = figure(table, args.doc.parent / "img" / f"{args.section.replace('-', '_')}.png")
         name = str(png.relative_to(args.doc.parent))
     section = markdown(table, name)
     late = load(args.live_run, with_ticks=False).manifest.get("live", {}).get("tick_late_ms")
@@ -173,7 +177,7 @@ def main(argv: list[str]) -> int:
         )
     print(section)
     if args.doc is not None:
-        write_into(args.doc, section)
+        write_into(args.doc, section, args.section)
     return 0
 
 

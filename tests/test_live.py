@@ -144,3 +144,39 @@ def test_an_edge_with_no_server_fails_with_the_address_not_a_hang(scenario_file:
         run_live_episode(
             scenario, key, weights, resources, "tcp://127.0.0.1:9", connect_timeout_s=0.5
         )
+
+
+def test_one_server_serves_two_edges_at_once(scenario_file: Path, tmp_path: Path) -> None:
+    """Two live edges (threads, each with its own world) on one server, at the same time."""
+    import threading
+
+    scenario, key, weights = _job(scenario_file)
+    rows: dict[int, dict[str, Any]] = {}
+    errors: list[BaseException] = []
+
+    def edge(replicate: int, address: str) -> None:
+        try:
+            with EpisodeResources() as resources:
+                episode_key = EpisodeKey(0, "", key.strategy, key.kind, replicate)
+                rows[replicate] = run_live_episode(
+                    scenario, episode_key, weights, resources, address
+                ).row
+        except BaseException as error:  # reported below, in the test's thread
+            errors.append(error)
+
+    with local_server(scenario_file, [], tmp_path / "profile.parquet") as server:
+        edges = [threading.Thread(target=edge, args=(r, server.address)) for r in (0, 1)]
+        for thread in edges:
+            thread.start()
+        for thread in edges:
+            thread.join()
+    assert errors == []
+    for replicate in (0, 1):
+        assert rows[replicate]["replicate"] == replicate
+        assert rows[replicate]["ticks"] == round(SECONDS * 50)
+        assert rows[replicate]["pred_generated"] > 0
+    # both edges were served: more requests than either sent (at most one each was
+    # still on its uplink when its episode ended)
+    served = pq.read_table(tmp_path / "profile.parquet").num_rows
+    assert max(rows[0]["requests"], rows[1]["requests"]) < served
+    assert served <= rows[0]["requests"] + rows[1]["requests"]

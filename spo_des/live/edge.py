@@ -17,6 +17,7 @@ that µs). With ``shaper: none`` messages go straight to the socket and back.
 from __future__ import annotations
 
 import gc
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,12 +48,22 @@ class RemoteCloud:
 
     It has the counters ``CloudServer`` keeps (``busy_us``, ``queue_delays_us``,
     ``batch_sizes``, ``generated``), filled from what the server reports with each
-    reply, so the episode row is the DES's row.
+    reply, so the episode row is the DES's row. ``hops`` records each answered request
+    as the edge saw it: from the real send to the reply's arrival, less the wait for a
+    slot, a service time that includes the socket, the loopback and the server's own
+    I/O (docs/live.md, "What the DES abstracts").
     """
 
-    def __init__(self, env: simpy.Environment, connection: Connection, servers: int) -> None:
+    def __init__(
+        self,
+        env: simpy.Environment,
+        connection: Connection,
+        servers: int,
+        clock: Callable[[], int],
+    ) -> None:
         self.env = env
         self.connection = connection
+        self.clock = clock
         self.out: Element = Unwired("cloud")
         self.slots = Slots(servers)
         self.busy_us = 0
@@ -61,7 +72,8 @@ class RemoteCloud:
         self.queue_delays_us: list[int] = []
         self.batch_sizes: list[int] = []
         self.service_us: list[int] = []
-        self._sent: dict[int, Request] = {}
+        self.hops: list[dict[str, int]] = []  # one profile row per answered request (§2.8)
+        self._sent: dict[int, tuple[Request, int]] = {}
 
     def set_speed(self, at_us: int, factor: float) -> None:
         raise ValueError("a cloud_speed event cannot be applied to a live server")
@@ -69,7 +81,7 @@ class RemoteCloud:
     def put(self, request: Request) -> None:
         """A request reached the cloud's side of the link: send it now."""
         if self.connection.send(protocol.encode_request(request)):
-            self._sent[request.request_id] = request
+            self._sent[request.request_id] = request, self.clock()
 
     def receive(self, frame: bytes) -> None:
         """A frame arrived (now): a reply becomes the chunk the DES cloud would send."""
@@ -80,10 +92,18 @@ class RemoteCloud:
         if kind != protocol.REPLY:
             raise protocol.ProtocolError(f"unexpected message of type {kind} from the cloud")
         reply = protocol.decode_reply(frame)
-        request = self._sent.pop(reply.request_id, None)
-        if request is None:
+        sent = self._sent.pop(reply.request_id, None)
+        if sent is None:
             return  # not ours (a reply the server sent as an earlier episode ended)
-        chunk = reply_to(request, reply.states, reply.actions, int(self.env.now))
+        request, sent_us = sent
+        now = int(self.env.now)
+        queued = 0 if request.queued_actions is None else len(request.queued_actions)
+        self.hops.append({
+            "steps": request.horizon + queued, "horizon": request.horizon,
+            "batch": reply.batch, "service_us": max(1, now - sent_us - reply.queue_us),
+            "queue_us": reply.queue_us,
+        })  # fmt: skip
+        chunk = reply_to(request, reply.states, reply.actions, now)
         self.generated += chunk.horizon
         self.busy_us += reply.service_us
         self.service_us.append(reply.service_us)
@@ -106,7 +126,7 @@ class LiveRuntime:
         self.lost_at_tick = -1
 
     def make_cloud(self, env: simpy.Environment) -> RemoteCloud:
-        self.cloud = RemoteCloud(env, self.connection, self.servers)
+        self.cloud = RemoteCloud(env, self.connection, self.servers, self.clock.now_us)
         return self.cloud
 
     def run(self, env: simpy.Environment, done: simpy.Event, edge_state: Any) -> None:
@@ -134,7 +154,7 @@ class LiveRuntime:
 class LiveEpisode:
     row: dict[str, Any]
     ticks: pa.Table
-    service_us: list[int]
+    hops: list[dict[str, int]]  # the cloud as the edge saw it, one row per reply
 
 
 def run_live_episode(
@@ -180,7 +200,7 @@ def run_live_episode(
     ticks = ticks.append_column("tick_late_ms", pa.array(late_ms, pa.float64()))
     ticks = ticks.append_column("tick_busy_ms", pa.array(busy_ms, pa.float64()))
     assert runtime.cloud is not None
-    return LiveEpisode(outcome.rows[0], ticks, list(runtime.cloud.service_us))
+    return LiveEpisode(outcome.rows[0], ticks, runtime.cloud.hops)
 
 
 def hello(scenario: Any, key: Any, weights: Any) -> dict[str, Any]:

@@ -271,6 +271,9 @@ class Slot(threading.Thread):
             compute_ns += time.monotonic_ns() - rollout_ns
             results.append((session, request, arrived_ns, states, actions))
         service_us = compute_ns // 1000  # the rollouts' own time, not the replica's reset
+        # a batch is recorded at its longest request's steps, where the DES draws it (§2.8)
+        steps = max(r.horizon + (0 if r.queued_actions is None else len(r.queued_actions))
+                    for r in requests)  # fmt: skip
         for session, request, arrived_ns, states, actions in results:
             queue_us = (started_ns - arrived_ns) // 1000
             frame = protocol.encode_reply(
@@ -278,9 +281,8 @@ class Slot(threading.Thread):
                 service_us=service_us, queue_us=queue_us, batch=len(results),
             )  # fmt: skip
             out.send_multipart([session.identity, frame])
-            queued = 0 if request.queued_actions is None else len(request.queued_actions)
             server.record({
-                "steps": request.horizon + queued, "horizon": request.horizon,
+                "steps": steps, "horizon": request.horizon,
                 "batch": len(results), "service_us": service_us, "queue_us": queue_us,
             })  # fmt: skip
 

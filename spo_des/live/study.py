@@ -30,10 +30,12 @@ from spo_des.results import EPISODE_SCHEMA
 from spo_des.run_folder import RunFolder
 from spo_des.runner import join_parts, plan_jobs
 from spo_des.scenario.loader import dump_yaml
-from spo_des.storage import atomic_write_json, atomic_write_text, read_table
+from spo_des.service_profile import PROFILE_SCHEMA, write_profile
+from spo_des.storage import atomic_write_json, atomic_write_table, atomic_write_text, read_table
 from spo_des.study import Calibrator, manifest, prepare_scenario_models
 
-PROFILE_FILE = "service_profile.parquet"
+PROFILE_FILE = "service_profile.parquet"  # the server's: the rollouts' compute
+EDGE_PROFILE_FILE = "edge_profile.parquet"  # the edge's: send to reply, less the queue
 #: How long ``--serve-local`` waits for its server to load the models and bind.
 SERVER_START_S = 120.0
 
@@ -134,11 +136,14 @@ def run_live(
                 summary.failures.append((job.key.name, str(error)))
                 break
             table = pa.Table.from_pylist([episode.row], schema=EPISODE_SCHEMA)
+            hops = pa.Table.from_pylist(episode.hops, schema=PROFILE_SCHEMA)
+            atomic_write_table(folder.part_path(job.key.name, "hops"), hops)
             folder.commit_part(job.key.name, table, episode.ticks)
             summary.ran += 1
             if progress:
                 progress(summary.skipped + summary.ran, 0, summary.total)
     join_parts(folder, planned)
+    _join_hops(folder, planned)
     summary.late_ms = lateness(out_dir)
     info["timings"] = {"wall_s": round(time.time() - started, 3), "ran": summary.ran}
     info["live"]["tick_late_ms"] = summary.late_ms
@@ -148,6 +153,15 @@ def run_live(
 
         write_report(out_dir)
     return summary
+
+
+def _join_hops(folder: RunFolder, planned: Sequence[Any]) -> None:
+    """Every committed episode's hops, in key order, as one profile (design.md §2.8)."""
+    parts = [folder.part_path(job.key.name, "hops") for job in planned]
+    tables = [read_table(path) for path in parts if path.exists()]
+    rows = [row for table in tables for row in table.to_pylist()]
+    if rows:
+        write_profile(folder.path / EDGE_PROFILE_FILE, rows)
 
 
 def lateness(out_dir: Path) -> dict[str, float]:
