@@ -55,13 +55,14 @@ bench: $(STAMP)
 LIVE_CHECK := results/live_check
 live-check: $(STAMP)
 	rm -rf $(LIVE_CHECK)
+	$(BIN)/python -m spo_des.live.pacing --seconds 20 --out $(LIVE_CHECK)/pacing.json
 	$(BIN)/spo-des live scenarios/live_check.yaml --serve-local --out $(LIVE_CHECK)/live
 	$(BIN)/spo-des run scenarios/live_check.yaml --out $(LIVE_CHECK)/des --no-report \
 		--set cloud.service.samples_file=$(CURDIR)/$(LIVE_CHECK)/live/edge_profile.parquet
 	$(BIN)/spo-des run scenarios/live_check.yaml --out $(LIVE_CHECK)/des_compute --no-report \
 		--set cloud.service.samples_file=$(CURDIR)/$(LIVE_CHECK)/live/service_profile.parquet
 	$(BIN)/python -m spo_des.analysis.live_check $(LIVE_CHECK)/live $(LIVE_CHECK)/des \
-		--doc docs/live.md
+		--doc docs/live.md --pacing $(LIVE_CHECK)/pacing.json
 	$(BIN)/python -m spo_des.analysis.live_check $(LIVE_CHECK)/live $(LIVE_CHECK)/des_compute \
 		--doc docs/live.md --section live-check-compute
 

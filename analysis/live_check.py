@@ -14,6 +14,7 @@ its ``live-check`` markers (``--section NAME``: its ``NAME`` markers).
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from pathlib import Path
@@ -162,6 +163,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument(
         "--section", default=MARKER, help="the document's markers and the figure's name"
     )
+    parser.add_argument(
+        "--pacing", type=Path, help="the machine's pacing ceiling (python -m spo_des.live.pacing)"
+    )
     args = parser.parse_args(argv)
     table = compare(args.live_run, args.des_run)
     name = None
@@ -173,8 +177,16 @@ def main(argv: list[str]) -> int:
     if late:
         section += (
             f"\nTick lateness over the live run: p50 {late['p50']:.3f} ms, "
-            f"p99 {late['p99']:.3f} ms, max {late['max']:.3f} ms.\n"
+            f"p99 {late['p99']:.3f} ms, max {late['max']:.3f} ms"
         )
+        if args.pacing is not None and args.pacing.exists():
+            ceiling = json.loads(args.pacing.read_text(encoding="utf-8"))
+            section += (
+                f"; the same driver ticking an empty episode on this machine just before: "
+                f"p50 {ceiling['p50']:.3f} ms, p99 {ceiling['p99']:.3f} ms, "
+                f"max {ceiling['max']:.3f} ms"
+            )
+        section += ".\n"
     print(section)
     if args.doc is not None:
         write_into(args.doc, section, args.section)

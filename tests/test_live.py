@@ -138,6 +138,50 @@ def test_a_server_that_dies_mid_episode_gives_a_clean_hold_and_a_clear_error(
     assert len(replies) == 3
 
 
+def test_a_server_that_hangs_mid_episode_is_noticed_by_its_heartbeats(
+    scenario_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A stopped server keeps its TCP connection open: only the heartbeats can tell."""
+    import signal
+
+    scenario, key, weights = _job(scenario_file)
+    with local_server(scenario_file, [], None) as server:
+        receive = RemoteCloud.receive
+        replies = []
+
+        def receive_then_stop(self: RemoteCloud, frame: bytes) -> None:
+            receive(self, frame)
+            replies.append(frame)
+            if len(replies) == 3:
+                server.process.send_signal(signal.SIGSTOP)
+
+        monkeypatch.setattr(RemoteCloud, "receive", receive_then_stop)
+        try:
+            with EpisodeResources() as resources, pytest.raises(ServerLost) as lost:
+                run_live_episode(scenario, key, weights, resources, server.address)
+        finally:
+            server.process.send_signal(signal.SIGCONT)
+    assert "closed" in str(lost.value) and "the robot was held" in str(lost.value)
+
+
+def test_without_the_shaper_messages_skip_the_scenarios_links(scenario_file: Path) -> None:
+    """Links of 2 s each way would answer nothing within a 2 s episode; unshaped, the
+    loopback answers."""
+    slow = {"uplink": "delay 2000ms", "downlink": "delay 2000ms"}
+    document = {**SCENARIO, "network": slow}
+    path = scenario_file.parent / "slow.yaml"
+    path.write_text(yaml.safe_dump(document), encoding="utf-8")
+    scenario, key, weights = _job(path)
+    rows = {}
+    with local_server(path, [], None) as server, EpisodeResources() as resources:
+        for shaper in ("scenario", "none"):
+            rows[shaper] = run_live_episode(
+                scenario, key, weights, resources, server.address, shaper=shaper
+            ).row
+    assert rows["scenario"]["pred_generated"] == 0 and rows["scenario"]["exec_steps"] == 0
+    assert rows["none"]["pred_generated"] > 0 and rows["none"]["exec_steps"] > 0
+
+
 def test_an_edge_with_no_server_fails_with_the_address_not_a_hang(scenario_file: Path) -> None:
     scenario, key, weights = _job(scenario_file)
     with EpisodeResources() as resources, pytest.raises(ServerLost, match="no cloud server"):
