@@ -49,9 +49,9 @@ class RemoteCloud:
     It has the counters ``CloudServer`` keeps (``busy_us``, ``queue_delays_us``,
     ``batch_sizes``, ``generated``), filled from what the server reports with each
     reply, so the episode row is the DES's row. ``hops`` records each answered request
-    as the edge saw it: from the real send to the reply's arrival, less the wait for a
-    slot, a service time that includes the socket, the loopback and the server's own
-    I/O (docs/live.md, "What the DES abstracts").
+    as the edge saw it: from the real send to the reply's arrival, a service time that
+    includes the socket, the loopback, the server's own I/O and its hand-over to a slot
+    (docs/live.md, "The validity study").
     """
 
     def __init__(
@@ -80,8 +80,10 @@ class RemoteCloud:
 
     def put(self, request: Request) -> None:
         """A request reached the cloud's side of the link: send it now."""
-        if self.connection.send(protocol.encode_request(request)):
-            self._sent[request.request_id] = request, self.clock()
+        frame = protocol.encode_request(request)
+        sent_us = self.clock()  # before the send: a stall after it is part of the hop
+        if self.connection.send(frame):
+            self._sent[request.request_id] = request, sent_us
 
     def receive(self, frame: bytes) -> None:
         """A frame arrived (now): a reply becomes the chunk the DES cloud would send."""
@@ -100,7 +102,7 @@ class RemoteCloud:
         queued = 0 if request.queued_actions is None else len(request.queued_actions)
         self.hops.append({
             "steps": request.horizon + queued, "horizon": request.horizon,
-            "batch": reply.batch, "service_us": max(1, now - sent_us - reply.queue_us),
+            "batch": reply.batch, "service_us": max(1, now - sent_us),
             "queue_us": reply.queue_us,
         })  # fmt: skip
         chunk = reply_to(request, reply.states, reply.actions, now)

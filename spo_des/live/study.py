@@ -35,7 +35,7 @@ from spo_des.storage import atomic_write_json, atomic_write_table, atomic_write_
 from spo_des.study import Calibrator, manifest, prepare_scenario_models
 
 PROFILE_FILE = "service_profile.parquet"  # the server's: the rollouts' compute
-EDGE_PROFILE_FILE = "edge_profile.parquet"  # the edge's: send to reply, less the queue
+EDGE_PROFILE_FILE = "edge_profile.parquet"  # the edge's: real send to the reply's arrival
 #: How long ``--serve-local`` waits for its server to load the models and bind.
 SERVER_START_S = 120.0
 
