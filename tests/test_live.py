@@ -29,6 +29,9 @@ from spo_des.scenario import load_scenario
 from spo_des.study import Calibrator
 
 SECONDS = 2.0  # of real time per live episode
+#: Episodes whose server is lost end when the loss is noticed (about 1 s after, for a
+#: hung server); their time limit only has to be out of reach.
+LOSS_TIME_LIMIT = ("control.time_limit_s=20",)
 
 SCENARIO = {
     "name": "live_test",
@@ -50,8 +53,8 @@ def scenario_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def _job(path: Path) -> tuple[Any, Any, Any]:
-    scenario = load_scenario(path)
+def _job(path: Path, overrides: tuple[str, ...] = ()) -> tuple[Any, Any, Any]:
+    scenario = load_scenario(path, list(overrides))
     point = scenario.points()[0].scenario
     spec = point.strategies[0]
     return point, EpisodeKey(0, "", spec.label, spec.kind, 0), Calibrator()(point)
@@ -119,7 +122,7 @@ def test_a_live_study_runs_against_a_real_server_and_writes_the_des_schema(
 def test_a_server_that_dies_mid_episode_gives_a_clean_hold_and_a_clear_error(
     scenario_file: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    scenario, key, weights = _job(scenario_file)
+    scenario, key, weights = _job(scenario_file, LOSS_TIME_LIMIT)
     with local_server(scenario_file, [], None) as server:
         receive = RemoteCloud.receive
         replies = []
@@ -144,7 +147,7 @@ def test_a_server_that_hangs_mid_episode_is_noticed_by_its_heartbeats(
     """A stopped server keeps its TCP connection open: only the heartbeats can tell."""
     import signal
 
-    scenario, key, weights = _job(scenario_file)
+    scenario, key, weights = _job(scenario_file, LOSS_TIME_LIMIT)
     with local_server(scenario_file, [], None) as server:
         receive = RemoteCloud.receive
         replies = []
@@ -224,3 +227,90 @@ def test_one_server_serves_two_edges_at_once(scenario_file: Path, tmp_path: Path
     served = pq.read_table(tmp_path / "profile.parquet").num_rows
     assert max(rows[0]["requests"], rows[1]["requests"]) < served
     assert served <= rows[0]["requests"] + rows[1]["requests"]
+
+
+def _hello(scenario: Any, key: Any, weights: Any) -> bytes:
+    from spo_des.live.edge import hello
+
+    return protocol.encode_control(protocol.HELLO, hello(scenario, key, weights))
+
+
+def _answers(sockets: list[Any], count: int) -> list[tuple[int, bytes]]:
+    """The next ``count`` frames from any of ``sockets``, as (socket index, frame)."""
+    import zmq
+
+    poller = zmq.Poller()
+    for socket in sockets:
+        poller.register(socket, zmq.POLLIN)
+    got: list[tuple[int, bytes]] = []
+    while len(got) < count:
+        events = dict(poller.poll(30_000))
+        assert events, "the server did not answer within 30 s"
+        for index, socket in enumerate(sockets):
+            if socket in events:
+                got.append((index, socket.recv()))
+    return got
+
+
+def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
+    scenario_file: Path,
+) -> None:
+    """The real server in a thread, two edge sockets; a batch window of 2 s holds every
+    request sent here in one batch, so what is batched and replaced does not depend on
+    timing."""
+    import threading
+
+    import zmq
+
+    from spo_des.live.server import Server
+
+    scenario = load_scenario(scenario_file, ["cloud.batch_window_ms=2000"])
+    point, key, weights = _job(scenario_file)
+    server = Server(scenario, "tcp://127.0.0.1:*")
+    server.start()
+    thread = threading.Thread(target=server.run)
+    thread.start()
+    context = zmq.Context()
+    edges = [context.socket(zmq.DEALER) for _ in range(2)]
+    try:
+        for socket in edges:
+            socket.connect(server.endpoint)
+            socket.send(_hello(point, key, weights))
+        ready = _answers(edges, 2)
+        assert sorted(i for i, _ in ready) == [0, 1]
+        assert all(protocol.message_type(f) == protocol.READY for _, f in ready)
+        with EpisodeResources() as resources:
+            world = resources.edge_world(point)
+            world.make_fresh()
+            world.reset(np.random.default_rng(0))
+            observation = world.state()
+
+        def request(request_id: int, replaceable: bool) -> bytes:
+            message = Request(request_id, 0, observation, 4, False, replaceable=replaceable)
+            return protocol.encode_request(message)
+
+        edges[0].send(request(0, replaceable=False))
+        edges[1].send(request(0, replaceable=True))
+        edges[1].send(request(1, replaceable=True))  # takes request 0's place in the queue
+        replies = _answers(edges, 2)
+    finally:
+        server.stopping.set()
+        thread.join()
+        for socket in edges:
+            socket.close(0)
+        context.term()
+    decoded = {index: protocol.decode_reply(frame) for index, frame in replies}
+    assert sorted(decoded) == [0, 1]
+    assert decoded[0].request_id == 0 and decoded[1].request_id == 1  # 0 was replaced
+    assert decoded[0].batch == decoded[1].batch == 2
+    for reply in decoded.values():  # a 4-step chunk rolled out from the observation sent
+        assert reply.actions.shape[0] == 4
+        np.testing.assert_array_equal(reply.states[0], observation.astype(np.float32))
+
+
+def test_the_pacing_ceiling_ticks_every_tick_never_early() -> None:
+    from spo_des.live.pacing import pacing_lateness
+
+    result = pacing_lateness(0.2, rate_hz=50)
+    assert result["ticks"] == 10
+    assert 0 <= result["p50"] <= result["p99"] <= result["max"]
