@@ -133,7 +133,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     serve.add_argument("scenario", type=Path)
     serve.add_argument("--bind", default="tcp://*:5555", help="ZeroMQ address to bind")
-    serve.add_argument("--profile", type=Path, help="record every request's service time here")
+    serve.add_argument(
+        "--profile", type=Path, help="record every request's service time here (added to FILE)"
+    )
     serve.add_argument("--set", dest="overrides", action="append", default=[])
     live = sub.add_parser("live", help="run a scenario live: a real-time edge, a real server")
     live.add_argument("scenario", type=Path)

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow.parquet as pq
 import zmq
 
 from spo_des.cloud import rollout
@@ -69,7 +70,10 @@ class Server:
         self.scenario = scenario
         self.points = {point.index: point.scenario for point in scenario.points()}
         self.profile_path = profile
-        self.profile_rows: list[dict[str, int]] = []
+        # a profile that exists is added to (a resumed live study's server records on)
+        self.profile_rows: list[dict[str, int]] = (
+            pq.read_table(profile).to_pylist() if profile is not None and profile.exists() else []
+        )
         self.context = zmq.Context()
         self.router = self.context.socket(zmq.ROUTER)
         self.router.setsockopt(zmq.LINGER, 0)
