@@ -90,11 +90,14 @@ def markdown(table: pd.DataFrame, figure: str | None = None) -> str:
         "| strategy | metric | live | DES | live − DES | target | met |",
         "|---|---|---|---|---|---|---|",
     ]
-    for row in table.itertuples():
-        met = "" if row.met is None or row.met != row.met else ("yes" if row.met else "**no**")
+    for row in table.to_dict("records"):
+        met = row["met"]
+        verdict = "" if met is None or met != met else ("yes" if met else "**no**")
+        live = _ci(row["live"], row["live_low"], row["live_high"])
+        des = _ci(row["des"], row["des_low"], row["des_high"])
         lines.append(
-            f"| {row.strategy} | {row.metric} | {_ci(row.live, row.live_low, row.live_high)} | "
-            f"{_ci(row.des, row.des_low, row.des_high)} | {row.gap:.3g} | {row.target} | {met} |"
+            f"| {row['strategy']} | {row['metric']} | {live} | {des} | {row['gap']:.3g} | "
+            f"{row['target']} | {verdict} |"
         )
     lines.append("")
     for metric, order in rankings(table).items():

@@ -352,8 +352,8 @@ def _live(args: argparse.Namespace) -> int:
         late = summary.late_ms
         print(f"tick lateness: p50 {late['p50']:.3f} ms, p99 {late['p99']:.3f} ms, "
               f"max {late['max']:.3f} ms")  # fmt: skip
-    for name, error in summary.failures:
-        print(f"spo-des: error: episode {name}: {error}", file=sys.stderr)
+    for name, reason in summary.failures:
+        print(f"spo-des: error: episode {name}: {reason}", file=sys.stderr)
     return EXIT_FAILURES if summary.failures else 0
 
 

@@ -112,6 +112,14 @@ def test_a_live_study_runs_against_a_real_server_and_writes_the_des_schema(
     assert manifest["mode"] == "live" and manifest["live"]["shaper"] == "scenario"
     assert set(manifest["live"]["tick_late_ms"]) == {"p50", "p99", "max"}
     assert (out / "report" / "summary.md").exists()  # `spo-des report` works unchanged
+    # the live-vs-DES comparison reads live folders (here against itself: no gap)
+    from spo_des.analysis.live_check import compare, markdown
+
+    table = compare(out, out)
+    assert set(table["metric"]) >= {"idle_s", "hit_rate", "staleness_p50_ms"}
+    assert (table["gap"].fillna(0) == 0).all()
+    assert table["met"].dropna().all()
+    assert "live spo; DES spo: the same" in markdown(table)
     served = pq.read_table(profile).to_pylist()
     # what the server served, each with its real compute time (requests still on the
     # uplink when the episode ended were never sent)

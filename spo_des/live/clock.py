@@ -12,6 +12,7 @@ live mode: a simulation never does (design.md §7.3).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -54,7 +55,7 @@ class RealTime:
             frames = self._wait_until(int(due))
             for frame in frames:
                 at_us = max(self.now_us(), int(env.now))
-                call_at(env, at_us, lambda frame=frame: on_frame(frame), urgent=True)
+                call_at(env, at_us, functools.partial(on_frame, frame), urgent=True)
             if env.peek() <= self.now_us():
                 env.step()
 
