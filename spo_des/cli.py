@@ -302,7 +302,7 @@ def _live(args: argparse.Namespace) -> int:
     from spo_des.live.study import PROFILE_FILE, local_server, run_live
     from spo_des.live.transport import ServerLost
     from spo_des.scenario import load_scenario
-    from spo_des.study import default_run_dir
+    from spo_des.study import default_run_dir, prepare_scenario_models
 
     overrides = list(args.overrides)
     if args.replicates is not None:
@@ -316,6 +316,8 @@ def _live(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return EXIT_BAD_INPUT
+    for point in scenario.points():  # a missing checkpoint is trained once, here
+        prepare_scenario_models(point.scenario)
     bar = _Bar(f"{scenario.name} (live)")
     try:
         with contextlib.ExitStack() as stack:
