@@ -7,7 +7,8 @@ ticks ``n + 1 … n + window_ticks``; its detection latency is that first miss's
 minus ``n``. It is *verified* when the edge checked any cached action in that window,
 so a push that landed while the robot held, with nothing to check, is told apart from
 one the tube let through. Each push is counted once, however many misses follow it;
-one miss detects every push still open in its window.
+one miss detects every push still open in its window. With the hold watch (§5.7) a
+world held at rest is checked too, so a push during a hold can be detected.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ class DetectionLog:
     applied: int = 0
     verified: int = 0
     latencies: list[int] = field(default_factory=list)  # ticks, one per detected push
+    alarms: int = 0  # hold-watch alarms (design.md §5.7), pushed or not
     _open: list[OpenPush] = field(default_factory=list)
 
     def pushed(self, tick: int) -> None:
@@ -62,6 +64,11 @@ class DetectionLog:
                 still_open.append(push)
         self._open = still_open
 
+    def alarm(self, tick: int) -> None:
+        """The hold watch saw a world held at rest move at ``tick``: a check that missed."""
+        self.alarms += 1
+        self.checked(tick, verified=True, miss=True)
+
     def _close(self, push: OpenPush) -> None:
         self.verified += push.verified
 
@@ -80,4 +87,5 @@ class DetectionLog:
             "detect_ticks_mean": (
                 sum(self.latencies) / len(self.latencies) if self.latencies else math.nan
             ),
+            "hold_alarms": self.alarms,
         }

@@ -9,6 +9,7 @@ import numpy as np
 import simpy
 
 from spo_des.cache import EdgeCache
+from spo_des.constants import N_ARM_JOINTS
 from spo_des.detection import DetectionLog
 from spo_des.deviation import BodyPositions, DeviationLog
 from spo_des.drift import Drift, Push
@@ -18,6 +19,7 @@ from spo_des.models.protocols import FloatArray
 from spo_des.network.path import Element, Unwired
 from spo_des.strategies.base import Counters, Decision, RequestSpec, Strategy
 from spo_des.trace import TickTrace
+from spo_des.verifier import Verifier
 
 
 class Outstanding:
@@ -190,6 +192,7 @@ class EdgeNode:
         state: EdgeState,
         robot: int = 0,
         rest: object | None = None,
+        hold_watch: Verifier | None = None,
     ) -> None:
         self.env = env
         self.world = world
@@ -207,6 +210,10 @@ class EdgeNode:
         self.robot = robot
         #: Speeds of a world at rest (``World.hold_at_rest``); None: every tick is stepped.
         self.rest = rest
+        #: The tube a world held at rest is checked in against "nothing moves" (§5.7).
+        self.hold_watch = hold_watch
+        self._rest_holds = 0  # consecutive held ticks that commanded the arm to rest
+        self._reference: FloatArray | None = None  # the world as the rest hold found it
         #: Live mode: wall µs since the episode began (None in the DES, which has no wall).
         self.clock: Callable[[], int] | None = None
         self.done = simpy.Event(env)
@@ -229,6 +236,8 @@ class EdgeNode:
         started_us = self.clock() if self.clock is not None else 0
         delivered = self._drain()
         observation = self.drift.observe(self.world.state())
+        if self.hold_watch is not None:
+            self._watch(observation)
         decision = self.strategy.decide(observation, now)
         self.state.detection.checked(
             self.state.ticks, verified=not np.isnan(decision.error), miss=decision.miss
@@ -247,6 +256,28 @@ class EdgeNode:
         else:
             self.state.ticks += 1
             self.done.succeed()
+
+    def _watch(self, observation: FloatArray) -> None:
+        """The hold watch (design.md §5.7): a world held at rest should not move.
+
+        After two held ticks that commanded the arm to rest, the first observation is
+        the hold's reference, and every later one is checked against it in the watch's
+        tube (the movable objects' components only). Leaving it is an alarm: the
+        replies still awaited were planned from a world that is gone, so they are
+        abandoned and the strategy asks again from this observation, which becomes the
+        new reference.
+        """
+        watch = self.hold_watch
+        if watch is None or self._rest_holds < 2:
+            self._reference = None
+            return
+        if self._reference is None:
+            self._reference = observation
+            return
+        if not watch.within(watch.error(observation, self._reference)):
+            self.desk.outstanding.supersede()
+            self.state.detection.alarm(self.state.ticks)
+            self._reference = observation
 
     def _drain(self) -> int:
         inbox, self.state.inbox = self.state.inbox, []
@@ -270,6 +301,8 @@ class EdgeNode:
             action = self.hold_action(observation)
         held = decision.entry is None
         self.state.held.append(held)
+        at_rest = held and not np.any(action[:N_ARM_JOINTS])
+        self._rest_holds = self._rest_holds + 1 if at_rest else 0
         pushed = False
         while self.pushes and self.pushes[0].at_us <= now:
             push = self.pushes.pop(0)

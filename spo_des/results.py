@@ -79,6 +79,7 @@ EPISODE_SCHEMA = pa.schema(
         pa.field("pushes_verified", pa.int64()),  # a cached action was checked in the window
         pa.field("pushes_detected", pa.int64()),  # each push counted once
         pa.field("detect_ticks_mean", pa.float64()),  # push to first miss; NaN if none detected
+        pa.field("hold_alarms", pa.int64()),  # a held world at rest moved (design.md §5.7)
     ]
 )
 

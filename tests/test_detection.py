@@ -29,6 +29,7 @@ def test_a_push_missed_twice_is_detected_once():
         "pushes_verified": 1,
         "pushes_detected": 1,
         "detect_ticks_mean": 2.0,
+        "hold_alarms": 0,
     }
 
 
@@ -46,6 +47,7 @@ def test_windows_count_hits_holds_and_late_misses_apart():
         "pushes_verified": 2,  # 10 (hits) and 30 (its miss); 31 and 50 saw no check
         "pushes_detected": 1,
         "detect_ticks_mean": 1.0,
+        "hold_alarms": 0,
     }
 
 
@@ -85,6 +87,60 @@ def test_an_episode_counts_its_push_as_the_trace_shows_it():
     assert row["pushes_verified"] == int(np.isfinite(window["e_t"]).any())
     assert row["pushes_detected"] == 1 == int(len(misses) > 0)
     assert row["detect_ticks_mean"] == misses["tick"].iloc[0] - push_tick
+
+
+def _held_push(hold_watch: bool) -> dict:
+    """nftc on a link too slow to answer before the push: the robot holds at rest, and
+    a push on the ring at 0.5 s lands in the hold."""
+    return {
+        "task": "insert_onto_square_peg",
+        "control": {"rate_hz": 50, "max_steps": 60, "time_limit_s": 1.5},
+        "network": {"uplink": "delay 500ms", "downlink": "delay 500ms"},
+        "events": [{"at_s": 0.5, "kind": "push", "target": "ring", "impulse_ns": [0.04, 0, 0]}],
+        "edge": {"epsilon_base": 20, "hold_watch": hold_watch, "hold_watch_epsilon": 0.5},
+        "strategies": {"nftc": {"k": 10}},
+        "replicates": 1,
+    }
+
+
+def test_the_hold_watch_catches_a_push_during_a_hold_and_asks_again_at_once():
+    from spo_des.study import Calibrator
+
+    rows, ticks = {}, {}
+    for watch in (False, True):
+        scn = scenario(_held_push(watch))
+        result = run(scn, "nftc", weights=Calibrator()(scn))
+        rows[watch], ticks[watch] = result.row, result.ticks.to_pandas()
+    push_tick = 25  # applied at the end of tick 25 (0.5 s), while the robot holds
+    for watch in (False, True):
+        assert not ticks[watch]["executed"].iloc[: push_tick + 2].any()  # held throughout
+        assert rows[watch]["pushes_applied"] == 1
+    # unwatched, nothing is checked during the hold: the push goes unseen
+    assert rows[False]["pushes_detected"] == 0 and rows[False]["hold_alarms"] == 0
+    # watched: the first tick that shows the push raises the alarm, and that very tick
+    # sends a fresh request from what it observes (the one in flight is abandoned)
+    assert rows[True]["pushes_detected"] == 1 and rows[True]["detect_ticks_mean"] == 1.0
+    assert rows[True]["hold_alarms"] >= 1
+    sent = ticks[True].set_index("tick")["request_sent"]
+    assert sent[push_tick + 1] and not ticks[False].set_index("tick")["request_sent"][push_tick + 1]
+    assert rows[True]["pred_stale"] > rows[False]["pred_stale"]  # the abandoned reply
+
+
+def test_a_held_world_that_nothing_pushes_raises_no_alarm():
+    """Sensor noise and the servo's creep stay inside the tube around the last
+    observation: the paper's drift, a 1.5 s hold, no push."""
+    from spo_des.study import Calibrator
+
+    document = _held_push(True)
+    document["events"] = []
+    document["drift"] = {
+        "actuation_noise_rad_s": 0.01,
+        "sensor_noise": {"joint_pos_rad": 0.0005, "joint_vel_rad_s": 0.002,
+                         "object_pos_m": 0.001},
+    }  # fmt: skip
+    scn = scenario(document)
+    row = run(scn, "nftc", weights=Calibrator()(scn)).row
+    assert row["hold_alarms"] == 0
 
 
 def test_the_report_table_sums_pushes_and_weights_latency_by_detections():

@@ -149,6 +149,9 @@ class EdgeConfig:
     request_timeout_ms: float = 1000.0
     calibration: CalibrationConfig = CalibrationConfig()
     safe_stop_limits: SafeStopLimits = SafeStopLimits()
+    #: Check a world held at rest against "nothing moves" (design.md §5.7); off by default.
+    hold_watch: bool = False
+    hold_watch_epsilon: float | None = None  # that check's radius; None: epsilon_base
 
 
 @dataclass(frozen=True)
@@ -301,9 +304,18 @@ def parse_edge(fields: Fields) -> EdgeConfig:
         request_timeout_ms=fields.number("request_timeout_ms", 1000.0, min=0, min_exclusive=True),
         calibration=calibration,
         safe_stop_limits=_parse_safe_stop_limits(fields.mapping("safe_stop_limits")),
+        hold_watch=fields.boolean("hold_watch", False),
+        hold_watch_epsilon=_positive_or_none(fields, "hold_watch_epsilon"),
     )
     fields.finish()
     return config
+
+
+def _positive_or_none(fields: Fields, name: str) -> float | None:
+    value = fields.optional_number(name, min=0)
+    if value == 0:
+        raise FieldError(fields.child(name), "expected a number > 0, got 0")
+    return value
 
 
 def _parse_safe_stop_limits(fields: Fields) -> SafeStopLimits:
