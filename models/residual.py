@@ -9,6 +9,13 @@ own dynamics mismatch and executing with its actuation and sensor noise, and no 
 Under that tube ``e²`` is, if the residuals were Gaussian and independent, a χ² variable,
 which is what gives ``epsilon_base: auto`` its meaning (``auto_epsilon``).
 
+A share of the calibration chunks starts from a hold, as at run time a chunk requested on
+an empty or flushed cache does (design.md §3.5, §3.10): the cloud's rollout begins with
+SafeStop, while the edge holds for a drawn number of ticks (the round trip it waits out)
+before the chunk's first entry is checked. Their first check compares a predicted rest
+state with an arm that has held, and creeps, for that long; its residuals get their own
+``W`` (``hold_weights``), the rest of those chunks join the nominal pool.
+
 The floor is the state tube's floor scaled by ``RESIDUAL_FLOOR_SCALE``: 1 mm for positions
 and quaternion components, 1 cm/s for velocities. A drift-free oracle reproduces the
 edge to the solver's warm start (1e-6), and without a floor that noise would be a miss.
@@ -24,6 +31,7 @@ from scipy.stats import chi2
 from spo_des.cloud import rollout
 from spo_des.drift import Drift
 from spo_des.messages import Request
+from spo_des.models.hold_starts import HoldStarts, held_ticks, hold_start_weights, one_hold_chunk
 from spo_des.models.oracle import ExpertPolicy, OracleWorldModel
 from spo_des.models.protocols import FloatArray, Policy, WorldModel
 from spo_des.robot import Dynamics, World
@@ -43,12 +51,20 @@ class NominalDrift:
 
 @dataclass(frozen=True)
 class ResidualCalibration:
-    """Residuals ``[n, horizon − 1, d_s]`` (steps 1 … K−1 of each chunk) and ``W``."""
+    """Residuals ``[n, horizon − 1, d_s]`` (steps 1 … K−1 of each chunk) and ``W``.
+
+    ``hold_residuals`` ``[m, horizon, d_s]`` are the checks k = 0 … K−1 of the chunks that
+    started from a hold, ``hold_variance`` and ``hold_weights`` ``[horizon, d_s]`` their
+    spread and ``W`` per position in the chunk (all ``None`` when none did).
+    """
 
     residuals: FloatArray
     variance: FloatArray
     floor: FloatArray | float
     weights: FloatArray
+    hold_residuals: FloatArray | None = None
+    hold_variance: FloatArray | None = None
+    hold_weights: FloatArray | None = None
 
     @property
     def effective_components(self) -> float:
@@ -59,6 +75,34 @@ class ResidualCalibration:
         """The nominal ``e`` of every residual under this tube's own weights."""
         flat = self.residuals.reshape(-1, self.residuals.shape[-1])
         return np.asarray(np.sqrt((flat * flat) @ self.weights))
+
+    def epsilon(self, rule: str, alpha: float) -> float:
+        """ε of ``calibration.epsilon_rule`` from the nominal checks."""
+        if rule == "conformal":
+            return conformal_epsilon(self.errors(), alpha)
+        return auto_epsilon(alpha, self.effective_components)
+
+    def hold_epsilons(self, rule: str, alpha: float) -> FloatArray:
+        """The same rule's ε of each position's checks after a hold, each under its own row."""
+        if self.hold_residuals is None or self.hold_variance is None or self.hold_weights is None:
+            raise ValueError("no calibration chunk started from a hold")
+        out = []
+        for k in range(self.hold_weights.shape[0]):
+            row, at_k = self.hold_weights[k], self.hold_residuals[:, k]
+            if rule == "conformal":
+                out.append(conformal_epsilon(np.sqrt((at_k * at_k) @ row), alpha))
+            else:
+                out.append(auto_epsilon(alpha, float(np.sum(self.hold_variance[k] * row))))
+        return np.asarray(out)
+
+    def hold_rows(self, rule: str, alpha: float) -> FloatArray | None:
+        """``TubeWeights.after_hold``: each position's ``W`` scaled by (ε/ε_k)², with ε and
+        ε_k the rule's nominal and hold-start ε, so that one ``epsilon_base`` leaves the
+        same nominal share outside the tube at every check (design.md §3.10)."""
+        if self.hold_weights is None:
+            return None
+        scale = (self.epsilon(rule, alpha) / self.hold_epsilons(rule, alpha)) ** 2
+        return np.asarray(self.hold_weights * scale[:, None])
 
 
 def auto_epsilon(alpha: float, components: float) -> float:
@@ -88,16 +132,25 @@ def collect_residuals(
     horizon: int,
     max_ticks: int,
     policy: Policy | None = None,
-) -> FloatArray:
-    """``s_obs − ŝ_k`` for k = 1 … horizon−1 of back-to-back chunks; seeded, deterministic.
+    holds: HoldStarts | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """``s_obs − ŝ_k`` of back-to-back chunks; seeded, deterministic.
 
-    ``policy`` drives both the chunks and the edge (the expert by default; a learned
-    model's tube is measured on its own policy's actions, as the cloud will send them).
+    Returns the residuals at k = 1 … horizon−1 of the chunks that did not start from a
+    hold ``[n, horizon − 1, d_s]`` (at k = 0 the chunk's state is the observation itself)
+    and those at k = 0 … horizon−1 of the chunks that did ``[m, horizon, d_s]`` (none
+    without ``holds``). ``policy`` drives both the chunks and the edge (the expert
+    by default; a learned model's tube is measured on its own policy's actions, as the
+    cloud will send them). Which chunks start from a hold, and how long the edge holds,
+    is drawn from a third generator of each episode, so the first two (scene and edge
+    noise) are those of a calibration without holds.
     """
     policy = policy if policy is not None else ExpertPolicy(world.task)
+    hold = None if holds is None else holds.safe_stop(world.task)
     chunks: list[FloatArray] = []
+    held_chunks: list[FloatArray] = []
     for child in np.random.SeedSequence(seed).spawn(episodes):
-        init, noise = (np.random.Generator(np.random.PCG64(s)) for s in child.spawn(2))
+        init, noise, starts = (np.random.Generator(np.random.PCG64(s)) for s in child.spawn(3))
         world.reset(init)
         begin = getattr(model, "begin_episode", None)
         if begin is not None:
@@ -106,9 +159,16 @@ def collect_residuals(
                      sensor_std=drift.sensor_std)  # fmt: skip
         ticks = 0
         while ticks < max_ticks and not world.evaluate()[0]:
-            chunks.append(_one_chunk(world, model, policy, edge, horizon))
-            ticks += horizon
-    return np.asarray(chunks)
+            held = held_ticks(starts, holds)
+            if held:
+                assert hold is not None
+                held_chunks.append(one_hold_chunk(world, model, policy, edge, horizon, hold, held))
+            else:
+                chunks.append(_one_chunk(world, model, policy, edge, horizon))
+            ticks += held + horizon
+    d_s = world.task.d_s
+    return (np.asarray(chunks).reshape(len(chunks), horizon - 1, d_s),
+            np.asarray(held_chunks).reshape(len(held_chunks), horizon, d_s))  # fmt: skip
 
 
 def _one_chunk(
@@ -128,7 +188,7 @@ def _one_chunk(
 
 
 def _no_hold(state: FloatArray) -> FloatArray:
-    raise AssertionError("calibration chunks never start from a hold")
+    raise AssertionError("a nominal calibration chunk never starts from a hold")
 
 
 def residual_weights(
@@ -151,9 +211,11 @@ def calibrate_residual(
     variance_floor: float | None,
     max_ticks: int = 600,
     checkpoint: str | None = None,
+    holds: HoldStarts | None = None,
 ) -> ResidualCalibration:
     """The residual tube of the oracle, or of a learned ``checkpoint``'s two models;
-    ``variance_floor`` (one number) replaces the floor."""
+    ``variance_floor`` (one number) replaces the floor. With ``holds`` a share of the
+    chunks starts from a hold, and their first checks get their own ``hold_weights``."""
     from spo_des.models.learned import load_learned
     from spo_des.robot import make_task
 
@@ -168,9 +230,9 @@ def calibrate_residual(
     else:
         policy, model = load_learned(checkpoint, task, control_dt_s)
     try:
-        residuals = collect_residuals(world, model, drift, episodes=episodes, seed=seed,
-                                      horizon=horizon, max_ticks=max_ticks,
-                                      policy=policy)  # fmt: skip
+        residuals, held = collect_residuals(world, model, drift, episodes=episodes,
+                                              seed=seed, horizon=horizon, max_ticks=max_ticks,
+                                              policy=policy, holds=holds)  # fmt: skip
         floor: FloatArray | float = (
             task.variance_floor_vector() * RESIDUAL_FLOOR_SCALE
             if variance_floor is None
@@ -183,7 +245,11 @@ def calibrate_residual(
         world.close()
         task.close()
     variance, weights = residual_weights(residuals, floor)
-    return ResidualCalibration(residuals, variance, floor, weights)
+    if len(held) == 0:
+        return ResidualCalibration(residuals, variance, floor, weights)
+    hold_variance, hold_weights = hold_start_weights(held, floor)
+    return ResidualCalibration(residuals, variance, floor, weights, held, hold_variance,
+                               hold_weights)  # fmt: skip
 
 
 def nominal_drift(scenario: object) -> NominalDrift:

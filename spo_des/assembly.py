@@ -36,7 +36,7 @@ from spo_des.seeding import COMPONENTS, episode_streams, generator
 from spo_des.strategies import Counters, EdgeView, Strategy, make_strategy, resolve_strategy
 from spo_des.trace import TickTrace
 from spo_des.units import ms_to_us, s_to_us
-from spo_des.verifier import Verifier
+from spo_des.verifier import TubeWeights, Verifier, nominal_weights
 
 Streams = dict[str, np.random.Generator]
 
@@ -83,7 +83,7 @@ def make_cloud(
     streams: Streams,
     models: Any,
     hold: Any,
-    weights: FloatArray,
+    weights: FloatArray | TubeWeights,
 ) -> CloudServer:
     """The scenario's cloud; ``models`` is (policy, world model, predict_last).
 
@@ -112,19 +112,19 @@ def make_cloud(
 
 
 def _prediction_noise(
-    scenario: Any, rng: np.random.Generator, weights: FloatArray
+    scenario: Any, rng: np.random.Generator, weights: FloatArray | TubeWeights
 ) -> PredictionNoise | None:
     """The degraded oracle's error, or None (no noise, or a size of 0: the oracle itself)."""
     cfg = scenario.model.prediction_noise
     if cfg is None or cfg.size == 0:
         return None
-    return PredictionNoise(rng, weights, size=cfg.size, growth=cfg.growth)
+    return PredictionNoise(rng, nominal_weights(weights), size=cfg.size, growth=cfg.growth)
 
 
 def simulate(
     scenario: Any,
     key: Any,
-    weights: FloatArray,
+    weights: FloatArray | TubeWeights,
     streams: Sequence[Streams],
     task: Any,
     worlds: Sequence[Any],

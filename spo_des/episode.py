@@ -11,6 +11,7 @@ from spo_des.assembly import robot_streams, simulate
 from spo_des.models.protocols import FloatArray
 from spo_des.resources import EpisodeResources
 from spo_des.safe_stop import make_safe_stop
+from spo_des.verifier import TubeWeights
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,7 @@ class EpisodeResult:
 def run_episode(
     scenario: Any,
     key: EpisodeKey,
-    weights: FloatArray,
+    weights: FloatArray | TubeWeights,
     resources: EpisodeResources | None = None,
 ) -> EpisodeResult:
     """Run one episode of ``scenario`` (a sweep point's Scenario) to its end.

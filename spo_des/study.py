@@ -18,6 +18,7 @@ from spo_des.run_folder import RunFolder
 from spo_des.runner import EpisodeJob, Progress, RunSummary, plan_jobs, run_jobs
 from spo_des.scenario.loader import dump_yaml
 from spo_des.storage import atomic_write_json, atomic_write_text
+from spo_des.verifier import TubeWeights
 
 
 def default_run_dir(scenario: Any, root: Path = Path("results")) -> Path:
@@ -43,10 +44,10 @@ class Calibrator:
     """
 
     def __init__(self) -> None:
-        self._cache: dict[tuple[Any, ...], np.ndarray] = {}
+        self._cache: dict[tuple[Any, ...], np.ndarray | TubeWeights] = {}
         self._epsilon: dict[tuple[Any, ...], float] = {}
 
-    def __call__(self, scenario: Any) -> np.ndarray:
+    def __call__(self, scenario: Any) -> np.ndarray | TubeWeights:
         key = _calibration_key(scenario)
         if key not in self._cache and scenario.edge.calibration.kind == "residual":
             self._cache[key], self._epsilon[key] = _residual_tube(scenario)
@@ -77,6 +78,9 @@ def _calibration_key(scenario: Any) -> tuple[Any, ...]:
     if cal.kind == "residual":  # the nominal drift the residuals are measured under
         residual += (drift.friction_scale, drift.mass_scale, drift.actuation_noise_rad_s,
                      drift.sensor_noise)  # fmt: skip
+        # and the chunks that start from a hold, held with the scenario's SafeStop (§3.10)
+        residual += (cal.hold_share, cal.hold_ticks_min, cal.hold_ticks_max,
+                     scenario.edge.safe_stop, scenario.edge.safe_stop_limits)  # fmt: skip
     return (
         scenario.task,
         control.rate_hz,
@@ -104,18 +108,24 @@ def _state_tube(scenario: Any) -> np.ndarray:
     ).weights
 
 
-def _residual_tube(scenario: Any) -> tuple[np.ndarray, float]:
+def _residual_tube(scenario: Any) -> tuple[np.ndarray | TubeWeights, float]:
     """W of the cloud models' residuals (the oracle's, or a learned checkpoint's, on its
-    own policy's actions) and the ε ``calibration.epsilon_rule`` reads from them."""
-    from spo_des.models.residual import (
-        auto_epsilon,
-        calibrate_residual,
-        conformal_epsilon,
-        nominal_drift,
-    )
+    own policy's actions) and the ε ``calibration.epsilon_rule`` reads from them; with
+    ``calibration.hold_share`` > 0 also the rows of chunks that start from a hold (§3.10)."""
+    from spo_des.models.hold_starts import HoldStarts
+    from spo_des.models.residual import calibrate_residual, nominal_drift
+    from spo_des.safe_stop import make_safe_stop
 
     control, cal = scenario.control, scenario.edge.calibration
     checkpoint = scenario.model.checkpoint if scenario.model.kind == "learned" else None
+    dt_s = 1.0 / control.rate_hz
+    holds = None
+    if cal.hold_share > 0:
+        holds = HoldStarts(
+            cal.hold_share,
+            (cal.hold_ticks_min, cal.hold_ticks_max),
+            lambda task: make_safe_stop(task, scenario.edge, dt_s),
+        )
     tube = calibrate_residual(
         scenario.task,
         control_dt_s=1.0 / control.rate_hz,
@@ -126,10 +136,11 @@ def _residual_tube(scenario: Any) -> tuple[np.ndarray, float]:
         horizon=cal.horizon,
         variance_floor=cal.variance_floor,
         checkpoint=checkpoint,
+        holds=holds,
     )
-    if cal.epsilon_rule == "conformal":
-        return tube.weights, conformal_epsilon(tube.errors(), cal.alpha)
-    return tube.weights, auto_epsilon(cal.alpha, tube.effective_components)
+    epsilon = tube.epsilon(cal.epsilon_rule, cal.alpha)
+    rows = tube.hold_rows(cal.epsilon_rule, cal.alpha)
+    return (tube.weights if rows is None else TubeWeights(tube.weights, rows)), epsilon
 
 
 def _checkpoint(scenario: Any) -> str:

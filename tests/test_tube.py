@@ -95,7 +95,8 @@ def _document(**edge):
 def _auto_and_by_hand(**calibration):
     """A residual ``auto`` scenario resolved by the Calibrator, and the same tube computed
     directly: (the Calibrator's weights, the resolved scenario, the tube)."""
-    calibration = {"kind": "residual", "episodes": 1, "horizon": 5, "alpha": 0.05, **calibration}
+    calibration = {"kind": "residual", "episodes": 1, "horizon": 5, "alpha": 0.05,
+                   "hold_share": 0, **calibration}  # fmt: skip
     scn = parse_scenario(_document(epsilon_base="auto", calibration=calibration),
                          source="<test>", base_dir=ROOT)  # fmt: skip
     calibrator = Calibrator()

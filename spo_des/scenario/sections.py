@@ -43,6 +43,12 @@ SAFE_STOPS = ("zero_velocity", "jerk_limited")
 CALIBRATION_KINDS = ("state", "residual")
 #: How ``epsilon_base: auto`` reads the residual tube's nominal errors (design.md §3.4).
 EPSILON_RULES = ("chi2", "conformal")
+#: residual tube: share of calibration chunks that start from a hold (design.md §3.10),
+#: at most ``HOLD_SHARE_MAX`` so that nominal chunks remain, and the ticks held before
+#: such a chunk's first check, drawn uniformly in this range.
+HOLD_SHARE = 0.5
+HOLD_SHARE_MAX = 0.9
+HOLD_TICKS = (1, 12)
 # Franka Emika Panda joint limits, from the Franka Control Interface documentation
 # ("Robot and interface specifications", joint-space limits q̈_max and q⃛_max).
 PANDA_ACCEL_RAD_S2 = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
@@ -117,6 +123,12 @@ class CalibrationConfig:
     #: residual + epsilon_base auto: chi2, sqrt(χ²_{d, 1−α}); conformal, the (1−α)
     #: conformal quantile of the calibration chunks' own e.
     epsilon_rule: str = "chi2"
+    #: residual: the share of calibration chunks that start from a hold, and how many
+    #: ticks the edge holds before such a chunk's first check, drawn uniformly in
+    #: [hold_ticks_min, hold_ticks_max] (design.md §3.10); 0 calibrates no hold starts.
+    hold_share: float = HOLD_SHARE
+    hold_ticks_min: int = HOLD_TICKS[0]
+    hold_ticks_max: int = HOLD_TICKS[1]
 
 
 @dataclass(frozen=True)
@@ -234,7 +246,16 @@ def _parse_calibration(fields: Fields) -> CalibrationConfig:
         alpha=fields.number("alpha", 0.01, min=0, max=0.5, min_exclusive=True),
         horizon=fields.integer("horizon", 10, min=2, max=1000),
         epsilon_rule=fields.string("epsilon_rule", "chi2", choices=EPSILON_RULES),
+        hold_share=fields.number("hold_share", HOLD_SHARE, min=0, max=HOLD_SHARE_MAX),
+        hold_ticks_min=fields.integer("hold_ticks_min", HOLD_TICKS[0], min=1, max=10_000),
+        hold_ticks_max=fields.integer("hold_ticks_max", HOLD_TICKS[1], min=1, max=10_000),
     )
+    if config.hold_ticks_max < config.hold_ticks_min:
+        raise FieldError(
+            fields.child("hold_ticks_max"),
+            f"expected at least hold_ticks_min ({config.hold_ticks_min}), "
+            f"got {config.hold_ticks_max}",
+        )
     fields.finish()
     return config
 

@@ -131,11 +131,12 @@ class Strategy(ABC):
     def check(self, observation: FloatArray, entry: Entry) -> tuple[float, bool, str]:
         """Tracking error of the next entry, whether it leaves the tube, and the culprit."""
         verifier = self.view.verifier
-        error = verifier.error(observation, entry.check_state)
+        position = entry.index if entry.chunk.after_hold else None  # design.md §3.10
+        error = verifier.error(observation, entry.check_state, position)
         self.view.counters.errors.append(error)
         if verifier.within(error):
             return error, False, ""
-        return error, True, verifier.worst_component(observation, entry.check_state)
+        return error, True, verifier.worst_component(observation, entry.check_state, position)
 
     def resend_due(self, now_us: int) -> bool:
         """An outstanding request has had no reply for longer than the timeout."""
