@@ -12,9 +12,9 @@ which is what gives ``epsilon_base: auto`` its meaning (``auto_epsilon``).
 A share of the calibration chunks starts from a hold, as at run time a chunk requested on
 an empty or flushed cache does (design.md §3.5, §3.10): the cloud's rollout begins with
 SafeStop, while the edge holds for a drawn number of ticks (the round trip it waits out)
-before the chunk's first entry is checked. Their first check compares a predicted rest
-state with an arm that has held, and creeps, for that long; its residuals get their own
-``W`` (``hold_weights``), the rest of those chunks join the nominal pool.
+before the chunk's first entry is checked (``hold_starts.py``). Their residuals get their
+own ``W`` per position in the chunk (``hold_weights``, scaled to the nominal ε by
+``hold_rows``); they are not pooled with the nominal ones.
 
 The floor is the state tube's floor scaled by ``RESIDUAL_FLOOR_SCALE``: 1 mm for positions
 and quaternion components, 1 cm/s for velocities. A drift-free oracle reproduces the
@@ -98,11 +98,12 @@ class ResidualCalibration:
     def hold_rows(self, rule: str, alpha: float) -> FloatArray | None:
         """``TubeWeights.after_hold``: each position's ``W`` scaled by (ε/ε_k)², with ε and
         ε_k the rule's nominal and hold-start ε, so that one ``epsilon_base`` leaves the
-        same nominal share outside the tube at every check (design.md §3.10)."""
+        same nominal share outside the tube at every check, and never above the nominal
+        ``W``: a check after a hold is never held to a tighter tube (design.md §3.10)."""
         if self.hold_weights is None:
             return None
         scale = (self.epsilon(rule, alpha) / self.hold_epsilons(rule, alpha)) ** 2
-        return np.asarray(self.hold_weights * scale[:, None])
+        return np.asarray(np.minimum(self.hold_weights * scale[:, None], self.weights))
 
 
 def auto_epsilon(alpha: float, components: float) -> float:

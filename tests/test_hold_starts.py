@@ -61,15 +61,20 @@ def test_hold_start_weights_are_per_position_and_bit_identical_twice():
     np.testing.assert_allclose(first.hold_weights, 1.0 / np.maximum(variance, first.floor))
 
 
-def test_hold_rows_leave_the_same_nominal_share_outside_one_epsilon():
-    """Scaled by (ε/ε_k)², each position's conformal ε under its row is the nominal ε."""
+def test_hold_rows_are_scaled_to_the_nominal_epsilon_and_never_tighter():
+    """Scaled by (ε/ε_k)², each position's conformal ε under its row is the nominal ε;
+    the rows are then capped at the nominal W, component by component."""
     tube = _tube((2, 9))
     epsilon = tube.epsilon("conformal", 0.05)
-    rows = tube.hold_rows("conformal", 0.05)
-    for k in range(rows.shape[0]):
+    scale = (epsilon / tube.hold_epsilons("conformal", 0.05)) ** 2
+    scaled = tube.hold_weights * scale[:, None]
+    for k in range(scaled.shape[0]):
         at_k = tube.hold_residuals[:, k]
-        errors = np.sqrt((at_k * at_k) @ rows[k])
+        errors = np.sqrt((at_k * at_k) @ scaled[k])
         assert conformal_epsilon(errors, 0.05) == pytest.approx(epsilon, rel=1e-12)
+    rows = tube.hold_rows("conformal", 0.05)
+    np.testing.assert_array_equal(rows, np.minimum(scaled, tube.weights))
+    assert np.any(rows < tube.weights)  # the hold's own spread does widen some components
 
 
 def test_the_verifier_weighs_checks_after_a_hold_by_their_position():
