@@ -18,6 +18,7 @@ from spo_des.scenario import ScenarioError, parse_scenario
 from spo_des.scenario.sections import TrainSpec
 from spo_des.schema.fields import FieldError
 from spo_des.study import Calibrator, run_scenario
+from spo_des.verifier import TubeWeights
 
 # Three demonstrations, one DAgger round of two episodes and two epochs: a poor model,
 # but every stage of the real pipeline.
@@ -133,10 +134,17 @@ def test_a_learned_checkpoint_gets_a_residual_tube_of_its_own(trained: Any) -> N
     )
     scenario = dataclasses.replace(trained, edge=edge)
     calibrator = Calibrator()
-    weights = calibrator(scenario)
+    tube = calibrator(scenario)
+    assert isinstance(tube, TubeWeights)  # half its chunks start from a hold (design.md §3.10)
+    weights = tube.nominal
     stored = json.loads((Path(trained.model.checkpoint) / "calibration.json").read_text())
     assert weights.shape == (46,) and np.all(np.isfinite(weights)) and np.all(weights > 0)
+    assert tube.after_hold is not None and tube.after_hold.shape == (10, 46)
+    assert np.all(tube.after_hold <= weights) and np.all(tube.after_hold > 0)
     assert not np.array_equal(weights, np.asarray(stored["weights"]))
     epsilon = calibrator.resolve(scenario).edge.epsilon_base
     assert np.isfinite(epsilon) and epsilon > 1.0
-    assert np.array_equal(Calibrator()(scenario), weights)  # seeded: the same tube again
+    again = Calibrator()(scenario)  # seeded: the same tube again
+    assert isinstance(again, TubeWeights) and again.after_hold is not None
+    assert np.array_equal(again.nominal, weights)
+    assert np.array_equal(again.after_hold, tube.after_hold)

@@ -25,8 +25,8 @@ EXPECTED: dict[str, tuple[str, int | None, str]] = {
     "unknown_key_nested.yaml": (
         "edge.calibration.sede",
         6,
-        "unknown field (known fields: alpha, episodes, epsilon_rule, horizon, kind, seed, "
-        "variance_floor)",
+        "unknown field (known fields: alpha, episodes, epsilon_rule, hold_share, "
+        "hold_ticks_max, hold_ticks_min, horizon, kind, seed, variance_floor)",
     ),
     "negative_delay.yaml": ("events[1].delay_ms", 8, "expected a number ≥ 0, got -5"),
     "negative_network_delay.yaml": (
