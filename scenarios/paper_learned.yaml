@@ -48,6 +48,10 @@ edge:
   # under, not the one an insertion with 3 mm clearance needs. The tighter reading
   # (docs/learned_models.md) is `--set edge.epsilon_base=...` on the same file.
   # W itself comes from the checkpoint's calibration.json, not from oracle episodes.
+  # The residual tube (`--set edge.calibration.kind=residual --set
+  # edge.epsilon_base=auto`) needs `--set edge.calibration.episodes=16` here: with the
+  # default 4 its joint-velocity spread is too small and 3 of spo's 10 episodes
+  # livelock in stop-and-go (docs/learned_models.md).
   epsilon_base: 20
   verify_alignment: pre
 
