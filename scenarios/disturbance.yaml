@@ -5,7 +5,8 @@
 # and large pushes does a verified strategy catch with a miss within 3 ticks (60 ms),
 # and how soon (design.md §5.6)? The report's "Detection of pushes" table answers it;
 # docs/strategies.md gives the measured rates.
-# 2 tasks × 2 tubes × 3 push sizes × 2 strategies × 2 replicates = 48 episodes.
+# 2 tasks × 2 tubes × 3 push sizes × hold watch off/on × 2 strategies × 2 replicates
+# = 96 episodes.
 # Field reference: docs/scenarios.md; running a sweep: docs/running.md.
 name: disturbance
 description: >
@@ -57,3 +58,6 @@ sweep:
     - edge.calibration.kind: [state, residual]
       edge.epsilon_base: [20, auto]
   drift.pushes.impulse_ns: [0.004, 0.015, 0.04]   # small, medium, large
+  # the hold watch (design.md §5.7): a world held at rest is checked as well, in the
+  # tube's own epsilon, on the movable objects
+  edge.hold_watch: [false, true]
