@@ -22,7 +22,7 @@ from spo_des.executors import EpisodeJob, Executor, Outcome, execute
 from spo_des.launch import make_executor
 from spo_des.results import EPISODE_SCHEMA, FAILURE_SCHEMA, TICK_SCHEMA
 from spo_des.run_folder import RunFolder
-from spo_des.storage import atomic_write_table, read_table
+from spo_des.storage import atomic_write_table, atomic_write_tables, read_table
 
 __all__ = [
     "EpisodeJob",
@@ -123,17 +123,22 @@ def _commit(folder: RunFolder, outcome: Outcome, summary: RunSummary) -> None:
 
 
 def join_parts(folder: RunFolder, jobs: list[EpisodeJob]) -> None:
-    """Concatenate committed parts in key order into the run's result files.
+    """Stream committed parts in key order into the run's result files (design.md §6.4).
 
-    Only the planned episodes count: a part left by another plan is ignored, so no
-    episode is duplicated. ``failures.parquet`` lists the planned episodes that have a
-    failure record and no committed part; it is removed when there are none.
+    Parts are read one at a time and written in row groups as they come, so memory
+    stays flat whatever the number of episodes, and the bytes are those of the parts
+    concatenated in key order. Only the planned episodes count: a part left by another
+    plan is ignored, so no episode is duplicated. ``failures.parquet`` lists the planned
+    episodes that have a failure record and no committed part; it is removed when there
+    are none.
     """
     names = [job.key.name for job in jobs if folder.has_part(job.key.name)]
-    episodes = [read_table(folder.part_path(name, "episode")) for name in names]
-    ticks = [read_table(folder.part_path(name, "ticks")) for name in names]
-    atomic_write_table(folder.path / "episodes.parquet", _concat(episodes, EPISODE_SCHEMA))
-    atomic_write_table(folder.path / "ticks.parquet", _concat(ticks, TICK_SCHEMA))
+    for kind, result, schema in (
+        ("episode", "episodes.parquet", EPISODE_SCHEMA),
+        ("ticks", "ticks.parquet", TICK_SCHEMA),
+    ):
+        parts = (read_table(folder.part_path(name, kind)) for name in names)
+        atomic_write_tables(folder.path / result, parts, schema)
     recorded = folder.failures()
     rows = [
         recorded[job.key.name]
@@ -145,9 +150,3 @@ def join_parts(folder: RunFolder, jobs: list[EpisodeJob]) -> None:
         atomic_write_table(failures, pa.Table.from_pylist(rows, schema=FAILURE_SCHEMA))
     else:
         failures.unlink(missing_ok=True)
-
-
-def _concat(tables: list[pa.Table], schema: pa.Schema) -> pa.Table:
-    if not tables:
-        return schema.empty_table()
-    return pa.concat_tables(tables).combine_chunks()
