@@ -13,7 +13,6 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-
 #: The Parquet options of every result file, so equal tables give equal bytes.
 PARQUET_OPTIONS: dict[str, Any] = {
     "compression": "zstd",
