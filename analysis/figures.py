@@ -171,11 +171,21 @@ def timeline_strategy(results: Results, baselines: Sequence[str]) -> str:
     if spo:
         return spo[0]
     others = [s for s in strategies if s not in baselines] or list(strategies)
-    depth = results.ticks.groupby("strategy")["cache_depth"].mean().to_dict()
+    depth = results.tick_mean("cache_depth")
     return max(others, key=lambda s: (depth.get(s, 0.0), -others.index(s)))
 
 
 Plan = list[tuple[str, str, Any]]  # (file name, caption, draw function)
+#: The tick columns each trace figure draws: a figure reads these of one sweep point
+#: when it is drawn, so the report never holds a sweep's whole trace (design.md §6.4).
+TRACE_COLUMNS = {
+    "horizon_k": ["strategy", "replicate", "t_s", "horizon_k"],
+    "tracking_error": ["strategy", "replicate", "tick", "t_s", "e_t", "miss"],
+    "staleness_cdf": ["strategy", "executed", "staleness_ms"],
+    "timeline": [
+        "strategy", "replicate", "tick", "t_s", "executed", "cache_depth", "miss", "outage",
+    ],
+}  # fmt: skip
 FIGURE_ORDER = [
     "horizon_k", "tracking_error", "idle", "discarded", "tradeoff", "staleness_cdf",
     "timeline", "sweep", "model_accuracy",
@@ -187,19 +197,23 @@ def _trace_plan(results: Results, baselines: Sequence[str], colours: dict[str, A
     strategies = results.strategies
     point = results.points[0]
     where = f"sweep point {results.point_label(point)}" if len(results.points) > 1 else "the run"
-    ticks = results.ticks[results.ticks["point"] == point]
     eps = results.episodes[results.episodes["point"] == point]
     epsilon = {str(k): float(v) for k, v in eps.groupby("strategy")["epsilon_base"].first().items()}
     timeline = timeline_strategy(results, baselines)
+
+    def trace(name: str, strategy: str | None = None) -> pd.DataFrame:
+        return results.trace(TRACE_COLUMNS[name], point, strategy)
+
     return [
         ("horizon_k", f"Horizon K over time ({where}).",
-         lambda: traces.horizon_figure(ticks, strategies, colours)),
+         lambda: traces.horizon_figure(trace("horizon_k"), strategies, colours)),
         ("tracking_error", f"Verifier error e_t with ε_base, misses as crosses ({where}).",
-         lambda: traces.tracking_figure(ticks, strategies, colours, epsilon)),
+         lambda: traces.tracking_figure(trace("tracking_error"), strategies, colours, epsilon)),
         ("staleness_cdf", f"Staleness of executed actions ({where}).",
-         lambda: traces.staleness_figure(ticks, strategies, colours)),
+         lambda: traces.staleness_figure(trace("staleness_cdf"), strategies, colours)),
         ("timeline", f"One episode of {timeline} ({where}).",
-         lambda: traces.timeline_figure(ticks, timeline, colours[timeline])),
+         lambda: traces.timeline_figure(
+             trace("timeline", timeline), timeline, colours[timeline])),
     ]  # fmt: skip
 
 

@@ -15,6 +15,7 @@ from typing import Any
 
 import pandas as pd
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import yaml
 
@@ -45,6 +46,17 @@ class Results:
         seen = sorted(set(self.episodes["point"].astype(int)) - set(listed))
         return listed + seen if listed else seen or [0]
 
+    def trace(
+        self, columns: list[str], point: int | None = None, strategy: str | None = None
+    ) -> pd.DataFrame:
+        """Some columns of ``ticks.parquet`` (schema order), of one sweep point and
+        strategy when given: the figures read what they draw, not the whole trace."""
+        return read_ticks(self.run_dir, columns, point, strategy)
+
+    def tick_mean(self, column: str) -> dict[str, float]:
+        """The mean of a tick column per strategy over the whole run."""
+        return tick_mean_per_strategy(self.run_dir, column)
+
     def point_label(self, point: int) -> str:
         """Human label of a sweep point ('rtt_ms=100'), or the index when unnamed."""
         for entry in self.manifest.get("points", []):
@@ -65,6 +77,70 @@ def _read_table(path: Path, schema: pa.Schema) -> pd.DataFrame:
     """A parquet file as a frame, or an empty frame of the schema when absent."""
     table = pq.read_table(path) if path.exists() else schema.empty_table()
     return table.to_pandas()
+
+
+def read_ticks(
+    run_dir: Path, columns: list[str], point: int | None = None, strategy: str | None = None
+) -> pd.DataFrame:
+    """``columns`` of the run's ticks, in file order, one row group at a time.
+
+    Row groups whose ``point`` statistics exclude ``point`` are not read; each group
+    read is cut to the point and strategy before the next, so memory holds the rows
+    asked for, not the trace. An absent file gives an empty frame of the columns.
+    """
+    path = Path(run_dir) / "ticks.parquet"
+    keep = [name for name in TICK_SCHEMA.names if name in columns]
+    keep += [name for name in columns if name not in keep]  # live mode's extra columns
+    if not path.exists():
+        return TICK_SCHEMA.empty_table().select(keep).to_pandas()
+    wanted = {"point": point is not None, "strategy": strategy is not None}
+    read = [*keep, *(name for name, use in wanted.items() if use and name not in keep)]
+    with pq.ParquetFile(path) as file:
+        pieces = [
+            _select(file.read_row_group(i, columns=read), point, strategy).select(keep)
+            for i in range(file.num_row_groups)
+            if point is None or _may_hold(file.metadata.row_group(i), "point", point)
+        ]
+        empty = file.schema_arrow.empty_table().select(keep)
+    return pa.concat_tables([empty, *pieces]).to_pandas()
+
+
+def _may_hold(group: pq.RowGroupMetaData, column: str, value: int) -> bool:
+    """Whether a row group's statistics allow ``column == value`` (True without them)."""
+    for i in range(group.num_columns):
+        chunk = group.column(i)
+        if chunk.path_in_schema == column:
+            stats = chunk.statistics
+            if stats is None or not stats.has_min_max:
+                return True
+            return bool(stats.min <= value <= stats.max)
+    return True
+
+
+def _select(table: pa.Table, point: int | None, strategy: str | None) -> pa.Table:
+    if point is not None:
+        table = table.filter(pc.equal(table["point"], point))
+    if strategy is not None:
+        table = table.filter(pc.equal(table["strategy"], strategy))
+    return table
+
+
+def tick_mean_per_strategy(run_dir: Path, column: str) -> dict[str, float]:
+    """The mean of a tick column per strategy over the whole run, summed one row group
+    at a time (exact for integer columns: the mean pandas gives of the whole trace)."""
+    path = Path(run_dir) / "ticks.parquet"
+    if not path.exists():
+        return {}
+    totals: dict[str, list[int | float]] = {}
+    with pq.ParquetFile(path) as file:
+        for i in range(file.num_row_groups):
+            group = file.read_row_group(i, columns=["strategy", column])
+            sums = group.group_by("strategy").aggregate([(column, "sum"), (column, "count")])
+            for row in sums.to_pylist():
+                total = totals.setdefault(str(row["strategy"]), [0, 0])
+                total[0] += row[f"{column}_sum"] or 0
+                total[1] += row[f"{column}_count"]
+    return {s: total / count for s, (total, count) in totals.items() if count}
 
 
 def _read_yaml(path: Path) -> dict[str, Any]:

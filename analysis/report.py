@@ -194,7 +194,7 @@ def write_report(run_dir: Path | str, baselines: Sequence[str] | None = None) ->
     """Write the full ``report/`` folder of a run and return its path."""
     from spo_des.analysis.figures import write_figures  # matplotlib only when drawing
 
-    results = load(run_dir)
+    results = load(run_dir, with_ticks=False)  # the figures read the ticks they draw
     out = results.run_dir / "report"
     t = _Tables(results, baselines)
     for folder, pattern in ((out / "figures", "*.png"), (out / "tables", "*.csv")):
