@@ -23,6 +23,9 @@ PARQUET_OPTIONS: dict[str, Any] = {
 #: written in pieces (:func:`atomic_write_tables`) has the row groups, and so the
 #: bytes, of the same rows written whole.
 ROW_GROUP_ROWS = 1024 * 1024
+#: Tables held before they are merged into one (the row groups do not move): a held
+#: table costs memory per column whatever its rows, and an episode part has one row.
+MERGE_TABLES = 256
 
 
 def _temporary(path: Path) -> Path:
@@ -101,6 +104,8 @@ def atomic_write_tables(
         for table in items:
             pending.append(table)
             held += table.num_rows
+            if len(pending) >= MERGE_TABLES:  # many one-row episode parts: each table
+                pending = [pa.concat_tables(pending).combine_chunks()]  # costs per column
             while held >= row_group_rows:
                 whole = pa.concat_tables(pending)
                 group = whole.slice(0, row_group_rows).combine_chunks()
