@@ -16,7 +16,10 @@ episode returns, and the speedup. (d) The peak resident memory of any worker pro
 backlogged trace-driven link (``--only-network`` runs (f) alone). (g) A fixed
 30-episode slice of paper_oracle on two workers, quiescent holds off and on: wall
 time, physics share, substeps skipped (``spo_des.bench_slice``). The quiescent holds'
-fidelity table comes before (c) (``spo_des.bench_quiescence``).
+fidelity table comes before (c) (``spo_des.bench_quiescence``). (h) The streamed join
+and the report of a synthetic run folder, peak RSS and wall time of each in a child
+process (``spo_des.bench_results``; ``--results-episodes`` sets its size, 500 episodes ×
+3,000 ticks by default, the issue's 20,000 on request; ``--only-results`` runs (h) alone).
 Figures are measured in this one run on a shared machine: compare ratios.
 """
 
@@ -42,6 +45,8 @@ import pybullet as pb
 
 from spo_des.bench_network import print_trace_backlog
 from spo_des.bench_quiescence import print_fidelity
+from spo_des.bench_results import EPISODES as RESULTS_EPISODES
+from spo_des.bench_results import print_results_memory
 from spo_des.bench_slice import print_slice, timed_run
 from spo_des.constants import CONTROL_DT_S, PHYSICS_SUBSTEPS
 from spo_des.episode import EpisodeKey, run_episode
@@ -428,9 +433,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-sweep", action="store_true", help="skip (c) and (d)")
     parser.add_argument("--only-network", action="store_true", help="run (f) alone")
     parser.add_argument("--no-slice", action="store_true", help="skip (g), the paper_oracle slice")
+    parser.add_argument("--only-results", action="store_true", help="run (h) alone")
+    parser.add_argument("--no-results", action="store_true", help="skip (h), join and report")
+    parser.add_argument(
+        "--results-episodes", type=int, default=RESULTS_EPISODES,
+        help=f"episodes of (h)'s synthetic folder (default {RESULTS_EPISODES}; the issue's 20000)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if args.only_network:
         print_trace_backlog()
+        return 0
+    if args.only_results:
+        print_results_memory(args.results_episodes)
         return 0
     scenario = load_scenario(args.scenario)
     weights = Calibrator()(scenario)
@@ -443,6 +457,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _print_sweep()
     if not args.no_slice:
         print_slice(args.scenario)
+    if not args.no_results:
+        print_results_memory(args.results_episodes)
     print(f"load average {os.getloadavg()[0]:.1f} at the end")
     if args.profile:
         _profile(scenario, weights, args.profile)

@@ -60,7 +60,7 @@ def plan(episodes: int, points: int) -> list[EpisodeJob]:
     ]
 
 
-def _episode_row(key: EpisodeKey, ticks: int, rng: np.random.Generator) -> pa.Table:
+def episode_row(key: EpisodeKey, ticks: int, rng: np.random.Generator) -> pa.Table:
     row: dict[str, object] = {}
     for field in EPISODE_SCHEMA:
         if pa.types.is_string(field.type):
@@ -93,7 +93,7 @@ def _episode_row(key: EpisodeKey, ticks: int, rng: np.random.Generator) -> pa.Ta
     return pa.Table.from_pylist([row], schema=EPISODE_SCHEMA)
 
 
-def _tick_part(key: EpisodeKey, ticks: int, rng: np.random.Generator) -> pa.Table:
+def tick_part(key: EpisodeKey, ticks: int, rng: np.random.Generator) -> pa.Table:
     checked = rng.random(ticks) < 0.5
     e_t = np.where(checked, rng.gamma(2.0, 0.2, ticks), np.nan)
     miss = checked & (e_t > 1.0)
@@ -129,12 +129,12 @@ def write_folder(path: Path, episodes: int, ticks: int, points: int, seed: int =
     for job in jobs:
         # plain writes, no fsync per part: the folder is scratch, only its size matters
         pq.write_table(
-            _episode_row(job.key, ticks, rng),
+            episode_row(job.key, ticks, rng),
             folder.part_path(job.key.name, "episode"),
             **PARQUET_OPTIONS,
         )
         pq.write_table(
-            _tick_part(job.key, ticks, rng),
+            tick_part(job.key, ticks, rng),
             folder.part_path(job.key.name, "ticks"),
             **PARQUET_OPTIONS,
         )

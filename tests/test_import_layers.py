@@ -163,7 +163,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
         "tools",
         (
             "spo_des.api", "spo_des.cli", "spo_des.bench", "spo_des.bench_network",
-            "spo_des.bench_quiescence", "spo_des.bench_slice",
+            "spo_des.bench_quiescence", "spo_des.bench_results", "spo_des.bench_slice",
             "spo_des.snapshot", "spo_des.replay", "spo_des.scenario_files",
         ),
     ),
