@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.parquet as pq
 
 from spo_des.live.edge import run_live_episode
 from spo_des.live.transport import ServerLost
@@ -169,8 +170,10 @@ def lateness(out_dir: Path) -> dict[str, float]:
     ticks = out_dir / "ticks.parquet"
     if not ticks.exists():
         return {}
-    table = read_table(ticks)
-    if "tick_late_ms" not in table.column_names or table.num_rows == 0:
+    if "tick_late_ms" not in pq.read_schema(ticks).names:
+        return {}
+    table = pq.read_table(ticks, columns=["tick_late_ms"])  # the one column it needs
+    if table.num_rows == 0:
         return {}
     late = np.asarray(table.column("tick_late_ms").to_numpy(), dtype=np.float64)
     return {
