@@ -267,18 +267,22 @@ def _build_robot(env, scenario, key, weights, streams, task, world, hold, shared
     )
 
 
-def _hold_watch(edge_cfg: Any, weights: FloatArray, epsilon: float, task: Any) -> Verifier | None:
-    """The tube a held world at rest is checked in (design.md §5.7), or None when off."""
+def _hold_watch(edge_cfg: Any, weights: Any, epsilon: float, task: Any) -> Verifier | None:
+    """The tube a held world at rest is checked in (design.md §5.7), or None when off.
+
+    Its W is the tube's nominal one (a hold is no chunk, §3.10), on the movable objects.
+    """
     if not edge_cfg.hold_watch:
         return None
     components = task.components()
-    objects = np.zeros_like(weights)  # the movable objects' pose and velocity components
+    nominal = nominal_weights(weights)
+    objects = np.zeros_like(nominal)  # the movable objects' pose and velocity components
     for name, part in components.items():
         if name.endswith(".vel"):
             objects[part] = 1.0
             objects[components[f"{name[:-4]}.pose"]] = 1.0
     radius = edge_cfg.hold_watch_epsilon or epsilon
-    return Verifier(weights * objects, radius, components)
+    return Verifier(nominal * objects, radius, components)
 
 
 def _outages(scenario: Any, streams: Streams, horizon_us: int) -> OutageSchedule:

@@ -126,6 +126,23 @@ def test_the_hold_watch_catches_a_push_during_a_hold_and_asks_again_at_once():
     assert rows[True]["pred_stale"] > rows[False]["pred_stale"]  # the abandoned reply
 
 
+def test_the_hold_watch_reads_the_residual_tubes_nominal_w():
+    """A residual tube has rows for chunks that start from a hold (design.md §3.10); the
+    hold watch uses its nominal W, in the tube's own auto ε, and still catches the push."""
+    from spo_des.study import Calibrator
+
+    document = _held_push(True)
+    document["edge"] = {
+        "epsilon_base": "auto", "hold_watch": True,
+        "calibration": {"kind": "residual", "episodes": 1, "horizon": 4},
+    }  # fmt: skip
+    calibrate = Calibrator()
+    scn = calibrate.resolve(scenario(document))
+    row = run(scn, "nftc", weights=calibrate(scn)).row
+    assert row["pushes_applied"] == 1 and row["pushes_detected"] == 1
+    assert row["hold_alarms"] >= 1
+
+
 def test_a_held_world_that_nothing_pushes_raises_no_alarm():
     """Sensor noise and the servo's creep stay inside the tube around the last
     observation: the paper's drift, a 1.5 s hold, no push."""
