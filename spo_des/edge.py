@@ -214,6 +214,7 @@ class EdgeNode:
         self.hold_watch = hold_watch
         self._rest_holds = 0  # consecutive held ticks that commanded the arm to rest
         self._reference: FloatArray | None = None  # the world as the rest hold found it
+        self._alarmed = False  # this hold has raised its alarm
         #: Live mode: wall µs since the episode began (None in the DES, which has no wall).
         self.clock: Callable[[], int] | None = None
         self.done = simpy.Event(env)
@@ -264,20 +265,21 @@ class EdgeNode:
         the hold's reference, and every later one is checked against it in the watch's
         tube (the movable objects' components only). Leaving it is an alarm: the
         replies still awaited were planned from a world that is gone, so they are
-        abandoned and the strategy asks again from this observation, which becomes the
-        new reference.
+        abandoned and the strategy asks again from this observation. A hold raises one
+        alarm: a pushed object slides on for several ticks, and asking again on each
+        of them would only abandon the replies that describe where it comes to rest.
         """
         watch = self.hold_watch
         if watch is None or self._rest_holds < 2:
-            self._reference = None
+            self._reference, self._alarmed = None, False
             return
         if self._reference is None:
             self._reference = observation
             return
-        if not watch.within(watch.error(observation, self._reference)):
+        if not self._alarmed and not watch.within(watch.error(observation, self._reference)):
             self.desk.outstanding.supersede()
             self.state.detection.alarm(self.state.ticks)
-            self._reference = observation
+            self._alarmed = True
 
     def _drain(self) -> int:
         inbox, self.state.inbox = self.state.inbox, []
