@@ -214,7 +214,7 @@ class EdgeNode:
         self.hold_watch = hold_watch
         self._rest_holds = 0  # consecutive held ticks that commanded the arm to rest
         self._reference: FloatArray | None = None  # the world as the rest hold found it
-        self._alarmed = False  # this hold has raised its alarm
+        self._settling = False  # after an alarm: until the world is at rest again
         #: Live mode: wall µs since the episode began (None in the DES, which has no wall).
         self.clock: Callable[[], int] | None = None
         self.done = simpy.Event(env)
@@ -265,21 +265,28 @@ class EdgeNode:
         the hold's reference, and every later one is checked against it in the watch's
         tube (the movable objects' components only). Leaving it is an alarm: the
         replies still awaited were planned from a world that is gone, so they are
-        abandoned and the strategy asks again from this observation. A hold raises one
-        alarm: a pushed object slides on for several ticks, and asking again on each
-        of them would only abandon the replies that describe where it comes to rest.
+        abandoned and the strategy asks again from this observation. A pushed object
+        slides on for several ticks, and asking again on each would only abandon the
+        replies that describe where it comes to rest; so after an alarm the reference
+        follows the world, tick by tick, until one tick stays inside the tube around
+        the last, and the watch is armed again from there.
         """
         watch = self.hold_watch
         if watch is None or self._rest_holds < 2:
-            self._reference, self._alarmed = None, False
+            self._reference, self._settling = None, False
             return
-        if self._reference is None:
-            self._reference = observation
+        reference, self._reference = self._reference, observation
+        if reference is None:
             return
-        if not self._alarmed and not watch.within(watch.error(observation, self._reference)):
+        moved = not watch.within(watch.error(observation, reference))
+        if self._settling:
+            self._settling = moved
+        elif moved:
             self.desk.outstanding.supersede()
             self.state.detection.alarm(self.state.ticks)
-            self._alarmed = True
+            self._settling = True
+        else:
+            self._reference = reference  # armed: keep the hold's first observation
 
     def _drain(self) -> int:
         inbox, self.state.inbox = self.state.inbox, []
