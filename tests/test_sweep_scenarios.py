@@ -97,15 +97,18 @@ def test_disturbance_grid():
     scenario = load_scenario(SCENARIOS / "disturbance.yaml")
     grid = [
         (p.scenario.task, p.scenario.edge.calibration.kind, p.scenario.edge.epsilon_auto,
-         p.scenario.drift.pushes.impulse_ns)
+         p.scenario.drift.pushes.impulse_ns, p.scenario.edge.hold_watch)
         for p in scenario.points()
     ]  # fmt: skip
-    assert len(grid) == 12
-    assert grid[:4] == [
-        ("insert_onto_square_peg", "state", False, 0.004),
-        ("insert_onto_square_peg", "state", False, 0.015),
-        ("insert_onto_square_peg", "state", False, 0.04),
-        ("insert_onto_square_peg", "residual", True, 0.004),
+    assert len(grid) == 24 == len(set(grid))
+    assert grid[:7] == [
+        ("insert_onto_square_peg", "state", False, 0.004, False),
+        ("insert_onto_square_peg", "state", False, 0.004, True),
+        ("insert_onto_square_peg", "state", False, 0.015, False),
+        ("insert_onto_square_peg", "state", False, 0.015, True),
+        ("insert_onto_square_peg", "state", False, 0.04, False),
+        ("insert_onto_square_peg", "state", False, 0.04, True),
+        ("insert_onto_square_peg", "residual", True, 0.004, False),
     ]
     assert {task for task, *_ in grid} == {"insert_onto_square_peg", "put_groceries_in_cupboard"}
 
