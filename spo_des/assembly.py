@@ -131,6 +131,11 @@ def _prediction_noise(
     return PredictionNoise(rng, nominal_weights(weights), size=cfg.size, growth=cfg.growth)
 
 
+def cache_alignment(scenario: Any, kind: str) -> str:
+    """Which state a strategy's entries are checked against: its own, or the scenario's."""
+    return resolve_strategy(kind).cache_alignment or scenario.edge.verify_alignment
+
+
 def simulate(
     scenario: Any,
     key: Any,
@@ -149,8 +154,7 @@ def simulate(
     whether the scenario's links shape the messages. Everything else is this code.
     """
     env = new_environment()
-    strategy_class = resolve_strategy(key.kind)
-    alignment = strategy_class.cache_alignment or scenario.edge.verify_alignment
+    alignment = cache_alignment(scenario, key.kind)
     if runtime is None:
         cloud = make_cloud(env, scenario, streams[0], (*models, alignment == "post"), hold, weights)
     else:

@@ -322,3 +322,16 @@ def test_the_pacing_ceiling_ticks_every_tick_never_early() -> None:
     result = pacing_lateness(0.2, rate_hz=50)
     assert result["ticks"] == 10
     assert 0 <= result["p50"] <= result["p99"] <= result["max"]
+
+
+def test_the_hello_carries_the_tubes_nominal_weights(scenario_file: Path) -> None:
+    """A residual tube with rows for hold-start chunks (design.md §3.10) is no plain
+    array: the server draws a degraded oracle's noise in its nominal W."""
+    from spo_des.live.edge import hello
+    from spo_des.verifier import TubeWeights
+
+    scenario, key, weights = _job(scenario_file)
+    tube = TubeWeights(np.asarray(weights) * 2.0, np.ones((3, len(weights))))
+    document = hello(scenario, key, tube)
+    assert document["weights"] == [float(w) for w in tube.nominal]
+    assert document["predict_last"] is (scenario.edge.verify_alignment == "post")

@@ -25,13 +25,14 @@ import numpy as np
 import pyarrow as pa
 import simpy
 
-from spo_des.assembly import robot_streams, simulate
+from spo_des.assembly import cache_alignment, robot_streams, simulate
 from spo_des.live import protocol
 from spo_des.live.clock import RealTime
 from spo_des.live.transport import Connection, ServerLost
 from spo_des.messages import Request, reply_to
 from spo_des.network.path import Element, Unwired
 from spo_des.safe_stop import make_safe_stop
+from spo_des.verifier import nominal_weights
 
 SHAPERS = ("scenario", "none")
 #: After the server is lost, the episode ends once the robot has held this many ticks.
@@ -206,15 +207,13 @@ def run_live_episode(
 
 
 def hello(scenario: Any, key: Any, weights: Any) -> dict[str, Any]:
-    """What the server needs to serve the episode as the DES cloud would."""
-    from spo_des.strategies import resolve_strategy
-
-    alignment = resolve_strategy(key.kind).cache_alignment or scenario.edge.verify_alignment
+    """What the server needs to serve the episode as the DES cloud would (a degraded
+    oracle's noise is drawn in units of the tube's nominal W, design.md §4.8)."""
     return {
         "scenario": scenario.name,
         "point": key.point,
         "replicate": key.replicate,
         "strategy": key.strategy,
-        "predict_last": alignment == "post",
-        "weights": [float(w) for w in np.asarray(weights)],
+        "predict_last": cache_alignment(scenario, key.kind) == "post",
+        "weights": [float(w) for w in nominal_weights(weights)],
     }
