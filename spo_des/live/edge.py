@@ -69,10 +69,8 @@ class RemoteCloud:
         self.slots = Slots(servers)
         self.busy_us = 0
         self.generated = 0
-        self.replaced = 0
         self.queue_delays_us: list[int] = []
         self.batch_sizes: list[int] = []
-        self.service_us: list[int] = []
         self.hops: list[dict[str, int]] = []  # one profile row per answered request (§2.8)
         self._sent: dict[int, tuple[Request, int]] = {}
 
@@ -109,7 +107,6 @@ class RemoteCloud:
         chunk = reply_to(request, reply.states, reply.actions, now)
         self.generated += chunk.horizon
         self.busy_us += reply.service_us
-        self.service_us.append(reply.service_us)
         self.queue_delays_us.append(reply.queue_us)
         self.batch_sizes.append(reply.batch)
         self.out.put(chunk)

@@ -22,6 +22,7 @@ import queue
 import signal
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -50,7 +51,6 @@ class Session:
 
     identity: bytes
     point: int
-    scenario: Any
     predict_last: bool
     noise: PredictionNoise | None
     waiting: list[Request] | None = None  # its replaceable request still queued
@@ -122,11 +122,7 @@ class Server:
             self.close()
 
     def _receive(self) -> None:
-        while True:
-            try:
-                identity, frame = self.router.recv_multipart(zmq.NOBLOCK)
-            except zmq.Again:
-                return
+        for identity, frame in _pending(self.router):
             try:
                 self._handle(identity, frame, time.monotonic_ns())
             except Exception as error:  # a bad message ends that edge's session, not the server
@@ -169,7 +165,7 @@ class Server:
             noise = PredictionNoise(
                 rng["prediction_noise"], weights, size=cfg.size, growth=cfg.growth
             )
-        return Session(identity, int(hello["point"]), point, bool(hello["predict_last"]), noise)
+        return Session(identity, int(hello["point"]), bool(hello["predict_last"]), noise)
 
     def _queue(self, session: Session, request: Request, arrived_ns: int) -> None:
         with self.lock:
@@ -189,11 +185,7 @@ class Server:
             self._open_until_ns = arrived_ns + self.window_ns
 
     def _send_replies(self) -> None:
-        while True:
-            try:
-                identity, frame = self.replies.recv_multipart(zmq.NOBLOCK)
-            except zmq.Again:
-                return
+        for identity, frame in _pending(self.replies):
             if identity in self.sessions:
                 self.router.send_multipart([identity, frame])
 
@@ -220,6 +212,15 @@ class Server:
         self.replies.close(0)
         self.router.close(0)
         self.context.term()
+
+
+def _pending(socket: zmq.Socket[Any]) -> Iterator[list[bytes]]:
+    """The multipart messages already waiting on ``socket``, without blocking."""
+    while True:
+        try:
+            yield socket.recv_multipart(zmq.NOBLOCK)
+        except zmq.Again:
+            return
 
 
 class Slot(threading.Thread):
