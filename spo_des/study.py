@@ -215,6 +215,28 @@ def prepare_scenario_models(scenario: Any) -> None:
         raise ScenarioError(file, "model.factory", line, str(error)) from None
 
 
+def open_run(
+    scenario: Any, out_dir: Path, overrides: Sequence[str], **extra: Any
+) -> tuple[RunFolder, list[EpisodeJob], dict[str, Any]]:
+    """A run folder ready for episodes (design.md §6.4): the resolved scenario, the
+    overrides, the models prepared, the episodes planned, the manifest (with ``extra``)
+    written. Returns the folder, the planned episodes and the manifest."""
+    folder = RunFolder(out_dir)
+    folder.scenario_name = scenario.name
+    atomic_write_text(
+        out_dir / "scenario.yaml",
+        dump_yaml(scenario.resolved, sort_keys=False, allow_unicode=True),
+    )
+    atomic_write_text(out_dir / "overrides.txt", "".join(f"{o}\n" for o in overrides))
+    for point in scenario.points():
+        prepare_scenario_models(point.scenario)
+    planned = plan_jobs(scenario, Calibrator())
+    info = manifest(scenario, planned, overrides)
+    info.update(run_id=out_dir.name, **extra)
+    atomic_write_json(out_dir / "manifest.json", info)
+    return folder, planned, info
+
+
 def run_scenario(
     scenario: Any,
     out_dir: Path,
@@ -227,19 +249,7 @@ def run_scenario(
 ) -> RunSummary:
     """Run (or resume, when ``out_dir`` holds committed episodes) and write the summary."""
     started = time.time()  # host clock for the manifest's timings only
-    folder = RunFolder(out_dir)
-    folder.scenario_name = scenario.name
-    atomic_write_text(
-        out_dir / "scenario.yaml",
-        dump_yaml(scenario.resolved, sort_keys=False, allow_unicode=True),
-    )
-    atomic_write_text(out_dir / "overrides.txt", "".join(f"{o}\n" for o in overrides))
-    for point in scenario.points():
-        prepare_scenario_models(point.scenario)
-    planned = plan_jobs(scenario, Calibrator())
-    info = manifest(scenario, planned, overrides)
-    info["run_id"] = out_dir.name
-    atomic_write_json(out_dir / "manifest.json", info)
+    folder, planned, info = open_run(scenario, out_dir, overrides)
     workers = jobs if jobs is not None else (os.cpu_count() or 1)
     summary = run_jobs(folder, planned, workers=workers, executor=executor, progress=progress)
     info["timings"] = {

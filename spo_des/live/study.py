@@ -29,11 +29,10 @@ from spo_des.live.transport import ServerLost
 from spo_des.resources import EpisodeResources
 from spo_des.results import EPISODE_SCHEMA
 from spo_des.run_folder import RunFolder
-from spo_des.runner import join_parts, plan_jobs
-from spo_des.scenario.loader import dump_yaml
+from spo_des.runner import join_parts
 from spo_des.service_profile import PROFILE_SCHEMA, write_profile
-from spo_des.storage import atomic_write_json, atomic_write_table, atomic_write_text, read_table
-from spo_des.study import Calibrator, manifest, prepare_scenario_models
+from spo_des.storage import atomic_write_json, atomic_write_table, read_table
+from spo_des.study import open_run
 
 PROFILE_FILE = "service_profile.parquet"  # the server's: the rollouts' compute
 EDGE_PROFILE_FILE = "edge_profile.parquet"  # the edge's: real send to the reply's arrival
@@ -107,20 +106,9 @@ def run_live(
     report: bool = True,
 ) -> LiveSummary:
     """Run (or resume) ``scenario`` live against ``address``; stops at a lost server."""
-    folder = RunFolder(out_dir)
-    folder.scenario_name = scenario.name
+    live = {"server": address, "shaper": shaper}
+    folder, planned, info = open_run(scenario, out_dir, overrides, mode="live", live=live)
     folder.remove_temporaries()
-    atomic_write_text(
-        out_dir / "scenario.yaml",
-        dump_yaml(scenario.resolved, sort_keys=False, allow_unicode=True),
-    )
-    atomic_write_text(out_dir / "overrides.txt", "".join(f"{o}\n" for o in overrides))
-    for point in scenario.points():
-        prepare_scenario_models(point.scenario)
-    planned = plan_jobs(scenario, Calibrator())
-    info = manifest(scenario, planned, overrides)
-    info.update(run_id=out_dir.name, mode="live", live={"server": address, "shaper": shaper})
-    atomic_write_json(out_dir / "manifest.json", info)
     todo = [job for job in planned if not folder.has_part(job.key.name)]
     summary = LiveSummary(out_dir, len(planned), skipped=len(planned) - len(todo))
     started = time.time()  # the manifest's timing only
