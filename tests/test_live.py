@@ -127,21 +127,29 @@ def test_a_live_study_runs_against_a_real_server_and_writes_the_des_schema(
     assert all(r["service_us"] > 0 and 2 <= r["horizon"] <= 10 for r in served)
 
 
+def _after_third_reply(monkeypatch: pytest.MonkeyPatch, action: Any) -> list[bytes]:
+    """Run ``action`` once the edge has received its third reply (the server's fate is
+    then decided mid-episode, at a point that does not depend on timing); returns the
+    replies received."""
+    receive = RemoteCloud.receive
+    replies: list[bytes] = []
+
+    def receive_then_act(self: RemoteCloud, frame: bytes) -> None:
+        receive(self, frame)
+        replies.append(frame)
+        if len(replies) == 3:
+            action()
+
+    monkeypatch.setattr(RemoteCloud, "receive", receive_then_act)
+    return replies
+
+
 def test_a_server_that_dies_mid_episode_gives_a_clean_hold_and_a_clear_error(
     scenario_file: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     scenario, key, weights = _job(scenario_file, LOSS_TIME_LIMIT)
     with local_server(scenario_file, [], None) as server:
-        receive = RemoteCloud.receive
-        replies = []
-
-        def receive_then_kill(self: RemoteCloud, frame: bytes) -> None:
-            receive(self, frame)
-            replies.append(frame)
-            if len(replies) == 3:  # the server dies after its third reply
-                server.process.kill()
-
-        monkeypatch.setattr(RemoteCloud, "receive", receive_then_kill)
+        replies = _after_third_reply(monkeypatch, server.process.kill)
         with EpisodeResources() as resources, pytest.raises(ServerLost) as lost:
             run_live_episode(scenario, key, weights, resources, server.address)
     message = str(lost.value)
@@ -157,16 +165,7 @@ def test_a_server_that_hangs_mid_episode_is_noticed_by_its_heartbeats(
 
     scenario, key, weights = _job(scenario_file, LOSS_TIME_LIMIT)
     with local_server(scenario_file, [], None) as server:
-        receive = RemoteCloud.receive
-        replies = []
-
-        def receive_then_stop(self: RemoteCloud, frame: bytes) -> None:
-            receive(self, frame)
-            replies.append(frame)
-            if len(replies) == 3:
-                server.process.send_signal(signal.SIGSTOP)
-
-        monkeypatch.setattr(RemoteCloud, "receive", receive_then_stop)
+        _after_third_reply(monkeypatch, lambda: server.process.send_signal(signal.SIGSTOP))
         try:
             with EpisodeResources() as resources, pytest.raises(ServerLost) as lost:
                 run_live_episode(scenario, key, weights, resources, server.address)
