@@ -30,6 +30,20 @@ def run(scn: Scenario, label: str, *, replicate: int = 0, weights: Any = None) -
     return run_episode(scn, EpisodeKey(0, "", label, spec.kind, replicate), weights)
 
 
+def arrive(env: Any, cloud: Any, arrivals: list[tuple[int, int, int]]) -> None:
+    """Put requests into ``cloud`` as ``arrivals`` say (request id, µs after the one
+    before, horizon), then run ``env`` to its end."""
+    from spo_des.messages import Request
+
+    def process() -> Any:
+        for request_id, gap_us, horizon in arrivals:
+            yield env.timeout(gap_us)
+            cloud.put(Request(request_id, int(env.now), np.zeros(1), horizon, False))
+
+    env.process(process())
+    env.run()
+
+
 def table_rows(table: pa.Table) -> list[dict[str, Any]]:
     """``table``'s rows with NaN as ``None``: NaN never equals NaN, so rows that hold the
     same values would otherwise compare unequal (``detect_ticks_mean`` with no push)."""

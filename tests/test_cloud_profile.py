@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import hashlib
 import itertools
-from collections.abc import Generator
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +13,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 import simpy
-from helpers import run, table_rows
+from helpers import arrive, run, table_rows
 
 from analysis.describe import describe_scenario
 from spo_des.cloud import BatchCost, CloudServer
@@ -77,13 +76,7 @@ def test_a_batch_draws_for_its_longest_request_at_its_size(tmp_path: Path) -> No
     cloud = _cloud(env, path, BatchCost(window_ms=5.0, base_ms=99.0, per_request_ms=99.0))
     cloud.out = served
 
-    def arrivals() -> Generator[simpy.Event, None, None]:
-        for request_id, gap_us, horizon in [(0, 0, 1), (1, 2_000, 3), (2, 4_000, 3)]:
-            yield env.timeout(gap_us)
-            cloud.put(Request(request_id, int(env.now), np.zeros(1), horizon, False))
-
-    env.process(arrivals())
-    env.run()
+    arrive(env, cloud, [(0, 0, 1), (1, 2_000, 3), (2, 4_000, 3)])
     # requests at 0 and 2 ms: a batch of two closed at 5 ms, K_max 3 → 10 ms, done at 15 ms;
     # request 2 (6 ms) alone, closed at 11 ms, waits for the slot: 15 + 4 = 19 ms.
     assert [(c.request_id, c.done_us) for c in served.received] == [

@@ -4,6 +4,7 @@ from collections.abc import Generator
 
 import numpy as np
 import simpy
+from helpers import arrive
 from scipy import stats
 
 from spo_des.cloud import BatchCost, CloudServer, InferenceCost
@@ -89,13 +90,7 @@ def test_batch_collects_a_window_and_costs_base_plus_per_request_plus_longest():
     batching = BatchCost(window_ms=5.0, base_ms=4.0, per_request_ms=1.0)
     cloud = _cloud(env, served, batching, per_step_ms=2.0)
 
-    def arrivals() -> Generator[simpy.Event, None, None]:
-        for request_id, gap_us, horizon in [(0, 0, 1), (1, 2_000, 3), (2, 4_000, 1)]:
-            yield env.timeout(gap_us)
-            cloud.put(Request(request_id, int(env.now), np.zeros(1), horizon, False))
-
-    env.process(arrivals())
-    env.run()
+    arrive(env, cloud, [(0, 0, 1), (1, 2_000, 3), (2, 4_000, 1)])
     # requests at 0 and 2 ms form a batch closed at 5 ms: 4 + 1·2 + 2·3 (longest) = 12 ms.
     # Request 2 (6 ms) opens a batch closed at 11 ms; the slot frees at 17 ms: 4 + 1 + 2.
     assert _served(served) == [(0, 17_000), (1, 17_000), (2, 24_000)]
