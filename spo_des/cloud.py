@@ -47,7 +47,8 @@ def rollout(
 
     A request sent as the robot begins to hold starts by applying SafeStop until the
     arm is at rest (one tick for ``zero_velocity``, several for ``jerk_limited``), so
-    that ŝ_1 is the rest state the chunk will actually arrive at. A pipelined prefetch first
+    that ŝ_1 is the rest state the chunk will actually arrive at; a robot already at rest
+    (``from_rest``, design.md §3.11) is its own rest state. A pipelined prefetch first
     rolls the observation through the actions the edge still has queued, so that ŝ_1
     is the predicted state at the hand-over tick.
 
@@ -66,7 +67,7 @@ def rollout(
 
     for queued in () if request.queued_actions is None else request.queued_actions:
         state = predict(state, queued)
-    if request.from_hold:
+    if request.from_hold and not request.from_rest:
         state = hold_until_rest(predict, hold_action, state)
     states, actions, steps = [state], [], [model_steps]
     for k in range(request.horizon):

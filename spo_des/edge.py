@@ -21,6 +21,10 @@ from spo_des.strategies.base import Counters, Decision, RequestSpec, Strategy
 from spo_des.trace import TickTrace
 from spo_des.verifier import Verifier
 
+#: Held ticks commanding the arm to rest after which the edge counts its world at rest:
+#: the hold watch's reference (design.md §5.7) and the rest anchor (§3.11).
+REST_HOLDS = 2
+
 
 class Outstanding:
     """The requests the edge waits for: each fresh request, with the copies resent for it.
@@ -89,8 +93,15 @@ class RequestDesk:
         """When the newest request was sent (``EdgeView.last_request_us``)."""
         return self.last_request_us
 
-    def request(self, decision: Decision, observation: FloatArray, now_us: int) -> Request | None:
-        """The request ``decision`` orders (None if it sends nothing), counted and tracked."""
+    def request(
+        self, decision: Decision, observation: FloatArray, now_us: int, *, at_rest: bool = False
+    ) -> Request | None:
+        """The request ``decision`` orders (None if it sends nothing), counted and tracked.
+
+        ``at_rest``: this tick's check refuted the cloud's prediction of the rest the robot
+        is in, so a request from the hold starts its chunk at the observation itself, with
+        no SafeStop before it (the rest anchor, design.md §3.11).
+        """
         spec = decision.request
         if spec is None:
             return None
@@ -102,6 +113,7 @@ class RequestDesk:
             self.counters.requests += 1
             self.counters.horizons.append(spec.horizon)
         request = make_request(self.next_request_id, now_us, observation, spec, self.robot)
+        request.from_rest = at_rest and spec.from_hold and spec.queued_actions is None
         self.next_request_id += 1
         self.outstanding.sent(request.request_id, resend=decision.resend)
         self.last_request_us = now_us
@@ -193,6 +205,7 @@ class EdgeNode:
         robot: int = 0,
         rest: object | None = None,
         hold_watch: Verifier | None = None,
+        rest_anchor_after: int = 0,
     ) -> None:
         self.env = env
         self.world = world
@@ -212,6 +225,10 @@ class EdgeNode:
         self.rest = rest
         #: The tube a world held at rest is checked in against "nothing moves" (§5.7).
         self.hold_watch = hold_watch
+        #: After this many refuted rests in a row the next chunk starts where the robot
+        #: rests (the rest anchor, §3.11); 0: never.
+        self.rest_anchor_after = rest_anchor_after
+        self._refuted = 0  # refuted rests since the last executed action
         self._rest_holds = 0  # consecutive held ticks that commanded the arm to rest
         self._reference: FloatArray | None = None  # the world as the rest hold found it
         self._settling = False  # after an alarm: until the world is at rest again
@@ -239,11 +256,13 @@ class EdgeNode:
         observation = self.drift.observe(self.world.state())
         if self.hold_watch is not None:
             self._watch(observation)
+        checks_rest = self._checks_rest()
         decision = self.strategy.decide(observation, now)
         self.state.detection.checked(
             self.state.ticks, verified=not np.isnan(decision.error), miss=decision.miss
         )
-        request = self.desk.request(decision, observation, now)
+        anchored = self._anchored(checks_rest, decision)
+        request = self.desk.request(decision, observation, now, at_rest=anchored)
         if request is not None:
             self.out.put(request)
         self._act(decision, observation, now)
@@ -257,6 +276,27 @@ class EdgeNode:
         else:
             self.state.ticks += 1
             self.done.succeed()
+
+    def _checks_rest(self) -> bool:
+        """This tick checks a chunk's first entry while the robot rests (design.md §3.11).
+
+        A miss there refutes the cloud's prediction of the rest the robot is in.
+        """
+        return (
+            self.rest_anchor_after > 0
+            and self._rest_holds >= REST_HOLDS
+            and len(self.cache) > 0
+            and self.cache.peek().index == 0
+        )
+
+    def _anchored(self, checks_rest: bool, decision: Decision) -> bool:
+        """Count the refuted rests; True: the request sent on this miss is anchored."""
+        if checks_rest and decision.miss:
+            self._refuted += 1
+            return self._refuted >= self.rest_anchor_after
+        if decision.entry is not None:
+            self._refuted = 0
+        return False
 
     def _watch(self, observation: FloatArray) -> None:
         """The hold watch (design.md §5.7): a world held at rest should not move.
@@ -272,7 +312,7 @@ class EdgeNode:
         the last, and the watch is armed again from there.
         """
         watch = self.hold_watch
-        if watch is None or self._rest_holds < 2:
+        if watch is None or self._rest_holds < REST_HOLDS:
             self._reference, self._settling = None, False
             return
         reference, self._reference = self._reference, observation

@@ -38,6 +38,9 @@ class Request:
     #: Which robot sent it (fleet): the cloud replaces only that robot's waiting request.
     robot: int = 0
     label: int = 0  # a timestep label returned with the chunk (async inference)
+    #: The robot rests in a hold whose predicted rest just missed (design.md §3.11): the
+    #: chunk starts at the observation itself, with no SafeStop rolled out before it.
+    from_rest: bool = False
 
     def size_bytes(self) -> int:
         queued = 0 if self.queued_actions is None else int(self.queued_actions.size)

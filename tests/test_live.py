@@ -63,15 +63,18 @@ def _job(path: Path, overrides: tuple[str, ...] = ()) -> tuple[Any, Any, Any]:
 def test_a_request_and_a_reply_cross_the_wire_in_the_sizes_the_des_charges() -> None:
     rng = np.random.default_rng(0)
     queued = rng.normal(size=(3, 8))
+    obs = rng.normal(size=31)
     request = Request(7, 120_000, rng.normal(size=31), 6, True, queued_actions=queued,
-                      start_tick=42, replaceable=True, label=9)  # fmt: skip
+                      start_tick=42, replaceable=True, label=9, from_rest=True)  # fmt: skip
     frame = protocol.encode_request(request)
     assert len(frame) == request.size_bytes()
     back = protocol.decode_request(frame)
     assert (back.request_id, back.obs_time_us, back.horizon, back.start_tick, back.label) == (
         7, 120_000, 6, 42, 9,
     )  # fmt: skip
-    assert back.from_hold and back.rollout and back.replaceable
+    assert back.from_hold and back.rollout and back.replaceable and back.from_rest
+    plain = protocol.encode_request(Request(0, 0, obs, 1, True))
+    assert not protocol.decode_request(plain).from_rest
     np.testing.assert_array_equal(back.observation, request.observation.astype(np.float32))
     assert back.queued_actions is not None
     np.testing.assert_array_equal(back.queued_actions, request.queued_actions.astype(np.float32))

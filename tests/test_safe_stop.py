@@ -85,6 +85,16 @@ def test_cloud_rollout_holds_until_the_arm_is_at_rest():
     assert (model.steps, rest.tolist()) == (4, states[0].tolist())
 
 
+def test_a_request_from_rest_starts_its_chunk_at_the_observation():
+    stop = _stop("jerk_limited")
+    observation = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    model = _PerfectServo()
+    request = Request(0, 0, observation, 3, True, from_rest=True)
+    states, _ = rollout(model, model, stop, request, predict_last=False)
+    assert model.steps == 2  # no stop rolled out: only the chunk's K − 1 steps
+    assert states[0].tolist() == observation.tolist()  # ŝ_1 is the observation itself
+
+
 def test_peak_accel_and_jerk_are_tick_finite_differences():
     velocities = np.array([[0.0, 0.0], [0.1, 0.0], [0.1, -0.2]])
     # accel rows [5, 0], [0, −10]; jerk from rest: [250, 0], [−250, −500]

@@ -30,7 +30,7 @@ REPLY = 4  # cloud → edge: the predicted chunk
 BYE = 5  # edge → cloud: the episode ended
 ERROR = 6  # cloud → edge: the cloud cannot serve (JSON: message)
 
-_FROM_HOLD, _ROLLOUT, _REPLACEABLE = 1, 2, 4
+_FROM_HOLD, _ROLLOUT, _REPLACEABLE, _FROM_REST = 1, 2, 4, 8
 _POST_STATE = 1
 
 #: magic, version, type, flags, request id, horizon, queued rows, d_s, d_a, observation
@@ -79,6 +79,7 @@ def encode_request(request: Request) -> bytes:
         (_FROM_HOLD if request.from_hold else 0)
         | (_ROLLOUT if request.rollout else 0)
         | (_REPLACEABLE if request.replaceable else 0)
+        | (_FROM_REST if request.from_rest else 0)
     )
     header = _REQUEST.pack(
         MAGIC, VERSION, REQUEST, flags, request.request_id, request.horizon,
@@ -105,6 +106,7 @@ def decode_request(frame: bytes, robot: int = 0) -> Request:
         replaceable=bool(flags & _REPLACEABLE),
         robot=robot,
         label=label,
+        from_rest=bool(flags & _FROM_REST),
     )
 
 

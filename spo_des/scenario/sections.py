@@ -164,6 +164,9 @@ class EdgeConfig:
     #: Check a world held at rest against "nothing moves" (design.md §5.7); off by default.
     hold_watch: bool = False
     hold_watch_epsilon: float | None = None  # that check's radius; None: epsilon_base
+    #: After this many refuted rests in a row, the next chunk starts where the robot rests
+    #: (design.md §3.11); 0: never.
+    rest_anchor_after: int = 0
 
 
 @dataclass(frozen=True)
@@ -327,6 +330,7 @@ def parse_edge(fields: Fields) -> EdgeConfig:
         safe_stop_limits=_parse_safe_stop_limits(fields.mapping("safe_stop_limits")),
         hold_watch=fields.boolean("hold_watch", False),
         hold_watch_epsilon=_positive_or_none(fields, "hold_watch_epsilon"),
+        rest_anchor_after=fields.integer("rest_anchor_after", 0, min=0),
     )
     fields.finish()
     return config

@@ -1,0 +1,52 @@
+"""The rest anchor (design.md §3.11): a chunk asked for by a robot at rest starts there."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import ROOT
+
+from spo_des.episode import EpisodeKey, run_episode
+from spo_des.scenario import load_scenario
+from spo_des.study import Calibrator
+
+#: paper_oracle's stack_blocks, no drift, the residual tube: replicate 0 carries the
+#: block to a state where the replica's first step from every observation spins the
+#: block (design.md §3.11), so that without the anchor each chunk's first entry misses.
+STACK_NOMINAL = [
+    "sweep=null",
+    "task=stack_blocks",
+    "drift={}",
+    "strategies={spo: {k_min: 2, k_max: 10, beta: 1}}",
+    "edge.calibration.kind=residual",
+    "edge.epsilon_base=auto",
+    "control.time_limit_s=30",
+]
+
+
+def _episode(after: int, calibrator: Calibrator) -> dict:
+    overrides = [*STACK_NOMINAL, f"edge.rest_anchor_after={after}"]
+    point = load_scenario(ROOT / "scenarios" / "paper_oracle.yaml", overrides).points()[0]
+    scenario = calibrator.resolve(point.scenario)
+    result = run_episode(scenario, EpisodeKey(0, "", "spo", "spo", 0), calibrator(scenario))
+    return result.row
+
+
+@pytest.fixture(scope="module")
+def episodes() -> dict[bool, dict]:
+    calibrator = Calibrator()  # one tube for both: the anchor is no calibration setting
+    return {after > 0: _episode(after, calibrator) for after in (0, 1)}
+
+
+def test_without_the_anchor_the_first_entry_misses_at_one_state_for_ever(episodes) -> None:
+    off = episodes[False]
+    assert not off["success"] and off["end_reason"] == "time_limit"
+    assert off["misses"] > 5 * off["requests"] / 10  # most chunks miss (a livelock)
+
+
+def test_with_the_anchor_the_same_episode_succeeds_and_its_checks_pass(episodes) -> None:
+    on, off = episodes[True], episodes[False]
+    assert on["success"]
+    assert on["hits"] / (on["hits"] + on["misses"]) > 0.9
+    assert on["misses"] * 5 < off["misses"]
+    assert np.isfinite(on["e_max"])
