@@ -48,12 +48,15 @@ edge:
   # under, not the one an insertion with 3 mm clearance needs. The tighter reading
   # (docs/learned_models.md) is `--set edge.epsilon_base=...` on the same file.
   # W itself comes from the checkpoint's calibration.json, not from oracle episodes.
-  # The residual tube (`--set edge.calibration.kind=residual --set
-  # edge.epsilon_base=auto`) needs `--set edge.calibration.episodes=16` here: with the
-  # default 4 its joint-velocity spread is too small and 3 of spo's 10 episodes
-  # livelock in stop-and-go (docs/learned_models.md).
+  # The residual tube is `--set edge.calibration.kind=residual --set
+  # edge.epsilon_base=auto`. It is tight enough that a chunk's first entry can miss at
+  # one rest for ever (a livelock, design.md §3.11); the rest anchor below frees it:
+  # without it, 3 of spo's 10 episodes livelocked (docs/learned_models.md).
   epsilon_base: 20
   verify_alignment: pre
+  # After two refuted rests in a row the next chunk starts where the robot rests
+  # (design.md §3.11). Under ε = 20 no chunk misses here, so it changes nothing.
+  rest_anchor_after: 2
 
 strategies:
   blocking: {}

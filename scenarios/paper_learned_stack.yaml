@@ -49,8 +49,13 @@ edge:
   # under, not the one a stack needs. The tighter reading
   # (docs/learned_models.md) is `--set edge.epsilon_base=...` on the same file.
   # W itself comes from the checkpoint's calibration.json, not from oracle episodes.
+  # The residual tube is `--set edge.calibration.kind=residual --set
+  # edge.epsilon_base=auto`.
   epsilon_base: 20
   verify_alignment: pre
+  # After two refuted rests in a row the next chunk starts where the robot rests
+  # (design.md §3.11). Under ε = 20 no chunk misses here, so it changes nothing.
+  rest_anchor_after: 2
 
 strategies:
   blocking: {}
