@@ -19,7 +19,7 @@ from spo_des.models.dagger import DaggerConfig
 from spo_des.models.demonstrations import CollectConfig, write_demonstrations
 from spo_des.models.demonstrations import collect as collect_table
 from spo_des.models.learned import is_complete
-from spo_des.models.pipeline import Bar, TrainRequest, build_checkpoint
+from spo_des.models.pipeline import Bar, TaskSizes, TrainRequest, build_checkpoint, task_sizes
 from spo_des.models.training import TrainConfig
 
 log = logging.getLogger(__name__)
@@ -47,7 +47,12 @@ def _jobs(requested: int | None, episodes: int) -> int:
 
 def collect(args: argparse.Namespace) -> int:
     """``spo-des collect --task T --episodes N --out DIR [--seed S] [--jobs J]``."""
-    config = CollectConfig(task=args.task, episodes=args.episodes, seed=args.seed)
+    config = CollectConfig(
+        task=args.task,
+        episodes=args.episodes,
+        seed=args.seed,
+        max_ticks=task_sizes(args.task).max_ticks,
+    )
     bar = _bar("collect", args.episodes, "episode")
     table = collect_table(config, jobs=_jobs(args.jobs, args.episodes), progress=bar.update)
     bar.close()
@@ -59,10 +64,10 @@ def collect(args: argparse.Namespace) -> int:
 def train(args: argparse.Namespace) -> int:
     """``spo-des train --task T [--data DIR] [--out DIR] [--seed S] [--episodes N]``
     ``[--epochs E]``; without ``--data`` the demonstrations are collected first."""
-    config = TrainConfig()
-    if args.epochs is not None:
-        config = replace(config, max_epochs=args.epochs)
-    episodes = args.episodes if args.episodes is not None else TrainRequest.episodes
+    sizes = task_sizes(args.task)
+    epochs = args.epochs if args.epochs is not None else sizes.max_epochs
+    config = replace(TrainConfig(), max_epochs=epochs)
+    episodes = args.episodes if args.episodes is not None else sizes.episodes
     if args.chunk_rounds < 0:
         message = f"error: --chunk-rounds: expected 0 or more, got {args.chunk_rounds}"
         print(message, file=sys.stderr)
@@ -74,11 +79,13 @@ def train(args: argparse.Namespace) -> int:
         episodes=episodes,
         seed=args.seed,
         jobs=_jobs(None, episodes),
+        max_ticks=sizes.max_ticks,
+        evaluation_max_ticks=sizes.evaluation_max_ticks,
         config=config,
-        dagger=_dagger(args),
+        dagger=_dagger(args, sizes),
         policy_head=args.policy_head,
         policy_view=args.policy_view,
-        chunk=replace(ChunkDaggerConfig(), rounds=args.chunk_rounds),
+        chunk=replace(ChunkDaggerConfig(), rounds=args.chunk_rounds, starts=sizes.chunk_starts),
     )
     if args.one_step:
         request = replace(request, multistep=None)
@@ -89,9 +96,9 @@ def train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _dagger(args: argparse.Namespace) -> DaggerConfig:
-    """The DAgger schedule from ``--betas`` and ``--round-episodes`` (defaults otherwise)."""
-    config = DaggerConfig()
+def _dagger(args: argparse.Namespace, sizes: TaskSizes) -> DaggerConfig:
+    """The DAgger schedule from ``--betas`` and ``--round-episodes`` (the task's otherwise)."""
+    config = replace(DaggerConfig(), episodes_per_round=sizes.round_episodes)
     if args.betas is not None:
         text = args.betas.strip()
         betas = tuple(float(b) for b in text.split(",")) if text else ()
@@ -122,13 +129,19 @@ def ensure_checkpoint(scenario: Any) -> None:
         control_dt_s=1.0 / control.rate_hz,
         physics_substeps=control.physics_substeps,
         jobs=_jobs(None, spec.episodes),
+        # The scenario's train: section has no tick cap: the task's own (TASK_SIZES).
+        max_ticks=task_sizes(scenario.task).max_ticks,
         config=replace(TrainConfig(), max_epochs=spec.max_epochs),
         evaluation_episodes=spec.evaluation_episodes,
         evaluation_max_ticks=control.max_steps,
         dagger=replace(DaggerConfig(), betas=spec.betas, episodes_per_round=spec.round_episodes),
         policy_head=spec.policy_head,
         policy_view=spec.policy_view,
-        chunk=replace(ChunkDaggerConfig(), rounds=spec.chunk_rounds),
+        chunk=replace(
+            ChunkDaggerConfig(),
+            rounds=spec.chunk_rounds,
+            starts=task_sizes(scenario.task).chunk_starts,
+        ),
     )
     if not spec.unrolled:
         request = replace(request, multistep=None)

@@ -92,6 +92,48 @@ class TrainRequest:
     chunk: ChunkDaggerConfig = field(default_factory=ChunkDaggerConfig)
 
 
+@dataclass(frozen=True)
+class TaskSizes:
+    """A task's defaults for the sizes ``spo-des train`` does not read from its flags.
+
+    The recipe's own sizes (``TrainRequest``'s defaults) fit the single-object tasks,
+    whose experts finish in 250–400 ticks. ``TASK_SIZES`` holds a task's departures
+    from them; a flag given on the command line (``--episodes``, ``--epochs``,
+    ``--round-episodes``) still wins.
+    """
+
+    episodes: int = TrainRequest.episodes
+    #: The demonstrations' and every DAgger round's tick cap.
+    max_ticks: int = TrainRequest.max_ticks
+    evaluation_max_ticks: int = TrainRequest.evaluation_max_ticks
+    round_episodes: int = DaggerConfig.episodes_per_round
+    max_epochs: int = TrainConfig.max_epochs
+    chunk_starts: int = ChunkDaggerConfig.starts
+
+
+#: put_groceries_in_cupboard: the expert needs about 1,600 ticks for seven items (1,518–
+#: 1,621 on three seeds), so its episodes run to 2,000 ticks (3,000 in the evaluation,
+#: paper_oracle's cap for this task). Each episode is then four to five single-object
+#: episodes long and holds seven pick-and-places, so fewer scenes give as many
+#: grasps as the other tasks' 60 + 80, and fewer epochs and chunk starts keep the
+#: whole training inside the 15-minute budget (docs/learned_models.md).
+TASK_SIZES: dict[str, TaskSizes] = {
+    "put_groceries_in_cupboard": TaskSizes(
+        episodes=24,
+        max_ticks=2000,
+        evaluation_max_ticks=3000,
+        round_episodes=6,
+        max_epochs=20,
+        chunk_starts=2000,
+    ),
+}
+
+
+def task_sizes(task: str) -> TaskSizes:
+    """``TASK_SIZES[task]``, or the recipe's defaults."""
+    return TASK_SIZES.get(task, TaskSizes())
+
+
 @dataclass
 class WorldModelRun:
     """The one-step fit and, when trained, the unrolled fine-tuning that started from it."""

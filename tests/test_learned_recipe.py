@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
@@ -34,6 +35,7 @@ from spo_des.models.multistep import (
     multistep_loss,
     window_starts,
 )
+from spo_des.models.pipeline import TaskSizes, TrainRequest, task_sizes
 from spo_des.models.recipe import expert_targets, policy_of, policy_targets, train_policy
 from spo_des.models.training import TrainConfig, fit, split_by_episode
 from spo_des.robot import World, make_task
@@ -297,3 +299,42 @@ def test_a_chunk_round_teaches_the_policy_the_experts_answers_on_predicted_state
         return float(np.mean((net(view(planned)) - wanted)[:, :6] ** 2))
 
     assert error(first.fit.model) < 0.8 * error(start.model)
+
+
+def test_a_seeded_groceries_dagger_train_is_bit_identical() -> None:
+    """The groceries features (the current item's, ``policy_features``) in the recipe:
+    the policy reads them, and a seeded train repeats bit for bit."""
+    task = make_task("put_groceries_in_cupboard")
+    world = World(task, control_dt_s=0.02, physics_substeps=5)
+    try:
+        collect_config = CollectConfig(task=task.name, episodes=2, seed=3, max_ticks=40)
+        table = collect(collect_config)
+        dagger = DaggerConfig(betas=(0.5,), episodes_per_round=2, epochs_per_round=2)
+        config = replace(SMALL, max_epochs=3)
+        first = train_policy(table, world, collect_config, dagger, config)
+        second = train_policy(table, world, collect_config, dagger, config)
+    finally:
+        world.close()
+        task.close()
+    view = PolicyView(task, "egocentric")
+    assert first.fit.model.spec.inputs == view(from_table(table).state[:1]).shape[1]
+    assert view.features(from_table(table).state[:1]).shape == (1, task.n_policy_features)
+    assert first.table.equals(second.table)
+    a, b = first.fit.model.net.state_dict(), second.fit.model.net.state_dict()
+    assert all(torch.equal(a[name], b[name]) for name in a)
+
+
+def test_only_groceries_departs_from_the_recipes_sizes() -> None:
+    """insert's and stack's training keep the recipe's sizes (``TrainRequest``'s)."""
+    defaults = TrainRequest(task="stack_blocks", out=Path("unused"))
+    for name in ("stack_blocks", "insert_onto_square_peg"):
+        sizes = task_sizes(name)
+        assert sizes == TaskSizes()
+        assert (sizes.episodes, sizes.max_ticks, sizes.evaluation_max_ticks) == (
+            defaults.episodes, defaults.max_ticks, defaults.evaluation_max_ticks
+        )  # fmt: skip
+        assert sizes.round_episodes == defaults.dagger.episodes_per_round
+        assert sizes.max_epochs == defaults.config.max_epochs
+        assert sizes.chunk_starts == defaults.chunk.starts
+    groceries = task_sizes("put_groceries_in_cupboard")
+    assert groceries.max_ticks >= 2000 and groceries.evaluation_max_ticks == 3000

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
 import numpy as np
@@ -10,7 +11,14 @@ from spo_des.models.protocols import FloatArray
 from spo_des.robot.control import CartesianGains, TopDownGrasper
 from spo_des.robot.geometry import distance_xy, from_euler
 from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, Row, SceneObject, Task
-from spo_des.robot.tasks.put_groceries_in_cupboard_expert import expert_target
+from spo_des.robot.tasks.put_groceries_in_cupboard_expert import (
+    Scene,
+    carry_heading,
+    current_item,
+    expert_target,
+    half_turn_error,
+    pick_heading,
+)
 from spo_des.robot.tasks.put_groceries_in_cupboard_scene import (
     GROCERIES,
     Cupboard,
@@ -187,6 +195,58 @@ class PutGroceriesInCupboard(Task):
     def item_constants(self) -> tuple[ItemConstants, ...]:
         """Per-item constants in ``GROCERIES`` order (see ``_item_constants``)."""
         return self._items
+
+    #: ``policy_features``' width: two offsets of 3, the heading error as itself and
+    #: sin/cos of twice it, the item's depth into the cupboard and its bottom's height,
+    #: the current item one-hot, held, done.
+    n_policy_features: ClassVar[int] = 2 * 3 + 3 + 2 + len(GROCERIES) + 2
+
+    def policy_features(self, states: FloatArray) -> FloatArray:
+        """The current item's geometry, the item chosen as the expert chooses it.
+
+        Per state (``current_item``: the item held, else the first of ``GROCERIES`` not
+        inside): gripper → its grasp point, its set-down point in its slot − the item
+        (slot x, y; shelf height + half height − z), the expert's heading error for the
+        phase (``half_turn_error`` of the pick or carry heading − the gripper's yaw) and
+        sin/cos of twice it, the item's x past the cupboard's open front, its bottom's
+        height, which item it is (one-hot: the constants differ), held, done. Only the
+        current item: the expert reads no other, and six more items' offsets per scene
+        are inputs a network can tell the training scenes apart by.
+        """
+        states = np.atleast_2d(states)
+        out = np.empty((states.shape[0], self.n_policy_features))
+        for i, state in enumerate(states):
+            out[i] = self._current_features(self.row(state))
+        return out
+
+    def _current_features(self, v: Row) -> list[float]:
+        """``policy_features`` of one state row."""
+        current = current_item(self, v)
+        sc = Scene.of(self, v, current.item)
+        grasp_z = sc.item[2] - sc.half_h + sc.grasp
+        to_grasp = [sc.item[0] - sc.ee[0], sc.item[1] - sc.ee[1], grasp_z - sc.ee[2]]
+        set_down_z = self.cupboard_geometry.shelf_top_m + sc.half_h
+        to_slot = [sc.slot[0] - sc.item[0], sc.slot[1] - sc.item[1], set_down_z - sc.item[2]]
+        if current.done:
+            err = 0.0  # the retreat keeps the heading
+        else:
+            heading = carry_heading(sc) if current.held else pick_heading(sc)
+            err = half_turn_error(heading - sc.ee_yaw)
+        which = [0.0] * len(GROCERIES)
+        if not current.done:
+            which[current.item] = 1.0
+        return [
+            *to_grasp,
+            *to_slot,
+            err,
+            math.sin(2 * err),
+            math.cos(2 * err),
+            sc.item[0] - sc.front_x,
+            sc.item[2] - sc.half_h,
+            *which,
+            float(current.held),
+            float(current.done),
+        ]
 
     def expert(self, states: FloatArray) -> FloatArray:
         """Scripted pick-and-place, one item at a time, its phase read off each state."""

@@ -71,16 +71,49 @@ class Scene(NamedTuple):
         return self.gap > 2 * panda.FINGER_OPEN_M - 0.01
 
 
+class Current(NamedTuple):
+    """Which item the expert works on in a state, and in which of its three modes."""
+
+    item: int
+    held: bool
+    #: Every item inside: the expert retreats (``item`` is then 0, unused).
+    done: bool
+
+
+def current_item(task: PutGroceriesInCupboard, v: Row) -> Current:
+    """The item held, else the first of ``GROCERIES`` not yet inside (the expert's choice;
+    ``PutGroceriesInCupboard.policy_features`` reads the same)."""
+    held = task.held(v)
+    if any(held):
+        return Current(held.index(True), held=True, done=False)
+    inside = task.inside(v)
+    if all(inside):
+        return Current(0, held=False, done=True)
+    return Current(inside.index(False), held=False, done=False)
+
+
 def expert_target(task: PutGroceriesInCupboard, v: Row) -> Target:
     """Target gripper position, heading and gripper command for the state ``v``."""
-    held = task.held(v)
-    inside = task.inside(v)
-    if any(held):
-        sc = Scene.of(task, v, held.index(True))
+    current = current_item(task, v)
+    sc = Scene.of(task, v, current.item)
+    if current.held:
         return _carry(task, sc)
-    if all(inside):
-        return _retreat(task, Scene.of(task, v, 0))
-    return _pick(task, Scene.of(task, v, inside.index(False)))
+    if current.done:
+        return _retreat(task, sc)
+    return _pick(task, sc)
+
+
+def pick_heading(sc: Scene) -> float:
+    """The gripper's heading for grasping the loose item ``sc`` across its narrow side."""
+    if sc.round_:
+        # A can is an octagon: close on two opposite flats (the nearest pair, every 45°).
+        return math.pi / 2 + (sc.item_yaw + math.pi / 8) % (math.pi / 4) - math.pi / 8
+    return (sc.item_yaw + math.pi / 2) % math.pi
+
+
+def carry_heading(sc: Scene) -> float:
+    """The gripper's heading while it carries ``sc``: the item square to the shelf."""
+    return math.pi / 2 if sc.round_ else (sc.ee_yaw - sc.item_yaw) % math.pi
 
 
 def _travel_z(task: PutGroceriesInCupboard) -> float:
@@ -91,11 +124,7 @@ def _travel_z(task: PutGroceriesInCupboard) -> float:
 
 def _pick(task: PutGroceriesInCupboard, sc: Scene) -> Target:
     """Item loose: travel high above it, turn, open, descend, close across its narrow side."""
-    if sc.round_:
-        # A can is an octagon: close on two opposite flats (the nearest pair, every 45°).
-        heading = math.pi / 2 + (sc.item_yaw + math.pi / 8) % (math.pi / 4) - math.pi / 8
-    else:
-        heading = (sc.item_yaw + math.pi / 2) % math.pi
+    heading = pick_heading(sc)
     yaw_ok = abs(half_turn_error(heading - sc.ee_yaw)) < task.yaw_tol_rad
     xy_err = distance_xy(sc.item, sc.ee)
     travel_z = _travel_z(task)
@@ -139,7 +168,7 @@ def _carry(task: PutGroceriesInCupboard, sc: Scene) -> Target:
     goal = [goal_x, goal_y, (place_bottom if over else carry_bottom) + sc.half_h]
     # The item hangs where it is in the hand: move the gripper by the item's offset.
     hand = [g - (i - e) for g, i, e in zip(goal, sc.item, sc.ee, strict=True)]
-    heading = math.pi / 2 if sc.round_ else (sc.ee_yaw - sc.item_yaw) % math.pi
+    heading = carry_heading(sc)
     down = over and bottom - cup.shelf_top_m < task.release_height_tol_m
     return hand, heading, panda.GRIPPER_OPEN if down else panda.GRIPPER_CLOSED
 
