@@ -19,12 +19,15 @@ from spo_des.analysis.load import Results
 COLUMNS = [
     "point", "strategy", "applied", "verified", "detected", "detected_share",
     "detected_low", "detected_high", "of_verified_share", "detect_ticks_mean",
+    "moved", "moved_detected", "moved_share", "moved_low", "moved_high",
 ]  # fmt: skip
 PARAGRAPH = (
     "A push is detected when a check misses within 3 ticks of it, each push counted once; "
     "verified when a cached action was checked in that window at all (design.md §5.6). "
     "Shares of all pushes applied carry a 95% Wilson interval; latency is push to first "
-    "miss, in ticks."
+    "miss, in ticks. A push *moved* something when its window, replayed without it, puts "
+    "some body 5 mm or more from where it went with it; the last column is the share of "
+    "those that were detected."
 )
 
 
@@ -49,12 +52,23 @@ def detection_table(
             detected = int(group["pushes_detected"].sum())
             share = stats.wilson_interval(detected, applied)
             latency = group["detect_ticks_mean"] * group["pushes_detected"]
+            moved, moved_detected = _moved(group)
+            of_moved = stats.wilson_interval(moved_detected, moved)
             rows.append((
                 point, strategy, applied, verified, detected, share.value, share.low, share.high,
                 detected / verified if verified else np.nan,
                 float(np.nansum(latency)) / detected if detected else np.nan,
+                moved, moved_detected, of_moved.value, of_moved.low, of_moved.high,
             ))  # fmt: skip
     return pd.DataFrame(rows, columns=COLUMNS)
+
+
+def _moved(group: pd.DataFrame) -> tuple[int, int]:
+    """Pushes that moved something, and of those detected (0, 0 in a folder written
+    before the replay existed)."""
+    if "pushes_moved" not in group:
+        return 0, 0
+    return int(group["pushes_moved"].sum()), int(group["pushes_moved_detected"].sum())
 
 
 def detection_display(results: Results, table: pd.DataFrame) -> pd.DataFrame:
@@ -71,5 +85,11 @@ def detection_display(results: Results, table: pd.DataFrame) -> pd.DataFrame:
         row["of verified"] = DASH if not np.isfinite(of_verified) else f"{100 * of_verified:.0f}%"
         latency = r["detect_ticks_mean"]
         row["latency (ticks)"] = DASH if not np.isfinite(latency) else f"{latency:.2f}"
+        row["moved ≥ 5 mm"] = str(r["moved"])
+        row["of those, detected"] = (
+            DASH
+            if not r["moved"]
+            else rate_with_ci(r["moved_share"], r["moved_low"], r["moved_high"])
+        )
         rows.append(row)
     return pd.DataFrame(rows)

@@ -146,12 +146,15 @@ def simulate(
     models: tuple[Any, Any],
     hold: Any,
     runtime: Any = None,
+    push_replay: Any = None,
 ) -> EpisodeOutcome:
     """Run every robot to its own end on one environment and cloud; one row per robot.
 
     ``runtime`` runs the episode live instead (``spo_des.live.edge.LiveRuntime``): it
     supplies the cloud (a remote one), paces the environment by the host clock, and says
     whether the scenario's links shape the messages. Everything else is this code.
+    ``push_replay`` (``robot.counterfactual.PushReplay``) measures what each push moved
+    (design.md §5.6); without it no push is counted as moved.
     """
     env = new_environment()
     alignment = cache_alignment(scenario, key.kind)
@@ -167,6 +170,7 @@ def simulate(
         run = _build_robot(
             env, scenario, key, weights, robot_stream, task, world, hold, shared, robot, alignment
         )
+        run.edge.push_replay = push_replay
         if runtime is not None:
             run.edge.clock = runtime.clock.now_us
         _wire(env, run, cloud, replies, shaped=runtime is None or runtime.shaped)

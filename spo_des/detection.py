@@ -9,6 +9,10 @@ so a push that landed while the robot held, with nothing to check, is told apart
 one the tube let through. Each push is counted once, however many misses follow it;
 one miss detects every push still open in its window. With the hold watch (§5.7) a
 world held at rest is checked too, so a push during a hold can be detected.
+
+What a push *moved* is measured apart (``robot.counterfactual``): the window replayed with
+and without it; a push that moved some body by ``MOVED_M`` or more is one a tube can be
+asked to see, and ``pushes_moved`` / ``pushes_moved_detected`` count those.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ from typing import Any
 
 #: Ticks after a push within which a miss counts as its detection.
 DETECTION_WINDOW_TICKS = 3
+#: A push that moved some body this far (m) within its window moved something (§5.6).
+MOVED_M = 0.005
 
 
 @dataclass
@@ -27,6 +33,8 @@ class OpenPush:
 
     tick: int
     verified: bool = False
+    detected: bool = False
+    moved_m: float = math.nan  # what it moved (m), once its window is replayed
 
 
 @dataclass
@@ -39,11 +47,19 @@ class DetectionLog:
     latencies: list[int] = field(default_factory=list)  # ticks, one per detected push
     alarms: int = 0  # hold-watch alarms (design.md §5.7), pushed or not
     _open: list[OpenPush] = field(default_factory=list)
+    _all: list[OpenPush] = field(default_factory=list)  # every push, open or closed
 
     def pushed(self, tick: int) -> None:
         """A push was applied at the end of ``tick``."""
         self.applied += 1
-        self._open.append(OpenPush(tick))
+        push = OpenPush(tick)
+        self._open.append(push)
+        self._all.append(push)
+
+    def moved(self, tick: int, metres: float) -> None:
+        """What the first push of ``tick`` not yet measured moved (m), from its replay."""
+        push = next(p for p in self._all if p.tick == tick and math.isnan(p.moved_m))
+        push.moved_m = metres
 
     def checked(self, tick: int, *, verified: bool, miss: bool) -> None:
         """The outcome of ``tick``'s check (``verified``: a cached action was checked)."""
@@ -59,6 +75,7 @@ class DetectionLog:
             push.verified = push.verified or verified
             if miss:
                 self.latencies.append(since)
+                push.detected = True
                 self._close(push)
             else:
                 still_open.append(push)
@@ -73,9 +90,11 @@ class DetectionLog:
         self.verified += push.verified
 
     def columns(self) -> dict[str, Any]:
-        """``pushes_applied``, ``pushes_verified``, ``pushes_detected``, ``detect_ticks_mean``.
+        """``pushes_applied``, ``pushes_verified``, ``pushes_detected``, ``detect_ticks_mean``,
+        ``hold_alarms``, ``pushes_moved`` and ``pushes_moved_detected``.
 
-        A push whose window the episode did not reach is closed as it stands.
+        A push whose window the episode did not reach is closed as it stands; its replay
+        did not run, so it is not counted as moved.
         """
         for push in self._open:
             self._close(push)
@@ -88,4 +107,6 @@ class DetectionLog:
                 sum(self.latencies) / len(self.latencies) if self.latencies else math.nan
             ),
             "hold_alarms": self.alarms,
+            "pushes_moved": sum(p.moved_m >= MOVED_M for p in self._all),
+            "pushes_moved_detected": sum(p.detected and p.moved_m >= MOVED_M for p in self._all),
         }

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import simpy
@@ -151,6 +152,16 @@ def make_request(
 
 
 @dataclass
+class PendingReplay:
+    """A push whose window is still running: the true state before it, the actions since."""
+
+    tick: int
+    state: FloatArray
+    push: Push
+    actions: list[FloatArray] = field(default_factory=list)
+
+
+@dataclass
 class EdgeLimits:
     rate_hz: float
     max_steps: int
@@ -206,6 +217,7 @@ class EdgeNode:
         rest: object | None = None,
         hold_watch: Verifier | None = None,
         rest_anchor_after: int = 0,
+        push_replay: Any = None,  # spo_des.robot.counterfactual.PushReplay, duck-typed
     ) -> None:
         self.env = env
         self.world = world
@@ -229,6 +241,10 @@ class EdgeNode:
         #: rests (the rest anchor, §3.11); 0: never.
         self.rest_anchor_after = rest_anchor_after
         self._refuted = 0  # refuted rests since the last executed action
+        #: Replays each push's window with and without it (``robot.counterfactual``), for
+        #: what the push moved (design.md §5.6); None: not measured.
+        self.push_replay = push_replay
+        self._replays: list[PendingReplay] = []  # pushes whose window is still running
         self._rest_holds = 0  # consecutive held ticks that commanded the arm to rest
         self._reference: FloatArray | None = None  # the world as the rest hold found it
         self._settling = False  # after an alarm: until the world is at rest again
@@ -353,11 +369,17 @@ class EdgeNode:
         at_rest = held and not np.any(action[:N_ARM_JOINTS])
         self._rest_holds = self._rest_holds + 1 if at_rest else 0
         pushed = False
+        due = bool(self.pushes) and self.pushes[0].at_us <= now
+        before = self.world.state().copy() if due and self.push_replay is not None else None
         while self.pushes and self.pushes[0].at_us <= now:
             push = self.pushes.pop(0)
             self.world.push(push.target, push.impulse_ns)
             self.state.detection.pushed(self.state.ticks)
+            if before is not None:
+                self._replays.append(PendingReplay(self.state.ticks, before, push))
             pushed = True
+        if self._replays:
+            self._replay(action)
         # A quiescent hold (design.md §4.9) carries the world over unstepped.
         quiescent = held and not pushed and self.rest is not None
         if not (quiescent and self.world.hold_at_rest(action, self.rest)):
@@ -367,6 +389,20 @@ class EdgeNode:
         self.state.joint_vel.append(self.world.state()[self._joint_vel])
         force_n = self.world.peak_contact_force_n()
         self.state.peak_contact_force_n = max(self.state.peak_contact_force_n, force_n)
+
+    def _replay(self, action: FloatArray) -> None:
+        """Give each push's replay this tick's action; a full window is replayed (§5.6)."""
+        replay, window = self.push_replay, self.state.detection.window_ticks
+        still = []
+        for pending in self._replays:
+            pending.actions.append(action)
+            if len(pending.actions) < window:
+                still.append(pending)
+                continue
+            push = pending.push
+            effect = replay.effect_m(pending.state, push.target, push.impulse_ns, pending.actions)
+            self.state.detection.moved(pending.tick, effect)
+        self._replays = still
 
     def _record(self, decision: Decision, now: int, delivered: int) -> None:
         entry = decision.entry

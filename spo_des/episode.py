@@ -76,8 +76,9 @@ def run_episode(
             begin()
         hold = make_safe_stop(task, scenario.edge, 1.0 / scenario.control.rate_hz)
         outcome = simulate(
-            scenario, key, weights, streams, task, worlds, (policy, world_model), hold
-        )
+            scenario, key, weights, streams, task, worlds, (policy, world_model), hold,
+            push_replay=_push_replay(scenario, task, resources),
+        )  # fmt: skip
         steps = sum(w.physics_steps for w in worlds) + _physics_steps(world_model) - steps_before
         skipped = sum(w.physics_skipped for w in worlds) - skipped_before
     finally:
@@ -106,6 +107,17 @@ def _own_world(scenario: Any, task: Any) -> Any:
         physics_substeps=scenario.control.physics_substeps,
         dynamics=Dynamics(friction_scale=drift.friction_scale, mass_scale=drift.mass_scale),
     )
+
+
+def _push_replay(scenario: Any, task: Any, resources: EpisodeResources) -> Any:
+    """What each push moved is replayed in a world of the edge's kind (design.md §5.6)."""
+    if not (scenario.drift.pushes.rate_hz > 0 or any(e.kind == "push" for e in scenario.events)):
+        return None
+    from spo_des.deviation import BodyPositions
+    from spo_des.robot.counterfactual import PushReplay
+
+    positions = BodyPositions.of(task.components()).index
+    return PushReplay(resources.replay_world(scenario), positions)
 
 
 def _physics_steps(model: Any) -> int:

@@ -47,6 +47,22 @@ class EpisodeResources:
             )
         return self._worlds[key]
 
+    def replay_world(self, scenario: Any) -> Any:
+        """A second world like the edge's, where pushes are replayed (design.md §5.6)."""
+        from spo_des.robot import Dynamics, World
+
+        control, drift = scenario.control, scenario.drift
+        dynamics = Dynamics(friction_scale=drift.friction_scale, mass_scale=drift.mass_scale)
+        key = ("replay", scenario.task, control.rate_hz, control.physics_substeps, dynamics)
+        if key not in self._worlds:
+            self._worlds[key] = World(
+                self.task(scenario.task),
+                control_dt_s=1.0 / control.rate_hz,
+                physics_substeps=control.physics_substeps,
+                dynamics=dynamics,
+            )
+        return self._worlds[key]
+
     def models(self, scenario: Any) -> tuple[Policy, WorldModel]:
         """The cloud's policy and world model for the scenario's ``model:`` section."""
         from spo_des.models.factory import make_models

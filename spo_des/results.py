@@ -80,6 +80,8 @@ EPISODE_SCHEMA = pa.schema(
         pa.field("pushes_detected", pa.int64()),  # each push counted once
         pa.field("detect_ticks_mean", pa.float64()),  # push to first miss; NaN if none detected
         pa.field("hold_alarms", pa.int64()),  # a held world at rest moved (design.md §5.7)
+        pa.field("pushes_moved", pa.int64()),  # moved a body ≥ MOVED_M, by replay (§5.6)
+        pa.field("pushes_moved_detected", pa.int64()),  # of those, detected
     ]
 )
 

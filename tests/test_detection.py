@@ -7,7 +7,7 @@ import math
 import numpy as np
 from helpers import run, scenario
 
-from spo_des.detection import DETECTION_WINDOW_TICKS, DetectionLog
+from spo_des.detection import DETECTION_WINDOW_TICKS, MOVED_M, DetectionLog
 
 
 def _log(pushes: list[int], checks: dict[int, str], last_tick: int) -> DetectionLog:
@@ -30,6 +30,8 @@ def test_a_push_missed_twice_is_detected_once():
         "pushes_detected": 1,
         "detect_ticks_mean": 2.0,
         "hold_alarms": 0,
+        "pushes_moved": 0,  # no replay ran: what it moved is unknown
+        "pushes_moved_detected": 0,
     }
 
 
@@ -48,7 +50,19 @@ def test_windows_count_hits_holds_and_late_misses_apart():
         "pushes_detected": 1,
         "detect_ticks_mean": 1.0,
         "hold_alarms": 0,
+        "pushes_moved": 0,
+        "pushes_moved_detected": 0,
     }
+
+
+def test_pushes_that_moved_something_are_counted_with_their_detection():
+    log = _log([10, 30, 50], {11: "miss"}, 60)
+    log.moved(10, 0.012)  # detected at tick 11, moved 12 mm
+    log.moved(30, 0.004)  # under MOVED_M: moved nothing a tube is asked to see
+    log.moved(50, 0.020)  # moved 2 cm, not detected
+    columns = log.columns()
+    assert MOVED_M == 0.005
+    assert (columns["pushes_moved"], columns["pushes_moved_detected"]) == (2, 1)
 
 
 def test_one_miss_detects_every_push_open_in_its_window():

@@ -1,0 +1,81 @@
+"""What a push moved (design.md §5.6): its window replayed with and without it, in a world
+of its own, while the edge's world runs on untouched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import run, scenario, table_rows
+
+import spo_des.episode as episode
+from spo_des.deviation import BodyPositions
+from spo_des.robot import World, make_task
+from spo_des.robot.counterfactual import PushReplay
+
+
+@pytest.fixture(scope="module")
+def replay() -> PushReplay:
+    task = make_task("insert_onto_square_peg")
+    world = World(task, control_dt_s=0.02, physics_substeps=5)
+    yield PushReplay(world, BodyPositions.of(task.components()).index)
+    world.close()
+
+
+def _resting(replay: PushReplay) -> tuple[np.ndarray, list[np.ndarray]]:
+    """A scene at rest on the table and three ticks of holding it."""
+    world = replay.world
+    world.restore_clean()
+    world.reset(np.random.default_rng(3))
+    state = world.state().copy()
+    hold = np.zeros(8)
+    hold[7] = 1.0  # gripper open
+    return state, [hold] * 3
+
+
+def test_a_push_of_nothing_moved_nothing_exactly(replay) -> None:
+    state, actions = _resting(replay)
+    assert replay.effect_m(state, "ring", (0.0, 0.0, 0.0), actions) == 0.0
+
+
+def test_a_push_on_a_free_ring_moves_it_by_about_its_speed_times_the_window(replay) -> None:
+    state, actions = _resting(replay)
+    mass = 0.08  # the ring's, kg (insert_onto_square_peg)
+    impulse = 0.04  # N·s: 0.5 m/s
+    moved = replay.effect_m(state, "ring", (impulse, 0.0, 0.0), actions)
+    # at most the free flight over three ticks; friction on the table takes some of it
+    assert 0.005 < moved <= impulse / mass * 3 * 0.02
+    # and the replay is a pure function of its inputs
+    assert replay.effect_m(state, "ring", (impulse, 0.0, 0.0), actions) == moved
+
+
+def _pushed_document() -> dict:
+    return {
+        "task": "insert_onto_square_peg",
+        "control": {"rate_hz": 50, "max_steps": 60, "time_limit_s": 2},
+        "network": {"uplink": "delay 10ms", "downlink": "delay 10ms"},
+        "events": [
+            {"at_s": 0.3, "kind": "push", "target": "ring", "impulse_ns": [0.04, 0, 0]},
+            {"at_s": 0.9, "kind": "push", "target": "ring", "impulse_ns": [0.0, 0, 0]},
+        ],
+        "edge": {"epsilon_base": 1.0},
+        "strategies": {"nftc": {"k": 10}},
+        "replicates": 1,
+    }
+
+
+def test_the_replay_counts_the_push_that_moved_and_leaves_the_episode_as_it_was(
+    monkeypatch,
+) -> None:
+    scn = scenario(_pushed_document())
+    measured = run(scn, "nftc")
+    assert measured.row["pushes_applied"] == 2
+    assert measured.row["pushes_moved"] == 1  # the 0.04 N·s push, not the empty one
+    assert measured.row["pushes_moved_detected"] <= measured.row["pushes_detected"]
+    monkeypatch.setattr(episode, "_push_replay", lambda *args: None)  # no replay at all
+    unmeasured = run(scn, "nftc")
+    assert unmeasured.row["pushes_moved"] == 0
+    assert table_rows(unmeasured.ticks) == table_rows(measured.ticks)
+    columns = set(measured.row) - {"pushes_moved", "pushes_moved_detected"}
+    assert {c: unmeasured.row[c] for c in columns} == pytest.approx(
+        {c: measured.row[c] for c in columns}, nan_ok=True
+    )
