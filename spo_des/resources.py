@@ -33,29 +33,20 @@ class EpisodeResources:
 
     def edge_world(self, scenario: Any) -> Any:
         """The edge's world for the scenario's task, control and dynamics mismatch."""
-        from spo_des.robot import Dynamics, World
-
-        control, drift = scenario.control, scenario.drift
-        dynamics = Dynamics(friction_scale=drift.friction_scale, mass_scale=drift.mass_scale)
-        key = (scenario.task, control.rate_hz, control.physics_substeps, dynamics)
-        if key not in self._worlds:
-            self._worlds[key] = (self._edge_world_type or World)(
-                self.task(scenario.task),
-                control_dt_s=1.0 / control.rate_hz,
-                physics_substeps=control.physics_substeps,
-                dynamics=dynamics,
-            )
-        return self._worlds[key]
+        return self._world(scenario, "edge", self._edge_world_type)
 
     def replay_world(self, scenario: Any) -> Any:
         """A second world like the edge's, where pushes are replayed (design.md §5.6)."""
+        return self._world(scenario, "replay", None)
+
+    def _world(self, scenario: Any, role: str, world_type: Any) -> Any:
         from spo_des.robot import Dynamics, World
 
         control, drift = scenario.control, scenario.drift
         dynamics = Dynamics(friction_scale=drift.friction_scale, mass_scale=drift.mass_scale)
-        key = ("replay", scenario.task, control.rate_hz, control.physics_substeps, dynamics)
+        key = (role, scenario.task, control.rate_hz, control.physics_substeps, dynamics)
         if key not in self._worlds:
-            self._worlds[key] = World(
+            self._worlds[key] = (world_type or World)(
                 self.task(scenario.task),
                 control_dt_s=1.0 / control.rate_hz,
                 physics_substeps=control.physics_substeps,
