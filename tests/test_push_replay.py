@@ -79,3 +79,49 @@ def test_the_replay_counts_the_push_that_moved_and_leaves_the_episode_as_it_was(
     assert {c: unmeasured.row[c] for c in columns} == pytest.approx(
         {c: measured.row[c] for c in columns}, nan_ok=True
     )
+
+
+def test_the_replay_gives_what_the_push_really_moved_against_the_same_episode_unpushed(
+    monkeypatch,
+) -> None:
+    """A push during a hold, and the same episode with a push of nothing: the actions in
+    the window are the same holds, so the two edge worlds' difference is the push's true
+    effect, contact history included; the replay, which has none, must find the same."""
+    from spo_des.replay import RecordingWorld
+    from spo_des.resources import EpisodeResources
+
+    effects: list[float] = []
+    measure = PushReplay.effect_m
+
+    def recorded(self, *args):  # the real replay, its result kept
+        effects.append(measure(self, *args))
+        return effects[-1]
+
+    monkeypatch.setattr(PushReplay, "effect_m", recorded)
+    kept = {}
+    for impulse in (0.04, 0.0):
+        document = _pushed_document()
+        document["network"] = {"uplink": "delay 500ms", "downlink": "delay 500ms"}
+        document["events"] = [
+            {"at_s": 0.5, "kind": "push", "target": "ring", "impulse_ns": [impulse, 0, 0]}
+        ]
+        with EpisodeResources(edge_world_type=RecordingWorld) as resources:
+            scn = scenario(document)
+            run_result = episode.run_episode(scn, _key(), np.ones(67), resources)
+            kept[impulse] = np.array(resources.edge_world(scn).states)
+        assert not run_result.ticks.column("executed").to_pylist()[25]  # held at the push
+    push_tick = 25  # applied at the end of tick 25: states[26 … 28] follow steps 25 … 27
+    positions = BodyPositions.of(make_task("insert_onto_square_peg").components()).index
+    pushed, unpushed = kept[0.04][:, positions], kept[0.0][:, positions]
+    np.testing.assert_array_equal(pushed[: push_tick + 1], unpushed[: push_tick + 1])
+    window = slice(push_tick + 1, push_tick + 4)
+    true_moved = float(np.linalg.norm(pushed[window] - unpushed[window], axis=-1).max())
+    assert true_moved > 0.005
+    assert effects[0] == pytest.approx(true_moved, abs=1e-5)
+    assert effects[1] == 0.0
+
+
+def _key():
+    from spo_des.episode import EpisodeKey
+
+    return EpisodeKey(0, "", "nftc", "nftc", 0)
