@@ -113,8 +113,9 @@ class RequestDesk:
         else:
             self.counters.requests += 1
             self.counters.horizons.append(spec.horizon)
-        request = make_request(self.next_request_id, now_us, observation, spec, self.robot)
-        request.from_rest = at_rest and spec.from_hold and spec.queued_actions is None
+        request = make_request(
+            self.next_request_id, now_us, observation, spec, self.robot, at_rest=at_rest
+        )
         self.next_request_id += 1
         self.outstanding.sent(request.request_id, resend=decision.resend)
         self.last_request_us = now_us
@@ -133,9 +134,19 @@ class RequestDesk:
 
 
 def make_request(
-    request_id: int, now_us: int, observation: FloatArray, spec: RequestSpec, robot: int
+    request_id: int,
+    now_us: int,
+    observation: FloatArray,
+    spec: RequestSpec,
+    robot: int,
+    *,
+    at_rest: bool = False,
 ) -> Request:
-    """The message a request spec becomes, sent at ``now_us`` with this tick's observation."""
+    """The message a request spec becomes, sent at ``now_us`` with this tick's observation.
+
+    ``at_rest`` (the rest anchor, design.md §3.11) makes a request from the hold with no
+    queued actions ``from_rest``.
+    """
     return Request(
         request_id,
         now_us,
@@ -148,6 +159,7 @@ def make_request(
         replaceable=spec.replaceable,
         robot=robot,
         label=spec.label,
+        from_rest=at_rest and spec.from_hold and spec.queued_actions is None,
     )
 
 
@@ -217,7 +229,6 @@ class EdgeNode:
         rest: object | None = None,
         hold_watch: Verifier | None = None,
         rest_anchor_after: int = 0,
-        push_replay: Any = None,  # spo_des.robot.counterfactual.PushReplay, duck-typed
     ) -> None:
         self.env = env
         self.world = world
@@ -241,9 +252,10 @@ class EdgeNode:
         #: rests (the rest anchor, §3.11); 0: never.
         self.rest_anchor_after = rest_anchor_after
         self._refuted = 0  # refuted rests since the last executed action
-        #: Replays each push's window with and without it (``robot.counterfactual``), for
-        #: what the push moved (design.md §5.6); None: not measured.
-        self.push_replay = push_replay
+        #: Replays each push's window with and without it (``robot.counterfactual``
+        #: ``PushReplay``, set by the assembly), for what the push moved (design.md §5.6);
+        #: None: not measured.
+        self.push_replay: Any = None
         self._replays: list[PendingReplay] = []  # pushes whose window is still running
         self._rest_holds = 0  # consecutive held ticks that commanded the arm to rest
         self._reference: FloatArray | None = None  # the world as the rest hold found it
@@ -369,9 +381,10 @@ class EdgeNode:
         at_rest = held and not np.any(action[:N_ARM_JOINTS])
         self._rest_holds = self._rest_holds + 1 if at_rest else 0
         pushed = False
-        due = bool(self.pushes) and self.pushes[0].at_us <= now
-        before = self.world.state().copy() if due and self.push_replay is not None else None
+        before = None  # the true state before this tick's pushes, for their replay
         while self.pushes and self.pushes[0].at_us <= now:
+            if before is None and self.push_replay is not None:
+                before = self.world.state().copy()
             push = self.pushes.pop(0)
             self.world.push(push.target, push.impulse_ns)
             self.state.detection.pushed(self.state.ticks)
