@@ -42,7 +42,6 @@ class DetectionLog:
     """Per episode: pushes applied, verified and detected, and each detection's latency."""
 
     window_ticks: int = DETECTION_WINDOW_TICKS
-    applied: int = 0
     verified: int = 0
     latencies: list[int] = field(default_factory=list)  # ticks, one per detected push
     alarms: int = 0  # hold-watch alarms (design.md §5.7), pushed or not
@@ -51,7 +50,6 @@ class DetectionLog:
 
     def pushed(self, tick: int) -> None:
         """A push was applied at the end of ``tick``."""
-        self.applied += 1
         push = OpenPush(tick)
         self._open.append(push)
         self._all.append(push)
@@ -100,7 +98,7 @@ class DetectionLog:
             self._close(push)
         self._open = []
         return {
-            "pushes_applied": self.applied,
+            "pushes_applied": len(self._all),
             "pushes_verified": self.verified,
             "pushes_detected": len(self.latencies),
             "detect_ticks_mean": (
