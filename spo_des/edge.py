@@ -337,7 +337,8 @@ class EdgeNode:
         slides on for several ticks, and asking again on each would only abandon the
         replies that describe where it comes to rest; so after an alarm the reference
         follows the world, tick by tick, until one tick stays inside the tube around
-        the last, and the watch is armed again from there.
+        the last, and the watch is armed again from there. Each of those ticks that leaves
+        it is still a check that missed, for push detection (§5.6), but no new alarm.
         """
         watch = self.hold_watch
         if watch is None or self._rest_holds < REST_HOLDS:
@@ -349,6 +350,8 @@ class EdgeNode:
         moved = not watch.within(watch.error(observation, reference))
         if self._settling:
             self._settling = moved
+            if moved:  # still moving: a check that missed, but no new alarm
+                self.state.detection.checked(self.state.ticks, verified=True, miss=True)
         elif moved:
             self.desk.outstanding.supersede()
             self.state.detection.alarm(self.state.ticks)

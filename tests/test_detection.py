@@ -140,6 +140,24 @@ def test_the_hold_watch_catches_a_push_during_a_hold_and_asks_again_at_once():
     assert rows[True]["pred_stale"] > rows[False]["pred_stale"]  # the abandoned reply
 
 
+def test_a_second_push_while_the_first_ones_object_slides_is_detected_without_a_new_alarm():
+    """After an alarm the watch follows the sliding ring (design.md §5.7); a second push
+    two ticks after the first lands while it slides, and the watch's next check, which
+    misses, detects it too: one alarm, both pushes detected at latency 1."""
+    from spo_des.study import Calibrator
+
+    document = _held_push(True)
+    first = document["events"][0]
+    document["events"] = [first, {**first, "at_s": 0.54, "impulse_ns": [0, 0.04, 0]}]
+    scn = scenario(document)
+    result = run(scn, "nftc", weights=Calibrator()(scn))
+    row = result.row
+    assert row["pushes_applied"] == 2
+    assert row["pushes_detected"] == 2 and row["detect_ticks_mean"] == 1.0
+    sent = result.ticks.to_pandas().set_index("tick")["request_sent"]
+    assert sent[26] and not sent[28]  # the first push's alarm asked again; the second did not
+
+
 def test_the_hold_watch_reads_the_residual_tubes_nominal_w():
     """A residual tube has rows for chunks that start from a hold (design.md §3.10); the
     hold watch uses its nominal W, in the tube's own auto ε, and still catches the push."""
