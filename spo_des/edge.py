@@ -22,9 +22,12 @@ from spo_des.strategies.base import Counters, Decision, RequestSpec, Strategy
 from spo_des.trace import TickTrace
 from spo_des.verifier import Verifier
 
-#: Held ticks commanding the arm to rest after which the edge counts its world at rest:
-#: the hold watch's reference (design.md §5.7) and the rest anchor (§3.11).
+#: Held ticks commanding the arm to rest after which the edge counts its world at rest
+#: for the rest anchor (design.md §3.11).
 REST_HOLDS = 2
+#: Held ticks commanding the arm to rest after which the hold watch takes its reference
+#: (§5.7): the velocity servo stops the arm within the first.
+WATCH_HOLDS = 1
 
 
 class Outstanding:
@@ -341,7 +344,7 @@ class EdgeNode:
         it is still a check that missed, for push detection (§5.6), but no new alarm.
         """
         watch = self.hold_watch
-        if watch is None or self._rest_holds < REST_HOLDS:
+        if watch is None or self._rest_holds < WATCH_HOLDS:
             self._reference, self._settling = None, False
             return
         reference, self._reference = self._reference, observation

@@ -48,11 +48,12 @@ class Calibrator:
     def __init__(self) -> None:
         self._cache: dict[tuple[Any, ...], np.ndarray | TubeWeights] = {}
         self._epsilon: dict[tuple[Any, ...], float] = {}
+        self._watch: dict[tuple[Any, ...], float] = {}  # the hold watch's radius (§5.7)
 
     def __call__(self, scenario: Any) -> np.ndarray | TubeWeights:
         key = _calibration_key(scenario)
         if key not in self._cache and scenario.edge.calibration.kind == "residual":
-            self._cache[key], self._epsilon[key] = _residual_tube(scenario)
+            self._cache[key], self._epsilon[key], self._watch[key] = _residual_tube(scenario)
         if key not in self._cache and scenario.model.kind == "learned":
             # A learned model's tube is calibrated on its own training data (design.md §3.4),
             # stored in the checkpoint by `spo-des train`.
@@ -65,12 +66,25 @@ class Calibrator:
         return self._cache[key]
 
     def resolve(self, scenario: Any) -> Any:
-        """``scenario`` with ``epsilon_base: auto`` replaced by the calibrated number."""
+        """``scenario`` with ``epsilon_base: auto`` replaced by the calibrated number.
+
+        The hold watch's radius, when not set, is then the tube's χ² ε whatever rule the
+        chunks' ε follows (design.md §5.7): the watch compares two observations of a
+        world at rest, not a prediction with the world.
+        """
         if not scenario.edge.epsilon_auto:
             return scenario
         self(scenario)
-        epsilon = self._epsilon[_calibration_key(scenario)]
-        edge = dataclasses.replace(scenario.edge, epsilon_base=epsilon, epsilon_auto=False)
+        key = _calibration_key(scenario)
+        edge = dataclasses.replace(
+            scenario.edge, epsilon_base=self._epsilon[key], epsilon_auto=False
+        )
+        if (
+            edge.hold_watch
+            and edge.hold_watch_epsilon is None
+            and self._watch[key] != edge.epsilon_base
+        ):
+            edge = dataclasses.replace(edge, hold_watch_epsilon=self._watch[key])
         return dataclasses.replace(scenario, edge=edge)
 
 
@@ -110,10 +124,11 @@ def _state_tube(scenario: Any) -> np.ndarray:
     ).weights
 
 
-def _residual_tube(scenario: Any) -> tuple[np.ndarray | TubeWeights, float]:
+def _residual_tube(scenario: Any) -> tuple[np.ndarray | TubeWeights, float, float]:
     """W of the cloud models' residuals (the oracle's, or a learned checkpoint's, on its
-    own policy's actions) and the ε ``calibration.epsilon_rule`` reads from them; with
-    ``calibration.hold_share`` > 0 also the rows of chunks that start from a hold (§3.10)."""
+    own policy's actions), the ε ``calibration.epsilon_rule`` reads from them and their
+    χ² ε (the hold watch's, §5.7); with ``calibration.hold_share`` > 0 also the rows of
+    chunks that start from a hold (§3.10)."""
     from spo_des.models.hold_starts import HoldStarts
     from spo_des.models.residual import calibrate_residual, nominal_drift
     from spo_des.safe_stop import make_safe_stop
@@ -142,7 +157,8 @@ def _residual_tube(scenario: Any) -> tuple[np.ndarray | TubeWeights, float]:
     )
     epsilon = tube.epsilon(cal.epsilon_rule, cal.alpha)
     rows = tube.hold_rows(cal.epsilon_rule, cal.alpha)
-    return (tube.weights if rows is None else TubeWeights(tube.weights, rows)), epsilon
+    weights = tube.weights if rows is None else TubeWeights(tube.weights, rows)
+    return weights, epsilon, tube.epsilon("chi2", cal.alpha)
 
 
 def _checkpoint(scenario: Any) -> str:

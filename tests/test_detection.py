@@ -158,6 +158,26 @@ def test_a_second_push_while_the_first_ones_object_slides_is_detected_without_a_
     assert sent[26] and not sent[28]  # the first push's alarm asked again; the second did not
 
 
+def test_a_push_on_the_tick_that_empties_the_cache_is_caught_within_the_window():
+    """The watch takes its reference after one held tick (design.md §5.7), so a push
+    landing as the robot runs its last cached action is checked by the third tick."""
+    from spo_des.study import Calibrator
+
+    document = _held_push(True)
+    document["control"]["time_limit_s"] = 3.0
+    document["events"] = []
+    scn = scenario(document)
+    weights = Calibrator()(scn)
+    executed = run(scn, "nftc", weights=weights).ticks.to_pandas()["executed"].to_numpy()
+    last = int(np.flatnonzero(executed[:-1] & ~executed[1:])[0])  # the first chunk's end
+    assert executed[last] and not executed[last + 1 : last + 4].any()
+    push = {"at_s": last * 0.02, "kind": "push", "target": "ring", "impulse_ns": [0.04, 0, 0]}
+    document["events"] = [push]
+    row = run(scenario(document), "nftc", weights=weights).row
+    assert row["pushes_applied"] == 1 and row["pushes_detected"] == 1
+    assert row["detect_ticks_mean"] <= DETECTION_WINDOW_TICKS
+
+
 def test_the_hold_watch_reads_the_residual_tubes_nominal_w():
     """A residual tube has rows for chunks that start from a hold (design.md §3.10); the
     hold watch uses its nominal W, in the tube's own auto ε, and still catches the push."""
