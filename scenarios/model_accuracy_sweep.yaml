@@ -10,8 +10,8 @@
 name: model_accuracy_sweep
 description: >
   insert_onto_square_peg at 50 Hz, RTT 150 ms +- 30 ms (netem uniform jitter, 75 ms +- 15
-  ms each way), the paper's edge drift, the residual tube with epsilon_base auto (7.90
-  here); the oracle's predicted states carry a random-walk error of 0 to 16 W units per
+  ms each way), the paper's edge drift, the residual tube with epsilon_base auto by the chi2 rule
+  (7.85 here); the oracle's predicted states carry a random-walk error of 0 to 16 W units per
   world-model step (0 to 2 epsilon); blocking, NFTC (K=10), SPO and pipelined SPO.
 task: insert_onto_square_peg
 
@@ -33,8 +33,10 @@ model:
     growth: random_walk
 
 edge:
-  epsilon_base: auto   # sqrt(χ²_{d, 0.99}) of the residual tube: 7.90 on this task and drift
-  calibration: {kind: residual}
+  # sqrt(χ²_{d, 0.99}) of the residual tube: 7.85 on this task and drift, the radius the
+  # error sizes below are fractions of (the default conformal rule gives 12.6 here)
+  epsilon_base: auto
+  calibration: {kind: residual, epsilon_rule: chi2}
 
 drift:                 # paper_oracle's drift
   actuation_noise_rad_s: 0.01
@@ -55,5 +57,5 @@ report:
   baselines: [blocking]
 
 sweep:
-  # In W units per world-model step; ε = 7.90, so 0, 1/8, 1/4, 3/8, 1/2, 1 and 2 ε.
+  # In W units per world-model step; ε = 7.85, so 0, 0.13, 0.25, 0.38, 0.51, 1.02, 2.04 ε.
   model.prediction_noise.size: [0, 1, 2, 3, 4, 8, 16]

@@ -1,6 +1,7 @@
 """The physical ε-tube: deviation in metres, the residual tube's W, and ``epsilon_base: auto``."""
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -111,7 +112,7 @@ def _auto_and_by_hand(**calibration):
 
 
 def test_auto_epsilon_is_the_chi2_quantile_of_the_effective_dimension():
-    weights, resolved, tube = _auto_and_by_hand()
+    weights, resolved, tube = _auto_and_by_hand(epsilon_rule="chi2")
     np.testing.assert_array_equal(weights, tube.weights)
     d = float(np.sum(tube.variance * tube.weights))
     assert resolved.edge.epsilon_base == pytest.approx(math.sqrt(chi2.ppf(0.95, d)), rel=1e-12)
@@ -132,13 +133,33 @@ def test_the_conformal_epsilon_is_the_ranked_calibration_error():
 
 
 def test_auto_epsilon_by_the_conformal_rule_reads_the_calibration_chunks_errors():
-    weights, resolved, tube = _auto_and_by_hand(epsilon_rule="conformal")
+    weights, resolved, tube = _auto_and_by_hand()  # conformal is the default rule
+    assert resolved.edge.calibration.epsilon_rule == "conformal"
     np.testing.assert_array_equal(weights, tube.weights)
     errors = np.sort(tube.errors())
     rank = math.ceil((errors.size + 1) * 0.95)
     assert resolved.edge.epsilon_base == errors[min(rank, errors.size) - 1]
     # About 95% of the calibration errors lie inside it, whatever their distribution.
     assert np.mean(errors <= resolved.edge.epsilon_base) >= 0.95
+
+
+def test_the_hold_watch_keeps_the_chi2_radius_when_the_chunks_take_the_conformal_one():
+    """The watch compares two observations of a world at rest (design.md §5.7): its
+    radius is the tube's χ² ε under either rule, unless the scenario sets one."""
+    calibration = {"kind": "residual", "episodes": 1, "horizon": 5, "alpha": 0.05,
+                   "hold_share": 0}  # fmt: skip
+    calibrator = Calibrator()
+
+    def resolved(rule: str, **edge: Any) -> Any:
+        document = _document(epsilon_base="auto", hold_watch=True,
+                             calibration={**calibration, "epsilon_rule": rule}, **edge)  # fmt: skip
+        return calibrator.resolve(parse_scenario(document, source="<test>", base_dir=ROOT)).edge
+
+    chi2_edge, conformal_edge = resolved("chi2"), resolved("conformal")
+    assert chi2_edge.hold_watch_epsilon is None  # the tube's own ε, which is the χ² one
+    assert conformal_edge.epsilon_base != chi2_edge.epsilon_base
+    assert conformal_edge.hold_watch_epsilon == chi2_edge.epsilon_base
+    assert resolved("conformal", hold_watch_epsilon=3.0).hold_watch_epsilon == 3.0
 
 
 def test_the_epsilon_rule_is_checked():

@@ -133,9 +133,10 @@ class CalibrationConfig:
     kind: str = "state"  # state: W from expert states (the paper's); residual: from errors
     alpha: float = 0.01  # residual + epsilon_base auto: nominal miss chance per check
     horizon: int = 10  # residual: steps per calibration chunk
-    #: residual + epsilon_base auto: chi2, sqrt(χ²_{d, 1−α}); conformal, the (1−α)
-    #: conformal quantile of the calibration chunks' own e.
-    epsilon_rule: str = "chi2"
+    #: residual + epsilon_base auto: conformal, the (1−α) conformal quantile of the
+    #: calibration chunks' own e (the default: their e² is heavier-tailed than χ²_d,
+    #: docs/strategies.md); chi2, sqrt(χ²_{d, 1−α}).
+    epsilon_rule: str = "conformal"
     #: residual: the share of calibration chunks that start from a hold, and how many
     #: ticks the edge holds before such a chunk's first check, drawn uniformly in
     #: [hold_ticks_min, hold_ticks_max] (design.md §3.10); 0 calibrates no hold starts.
@@ -287,7 +288,7 @@ def _parse_calibration(fields: Fields) -> CalibrationConfig:
         kind=fields.string("kind", "state", choices=CALIBRATION_KINDS),
         alpha=fields.number("alpha", 0.01, min=0, max=0.5, min_exclusive=True),
         horizon=fields.integer("horizon", 10, min=2, max=1000),
-        epsilon_rule=fields.string("epsilon_rule", "chi2", choices=EPSILON_RULES),
+        epsilon_rule=fields.string("epsilon_rule", "conformal", choices=EPSILON_RULES),
         hold_share=fields.number("hold_share", HOLD_SHARE, min=0, max=HOLD_SHARE_MAX),
         hold_ticks_min=fields.integer("hold_ticks_min", HOLD_TICKS[0], min=1, max=10_000),
         hold_ticks_max=fields.integer("hold_ticks_max", HOLD_TICKS[1], min=1, max=10_000),
