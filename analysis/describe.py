@@ -110,14 +110,34 @@ def describe_strategies(strategies: object) -> list[str]:
 
 
 def _epsilon(scenario: dict[str, Any], used: Sequence[float]) -> str:
-    """ε_base as configured, or the calibrated value(s) the episodes report."""
+    """ε_base as configured, the calibrated value(s) the episodes report, and, for an
+    ``auto`` ε, what the number promises (design.md §3.4)."""
     configured = pick(scenario, "edge.epsilon_base")
-    if configured is not None:
-        return show(configured)
     values = sorted({round(float(v), 6) for v in used if v == v})
-    if not values:
-        return DASH
-    return "calibrated: " + ", ".join(f"{v:g}" for v in values)
+    ran = ", ".join(f"{v:g}" for v in values)
+    if configured == "auto":
+        return f"auto = {ran or DASH} ({_auto_meaning(scenario)})"
+    if configured is not None:
+        if values and values != [round(float(configured), 6)]:
+            return f"{show(configured)} in the file; the episodes ran at {ran}"
+        return show(configured)
+    return "calibrated: " + ran if values else DASH
+
+
+def _auto_meaning(scenario: dict[str, Any]) -> str:
+    """What an ``auto`` ε is: the rule it was read by and the miss chance it stands for."""
+    alpha = pick(scenario, "edge.calibration.alpha")
+    share = f"{float(alpha):.0%}" if alpha is not None else "α"
+    if pick(scenario, "edge.calibration.epsilon_rule") == "chi2":
+        return (
+            f"the residual tube's sqrt(χ²) quantile at 1 − {share}: the radius a nominal "
+            f"check would leave {share} of the time if its whitened error were Gaussian; "
+            "it is heavier-tailed, so nominal checks miss more often"
+        )
+    return (
+        f"the residual tube's conformal quantile at 1 − {share}: a nominal check, with "
+        f"the scenario's own noise and no push, misses about {share} of the time"
+    )
 
 
 def _drift(drift: object) -> str:

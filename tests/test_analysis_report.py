@@ -287,3 +287,25 @@ def test_a_run_with_nothing_but_failures_is_still_reported(tmp_path: Path) -> No
     assert "- Task: —" in report and "- Network uplink: —" in report
     assert "| `spo` | 0 | — | — | — | — | — |" in report
     assert len(list((out / "figures").glob("*.png"))) == 7
+
+
+def test_the_report_says_what_an_automatic_epsilon_is_and_the_epsilons_the_episodes_ran_at():
+    from spo_des.analysis.describe import describe_scenario
+
+    def edge_line(edge: dict, used: list[float]) -> str:
+        (line,) = [x for x in describe_scenario({"edge": edge}, {}, used) if x.startswith("Edge")]
+        return line
+
+    conformal = {
+        "epsilon_base": "auto",
+        "calibration": {"alpha": 0.01, "epsilon_rule": "conformal"},
+    }
+    line = edge_line(conformal, [11.5, 11.5])
+    assert "ε_base auto = 11.5 (the residual tube's conformal quantile at 1 − 1%" in line
+    assert "misses about 1% of the time" in line
+    chi2 = {"epsilon_base": "auto", "calibration": {"alpha": 0.05, "epsilon_rule": "chi2"}}
+    assert "sqrt(χ²) quantile at 1 − 5%" in edge_line(chi2, [7.25])
+    assert "ε_base 20 in the file; the episodes ran at 7.25, 20," in edge_line(
+        {"epsilon_base": 20}, [20.0, 7.25]
+    )
+    assert edge_line({"epsilon_base": 20}, [20.0]).startswith("Edge: ε_base 20, verify")
