@@ -8,7 +8,8 @@ only caller of stepSimulation, for the edge world and the oracle's replica): the
 physics a physics-only loop making the same calls on the same states would cost.
 Overhead = (episode wall − physics) / physics; the expert's own time (the oracle
 policy, queried on every predicted state, a model cost rather than the kernel's) and
-the robot's other PyBullet work are shown apart.
+the robot's other PyBullet work are shown apart, and the kernel's share of the wall is
+what is left: wall − physics − expert − robot, over the wall.
 (c) A sweep of whole episodes runs on one and on two local worker processes, as
 ``spo-des run --jobs N`` runs it: episodes per second, the start-up before the first
 episode returns, and the speedup. (d) The peak resident memory of any worker process.
@@ -75,7 +76,7 @@ SWEEP_OVERRIDES = [
 ]  # 24 episodes
 #: ceiling_share: the sweep's 2-worker speedup as a share of the machine ceiling
 #: measured in the same run (two bare stepping loops against one).
-TARGETS = {"overhead": 0.15, "ceiling_share": 0.9, "rss_mb": 500.0}
+TARGETS = {"overhead": 0.15, "kernel": 0.10, "ceiling_share": 0.9, "rss_mb": 500.0}
 
 
 class Stopwatch:
@@ -195,7 +196,7 @@ def bench_strategy(scenario: Any, weights: Any, label: str, kind: str) -> dict[s
         "expert_s": expert,
         "robot_s": robot_s,
         "overhead": (wall - physics_s) / physics_s,
-        "kernel": (wall - physics_s - expert - robot_s) / physics_s,
+        "kernel": (wall - physics_s - expert - robot_s) / wall,
     }
 
 
@@ -325,8 +326,9 @@ def _print_strategies(scenario: Any, weights: Any) -> list[float]:
         "  overhead = (wall − physics)/physics, target ≤ "
         f"{TARGETS['overhead']:.0%}; robot = World calls other than stepSimulation (state"
         " reads and resets, motor commands, contact queries, task evaluation); kernel ="
-        " (wall − physics − expert − robot)/physics: the event loop, network, cloud, edge,"
-        " strategies and trace"
+        " (wall − physics − expert − robot)/wall: the event loop, network, cloud, edge,"
+        f" strategies and trace, target ≤ {TARGETS['kernel']:.0%}; RTF target ≥ 50× for"
+        " blocking and t1sc, ≥ 30× for spo"
     )
     return kernels
 
