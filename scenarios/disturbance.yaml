@@ -14,7 +14,7 @@ description: >
   the paper's edge drift, Poisson pushes on the task's movable objects (1 per second,
   random horizontal direction) of 0.004, 0.015 and 0.04 N s (5, 19 and 50 cm/s on the
   80 g ring), NFTC and SPO under the state tube (epsilon 20) and the residual tube
-  (epsilon auto, by the conformal rule); the first 15 s of each episode.
+  (epsilon auto); the first 15 s of each episode.
 task: insert_onto_square_peg   # swept below
 
 control:

@@ -49,8 +49,7 @@ edge:
   # (docs/learned_models.md) is `--set edge.epsilon_base=...` on the same file.
   # W itself comes from the checkpoint's calibration.json, not from oracle episodes.
   # The residual tube is `--set edge.calibration.kind=residual --set
-  # edge.epsilon_base=auto`; docs/learned_models.md measured it with the χ² ε
-  # (`--set edge.calibration.epsilon_rule=chi2`), the default rule being conformal. It is tight enough that a chunk's first entry can miss at
+  # edge.epsilon_base=auto`. It is tight enough that a chunk's first entry can miss at
   # one rest for ever (a livelock, design.md §3.11); the rest anchor below frees it:
   # without it, 3 of spo's 10 episodes livelocked (docs/learned_models.md).
   epsilon_base: 20

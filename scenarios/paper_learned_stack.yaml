@@ -50,8 +50,7 @@ edge:
   # (docs/learned_models.md) is `--set edge.epsilon_base=...` on the same file.
   # W itself comes from the checkpoint's calibration.json, not from oracle episodes.
   # The residual tube is `--set edge.calibration.kind=residual --set
-  # edge.epsilon_base=auto`; docs/learned_models.md measured it with the χ² ε
-  # (`--set edge.calibration.epsilon_rule=chi2`), the default rule being conformal.
+  # edge.epsilon_base=auto`.
   epsilon_base: 20
   verify_alignment: pre
   # After two refuted rests in a row the next chunk starts where the robot rests

@@ -269,7 +269,7 @@ def _build_robot(env, scenario, key, weights, streams, task, world, hold, shared
         robot=robot,
         rest=control.quiescence if control.quiescence.skip_holds else None,
         hold_watch=_hold_watch(edge_cfg, weights, epsilon, task),
-        rest_anchor_after=edge_cfg.rest_anchor_after,
+        rest_anchor_after=edge_cfg.anchor_after,
     )
     return RobotRun(
         robot, edge, desk, state, cache, counters, accounting, trace, outages, links, epsilon

@@ -50,3 +50,19 @@ def test_with_the_anchor_the_same_episode_succeeds_and_its_checks_pass(episodes)
     assert on["hits"] / (on["hits"] + on["misses"]) > 0.9
     assert on["misses"] * 5 < off["misses"]
     assert np.isfinite(on["e_max"])
+
+
+def test_the_anchor_is_on_by_default_under_the_residual_tube_and_off_under_the_state_tube():
+    from spo_des.scenario import parse_scenario
+
+    document = {
+        "task": "stack_blocks",
+        "network": {"rtt_ms": 20},
+        "strategies": {"spo": {}},
+        "sweep": {"edge.calibration.kind": ["state", "residual"]},
+    }
+    points = parse_scenario(document, source="<test>", base_dir=ROOT).points()
+    assert [p.scenario.edge.anchor_after for p in points] == [0, 2]
+    document["edge"] = {"rest_anchor_after": 0}
+    points = parse_scenario(document, source="<test>", base_dir=ROOT).points()
+    assert [p.scenario.edge.anchor_after for p in points] == [0, 0]  # as the file says

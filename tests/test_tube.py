@@ -112,7 +112,8 @@ def _auto_and_by_hand(**calibration):
 
 
 def test_auto_epsilon_is_the_chi2_quantile_of_the_effective_dimension():
-    weights, resolved, tube = _auto_and_by_hand(epsilon_rule="chi2")
+    weights, resolved, tube = _auto_and_by_hand()  # chi2 is the default rule
+    assert resolved.edge.calibration.epsilon_rule == "chi2"
     np.testing.assert_array_equal(weights, tube.weights)
     d = float(np.sum(tube.variance * tube.weights))
     assert resolved.edge.epsilon_base == pytest.approx(math.sqrt(chi2.ppf(0.95, d)), rel=1e-12)
@@ -133,8 +134,7 @@ def test_the_conformal_epsilon_is_the_ranked_calibration_error():
 
 
 def test_auto_epsilon_by_the_conformal_rule_reads_the_calibration_chunks_errors():
-    weights, resolved, tube = _auto_and_by_hand()  # conformal is the default rule
-    assert resolved.edge.calibration.epsilon_rule == "conformal"
+    weights, resolved, tube = _auto_and_by_hand(epsilon_rule="conformal")
     np.testing.assert_array_equal(weights, tube.weights)
     errors = np.sort(tube.errors())
     rank = math.ceil((errors.size + 1) * 0.95)

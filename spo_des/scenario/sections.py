@@ -133,10 +133,10 @@ class CalibrationConfig:
     kind: str = "state"  # state: W from expert states (the paper's); residual: from errors
     alpha: float = 0.01  # residual + epsilon_base auto: nominal miss chance per check
     horizon: int = 10  # residual: steps per calibration chunk
-    #: residual + epsilon_base auto: conformal, the (1−α) conformal quantile of the
-    #: calibration chunks' own e (the default: their e² is heavier-tailed than χ²_d,
-    #: docs/strategies.md); chi2, sqrt(χ²_{d, 1−α}).
-    epsilon_rule: str = "conformal"
+    #: residual + epsilon_base auto: chi2, sqrt(χ²_{d, 1−α}); conformal, the (1−α)
+    #: conformal quantile of the calibration chunks' own e (their e² is heavier-tailed
+    #: than χ²_d, but the wider ε lets a drag through: docs/strategies.md).
+    epsilon_rule: str = "chi2"
     #: residual: the share of calibration chunks that start from a hold, and how many
     #: ticks the edge holds before such a chunk's first check, drawn uniformly in
     #: [hold_ticks_min, hold_ticks_max] (design.md §3.10); 0 calibrates no hold starts.
@@ -166,8 +166,15 @@ class EdgeConfig:
     hold_watch: bool = False
     hold_watch_epsilon: float | None = None  # that check's radius; None: epsilon_base
     #: After this many refuted rests in a row, the next chunk starts where the robot rests
-    #: (design.md §3.11); 0: never.
-    rest_anchor_after: int = 0
+    #: (design.md §3.11); 0: never; None: by the tube's kind (``anchor_after``).
+    rest_anchor_after: int | None = None
+
+    @property
+    def anchor_after(self) -> int:
+        """``rest_anchor_after`` as set, or the tube kind's default (``rest_anchor_default``)."""
+        if self.rest_anchor_after is not None:
+            return self.rest_anchor_after
+        return rest_anchor_default(self.calibration.kind)
 
 
 @dataclass(frozen=True)
@@ -288,7 +295,7 @@ def _parse_calibration(fields: Fields) -> CalibrationConfig:
         kind=fields.string("kind", "state", choices=CALIBRATION_KINDS),
         alpha=fields.number("alpha", 0.01, min=0, max=0.5, min_exclusive=True),
         horizon=fields.integer("horizon", 10, min=2, max=1000),
-        epsilon_rule=fields.string("epsilon_rule", "conformal", choices=EPSILON_RULES),
+        epsilon_rule=fields.string("epsilon_rule", "chi2", choices=EPSILON_RULES),
         hold_share=fields.number("hold_share", HOLD_SHARE, min=0, max=HOLD_SHARE_MAX),
         hold_ticks_min=fields.integer("hold_ticks_min", HOLD_TICKS[0], min=1, max=10_000),
         hold_ticks_max=fields.integer("hold_ticks_max", HOLD_TICKS[1], min=1, max=10_000),
@@ -331,10 +338,17 @@ def parse_edge(fields: Fields) -> EdgeConfig:
         safe_stop_limits=_parse_safe_stop_limits(fields.mapping("safe_stop_limits")),
         hold_watch=fields.boolean("hold_watch", False),
         hold_watch_epsilon=_positive_or_none(fields, "hold_watch_epsilon"),
-        rest_anchor_after=fields.integer("rest_anchor_after", 0, min=0),
+        rest_anchor_after=fields.optional_integer("rest_anchor_after", min=0),
     )
     fields.finish()
     return config
+
+
+def rest_anchor_default(kind: str) -> int:
+    """``rest_anchor_after`` when a scenario does not set it (design.md §3.11): 2 under the
+    residual tube, tight enough to refute a rest for ever without it; 0 (off) under the
+    paper's state tube, whose results keep the paper's reading."""
+    return 2 if kind == "residual" else 0
 
 
 def _positive_or_none(fields: Fields, name: str) -> float | None:

@@ -101,6 +101,14 @@ class Fields:
             return None
         return check_number(value, self.child(name), min=min, max=max)
 
+    def optional_integer(
+        self, name: str, *, min: int | None = None, max: int | None = None
+    ) -> int | None:
+        value = self.value(name, None)
+        if value is None:
+            return None
+        return check_integer(value, self.child(name), min=min, max=max)
+
     def integer(
         self, name: str, default: int = _MISSING, *, min: int | None = None, max: int | None = None
     ) -> int:
