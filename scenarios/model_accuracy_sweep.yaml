@@ -34,7 +34,7 @@ model:
 
 edge:
   # sqrt(χ²_{d, 0.99}) of the residual tube: 7.85 on this task and drift, the radius the
-  # error sizes below are fractions of (the default conformal rule gives 12.6 here)
+  # error sizes below are fractions of (the conformal rule would give 11.3 here)
   epsilon_base: auto
   calibration: {kind: residual, epsilon_rule: chi2}
 
