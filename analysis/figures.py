@@ -63,8 +63,9 @@ def metric_figure(
     ax.set_xlabel("strategy")
     ax.set_ylabel(_label(column))
     ax.set_title(f"{METRIC_BY_COLUMN[column].title.capitalize()} per strategy (mean, 95% CI)")
-    if len(points) > 1:
-        ax.legend(title="sweep point", fontsize="small")
+    if len(points) > 1:  # many points: beside the axes, in columns of at most 12
+        place = {"loc": "center left", "bbox_to_anchor": (1.0, 0.5)} if len(points) > 6 else {}
+        ax.legend(title="sweep point", fontsize="small", ncols=-(-len(points) // 12), **place)
     return fig
 
 
@@ -113,6 +114,10 @@ def sweep_axis(results: Results) -> tuple[str, dict[int, float], bool]:
     return "sweep point", {p: float(p) for p in results.points}, False
 
 
+#: Sweep point labels up to this long name the sweep figure's ticks; longer ones are
+#: numbered, and the caption says which number is which (``sweep_key``).
+TICK_LABEL_CHARS = 24
+
 #: The sweep figure's nine panels (the deviations in metres are in the tables).
 SWEPT = [
     "sim_time_s", "idle_s", "hit_rate", "mean_K", "pred_discarded", "e_max",
@@ -139,13 +144,34 @@ def sweep_figure(table: pd.DataFrame, results: Results, colours: dict[str, Any])
             ax.fill_between(own["x"], own["ci_low"], own["ci_high"], color=colour, alpha=0.18, lw=0)
         ax.set_ylabel(_label(column) if column in METRIC_BY_COLUMN else "success rate")
     if not numeric:
-        axes[-1].set_xticks(list(xs.values()), [results.point_label(p) for p in xs])
+        names = point_names(results)
+        numbered = bool(sweep_key(results))
+        turn = {"fontsize": "x-small" if len(xs) > 12 else "small"} if numbered else {
+            "rotation": 30, "ha": "right"}  # fmt: skip
+        axes[-1].set_xticks(list(xs.values()), [names[p] for p in xs], **turn)
     for ax in axes[-3:]:
         ax.set_xlabel(name)
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside upper right", ncols=len(labels), fontsize="small")
     fig.suptitle(f"Metrics against {name} (mean, 95% CI)", fontweight="bold")
     return fig
+
+
+def point_names(results: Results) -> dict[int, str]:
+    """Each sweep point's name in a figure's ticks or legend: its label, or its number
+    when some label is longer than ``TICK_LABEL_CHARS`` (``sweep_key`` says which is which)."""
+    labels = {p: results.point_label(p) for p in results.points}
+    if max(map(len, labels.values()), default=0) <= TICK_LABEL_CHARS:
+        return labels
+    return {p: str(p) for p in labels}
+
+
+def sweep_key(results: Results) -> str:
+    """For a caption: what the numbered sweep points stand for; empty when they are named."""
+    names = point_names(results)
+    if all(name == results.point_label(p) for p, name in names.items()):
+        return ""
+    return " Sweep points: " + "; ".join(f"{p}: {results.point_label(p)}" for p in names) + "."
 
 
 def success_as_metric(success: pd.DataFrame) -> pd.DataFrame:
@@ -222,21 +248,22 @@ def _estimate_plan(
 ) -> Plan:
     """Figures from the estimate tables (every sweep point)."""
     strategies = results.strategies
-    labels = {p: results.point_label(p) for p in results.points}
+    labels = point_names(results)
+    key = sweep_key(results)
     point = results.points[0]
-    where = f" (sweep point {labels[point]})" if len(results.points) > 1 else ""
+    where = f" (sweep point {results.point_label(point)})" if len(results.points) > 1 else ""
     plan: Plan = [
-        ("idle", "Idle time per strategy.",
+        ("idle", f"Idle time per strategy.{key}",
          lambda: metric_figure(table, "idle_s", strategies, labels, colours)),
-        ("discarded", "Discarded predicted steps per strategy.",
+        ("discarded", f"Discarded predicted steps per strategy.{key}",
          lambda: metric_figure(table, "pred_discarded", strategies, labels, colours)),
         ("tradeoff", f"Idle time against discarded predictions{where}.",
          lambda: tradeoff_figure(table, point, strategies, colours)),
     ]  # fmt: skip
     if len(results.points) > 1:
         both = pd.concat([table, success_as_metric(success)], ignore_index=True)
-        plan.append(("sweep", "Every metric across the sweep, one line per strategy.",
-                     lambda: sweep_figure(both, results, colours)))  # fmt: skip
+        caption = f"Every metric across the sweep, one line per strategy.{key}"
+        plan.append(("sweep", caption, lambda: sweep_figure(both, results, colours)))
     name, sizes, numeric = sweep_axis(results)
     if name == accuracy.NOISE_PATH and numeric:
         plan.append(("model_accuracy", _accuracy_caption(results),

@@ -309,3 +309,33 @@ def test_the_report_says_what_an_automatic_epsilon_is_and_the_epsilons_the_episo
         {"epsilon_base": 20}, [20.0, 7.25]
     )
     assert edge_line({"epsilon_base": 20}, [20.0]).startswith("Edge: ε_base 20, verify")
+
+
+def test_sweep_points_with_long_labels_are_numbered_in_the_figures_and_keyed_in_captions(
+    tmp_path: Path,
+) -> None:
+    """Two-key labels too long for a tick are numbered; the caption says which is which."""
+    from spo_des.analysis.figures import point_names, sweep_key
+
+    run = build_run(tmp_path, points=2)
+    assert point_names(load(run)) == {
+        0: f"network.rtt_ms={RTT_MS[0]}",
+        1: f"network.rtt_ms={RTT_MS[1]}",
+    }
+    assert sweep_key(load(run)) == ""
+    manifest = json.loads((run / "manifest.json").read_text(encoding="utf-8"))
+    long = [f"task=put_groceries_in_cupboard, network.rtt_ms={ms}" for ms in RTT_MS[:2]]
+    for entry, label in zip(manifest["points"], long, strict=True):
+        entry["label"] = label
+        entry["values"] = {
+            "task": "put_groceries_in_cupboard",
+            "network.rtt_ms": RTT_MS[entry["index"]],
+        }
+    (run / "manifest.json").write_text(json.dumps(manifest), encoding="utf-8")
+    results = load(run)
+    assert point_names(results) == {0: "0", 1: "1"}
+    assert sweep_key(results) == f" Sweep points: 0: {long[0]}; 1: {long[1]}."
+    write_report(run)
+    assert f"Sweep points: 0: {long[0]}; 1: {long[1]}." in (run / "report" / "report.md").read_text(
+        encoding="utf-8"
+    )
