@@ -96,18 +96,14 @@ class Fields:
     def optional_number(
         self, name: str, *, min: float | None = None, max: float | None = None
     ) -> float | None:
-        value = self.value(name, None)
-        if value is None:
-            return None
-        return check_number(value, self.child(name), min=min, max=max)
+        """``number`` when the field is given; None when it is absent or null."""
+        return None if self.value(name, None) is None else self.number(name, min=min, max=max)
 
     def optional_integer(
         self, name: str, *, min: int | None = None, max: int | None = None
     ) -> int | None:
-        value = self.value(name, None)
-        if value is None:
-            return None
-        return check_integer(value, self.child(name), min=min, max=max)
+        """``integer`` when the field is given; None when it is absent or null."""
+        return None if self.value(name, None) is None else self.integer(name, min=min, max=max)
 
     def integer(
         self, name: str, default: int = _MISSING, *, min: int | None = None, max: int | None = None
@@ -128,10 +124,8 @@ class Fields:
         return check_string(value, self.child(name), choices=choices)
 
     def optional_string(self, name: str) -> str | None:
-        value = self.value(name, None)
-        if value is None:
-            return None
-        return check_string(value, self.child(name))
+        """``string`` when the field is given; None when it is absent or null."""
+        return None if self.value(name, None) is None else self.string(name)
 
     def mapping(self, name: str) -> Fields:
         """A nested section (an absent one reads as empty)."""
