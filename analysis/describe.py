@@ -128,7 +128,7 @@ def _auto_meaning(scenario: dict[str, Any]) -> str:
     """What an ``auto`` ε is: the rule it was read by and the miss chance it stands for."""
     alpha = pick(scenario, "edge.calibration.alpha")
     share = f"{float(alpha):.0%}" if alpha is not None else "α"
-    if pick(scenario, "edge.calibration.epsilon_rule") == "chi2":
+    if pick(scenario, "edge.calibration.epsilon_rule") != "conformal":  # chi2, the default
         return (
             f"the residual tube's sqrt(χ²) quantile at 1 − {share}: the radius a nominal "
             f"check would leave {share} of the time if its whitened error were Gaussian; "

@@ -305,6 +305,8 @@ def test_the_report_says_what_an_automatic_epsilon_is_and_the_epsilons_the_episo
     assert "misses about 1% of the time" in line
     chi2 = {"epsilon_base": "auto", "calibration": {"alpha": 0.05, "epsilon_rule": "chi2"}}
     assert "sqrt(χ²) quantile at 1 − 5%" in edge_line(chi2, [7.25])
+    older = {"epsilon_base": "auto", "calibration": {"alpha": 0.01}}  # before the rule existed
+    assert "sqrt(χ²) quantile at 1 − 1%" in edge_line(older, [7.25])
     assert "ε_base 20 in the file; the episodes ran at 7.25, 20," in edge_line(
         {"epsilon_base": 20}, [20.0, 7.25]
     )
