@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from spo_des.core.messages import Chunk
 from spo_des.models.protocols import FloatArray
@@ -67,6 +68,14 @@ class AsyncThreshold(Strategy):
 
     def horizon(self) -> int:
         return self.k
+
+    @classmethod
+    def max_horizon(cls, params: Any) -> int:
+        return int(params.actions_per_chunk)
+
+    @classmethod
+    def max_queued(cls, params: Any) -> int:
+        return 0
 
     def depth(self) -> int:
         return len(self.queue)

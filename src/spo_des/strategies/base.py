@@ -13,7 +13,7 @@ from spo_des.core.messages import Chunk
 from spo_des.models.protocols import FloatArray
 from spo_des.sim.cache import EdgeCache, Entry
 from spo_des.sim.verifier import Verifier
-from spo_des.strategies.params import NoParams
+from spo_des.strategies.params import MAX_K, NoParams
 
 
 @dataclass
@@ -112,6 +112,22 @@ class Strategy(ABC):
     @abstractmethod
     def horizon(self) -> int:
         """The horizon K this strategy asks for now (recorded per tick)."""
+
+    @classmethod
+    def max_horizon(cls, params: Any) -> int:
+        """The largest horizon a request of this strategy asks for, with ``params``.
+
+        ``spo-des serve`` refuses a request above it (docs/live.md, "Security"); a
+        strategy that does not say is bounded by ``MAX_K``.
+        """
+        return MAX_K
+
+    @classmethod
+    def max_queued(cls, params: Any) -> int:
+        """The most queued actions (a prefetch's, ``RequestSpec.queued_actions``) a
+        request of this strategy carries; the live server refuses more. By default
+        as many as its largest horizon."""
+        return cls.max_horizon(params)
 
     @abstractmethod
     def decide(self, observation: FloatArray, now_us: int) -> Decision:

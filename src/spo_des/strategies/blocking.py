@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from spo_des.models.protocols import FloatArray
 from spo_des.strategies.base import Decision, RequestSpec, Strategy
 
@@ -22,6 +24,14 @@ class Blocking(Strategy):
 
     def horizon(self) -> int:
         return 1
+
+    @classmethod
+    def max_horizon(cls, params: Any) -> int:
+        return 1
+
+    @classmethod
+    def max_queued(cls, params: Any) -> int:
+        return 0
 
     def decide(self, observation: FloatArray, now_us: int) -> Decision:
         view = self.view

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from spo_des.models.protocols import FloatArray
 from spo_des.strategies.ahs import AdaptiveHorizon
@@ -46,6 +47,10 @@ class CachedStrategy(Strategy):
         """Horizon for a new request (called once per request)."""
         return self.horizon()
 
+    @classmethod
+    def max_queued(cls, params: Any) -> int:
+        return 0  # a cached strategy requests from the observation alone
+
 
 @dataclass(frozen=True)
 class FixedParams:
@@ -61,6 +66,10 @@ class FixedChunk(CachedStrategy):
     def horizon(self) -> int:
         return self.params.k
 
+    @classmethod
+    def max_horizon(cls, params: Any) -> int:
+        return int(params.k)
+
 
 class TopOneSpeculativeCache(CachedStrategy):
     """T1-SC: prefetch a single verified action."""
@@ -68,6 +77,10 @@ class TopOneSpeculativeCache(CachedStrategy):
     kind = "t1sc"
 
     def horizon(self) -> int:
+        return 1
+
+    @classmethod
+    def max_horizon(cls, params: Any) -> int:
         return 1
 
 
@@ -117,6 +130,10 @@ class SpeculativePolicyOrchestration(CachedStrategy):
 
     def horizon(self) -> int:
         return self.ahs.k
+
+    @classmethod
+    def max_horizon(cls, params: Any) -> int:
+        return int(params.k_max)
 
     def on_miss(self, error: float) -> None:
         self._miss_error = error

@@ -12,6 +12,7 @@ after its tick is dropped.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -52,6 +53,14 @@ class TemporalEnsemble(Strategy):
 
     def horizon(self) -> int:
         return self.k
+
+    @classmethod
+    def max_horizon(cls, params: Any) -> int:
+        return int(params.k)
+
+    @classmethod
+    def max_queued(cls, params: Any) -> int:
+        return 0
 
     def depth(self) -> int:
         return len(self.timeline)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -81,6 +81,14 @@ class FrozenPrefixBlend(Strategy):
 
     def horizon(self) -> int:
         return self.k
+
+    @classmethod
+    def max_horizon(cls, params: Any) -> int:
+        return int(params.k)
+
+    @classmethod
+    def max_queued(cls, params: Any) -> int:
+        return 0
 
     def delay_ticks(self) -> int:
         """``d``: as given, or the smoothed round trip in ticks (0 before any sample)."""

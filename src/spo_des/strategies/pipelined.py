@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -33,6 +33,10 @@ from spo_des.strategies.base import Decision, EdgeView, RequestSpec, Strategy
 from spo_des.strategies.params import MAX_K, ParamError, param
 
 AUTO = "auto"
+#: The live server's bound on a prefetch's queued actions, in chunks of the largest
+#: horizon: a prefetch queues about one round trip of ticks, so more than this many
+#: chunks would need a round trip four chunks long, which ``k_max: auto`` is for.
+PREFETCH_QUEUE_CHUNKS = 4
 
 
 @dataclass(frozen=True)
@@ -81,6 +85,16 @@ class PipelinedSPO(Strategy):
 
     def horizon(self) -> int:
         return self.ahs.k
+
+    @classmethod
+    def max_horizon(cls, params: Any) -> int:
+        return int(params.k_max_cap if params.k_max == AUTO else params.k_max)
+
+    @classmethod
+    def max_queued(cls, params: Any) -> int:
+        """A prefetch queues the rest of the cache, about one round trip's ticks: bounded
+        here by ``PREFETCH_QUEUE_CHUNKS`` chunks of the largest horizon (docs/live.md)."""
+        return PREFETCH_QUEUE_CHUNKS * cls.max_horizon(params)
 
     def on_reply(self, chunk: Chunk) -> None:
         self.rtt.update(chunk.delivered_us - chunk.obs_time_us)
