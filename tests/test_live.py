@@ -66,14 +66,14 @@ def test_a_request_and_a_reply_cross_the_wire_in_the_sizes_the_des_charges() -> 
     obs = rng.normal(size=31)
     request = Request(7, 120_000, rng.normal(size=31), 6, True, queued_actions=queued,
                       start_tick=42, replaceable=True, label=9, from_rest=True)  # fmt: skip
-    frame = protocol.encode_request(request)
+    frame = protocol.encode_request(request, 8)
     assert len(frame) == request.size_bytes()
     back = protocol.decode_request(frame)
     assert (back.request_id, back.obs_time_us, back.horizon, back.start_tick, back.label) == (
         7, 120_000, 6, 42, 9,
     )  # fmt: skip
     assert back.from_hold and back.rollout and back.replaceable and back.from_rest
-    plain = protocol.encode_request(Request(0, 0, obs, 1, True))
+    plain = protocol.encode_request(Request(0, 0, obs, 1, True), 8)
     assert not protocol.decode_request(plain).from_rest
     np.testing.assert_array_equal(back.observation, request.observation.astype(np.float32))
     assert back.queued_actions is not None
@@ -297,7 +297,7 @@ def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
 
         def request(request_id: int, replaceable: bool) -> bytes:
             message = Request(request_id, 0, observation, 4, False, replaceable=replaceable)
-            return protocol.encode_request(message)
+            return protocol.encode_request(message, 8)
 
         edges[0].send(request(0, replaceable=False))
         edges[1].send(request(0, replaceable=True))

@@ -18,6 +18,7 @@ EXIT_FAILURES = 1
 EXIT_INTERRUPTED = 130  # the shell's code for a process ended by Ctrl-C
 EXIT_TERMINATED = 143  # … and by SIGTERM
 SCENARIO_DIR = Path("scenarios")
+DEFAULT_BIND = "tcp://127.0.0.1:5555"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -132,7 +133,22 @@ def _parser() -> argparse.ArgumentParser:
         "serve", help="host a scenario's cloud (policy and world model) for live edges"
     )
     serve.add_argument("scenario", type=Path)
-    serve.add_argument("--bind", default="tcp://*:5555", help="ZeroMQ address to bind")
+    serve.add_argument(
+        "--bind",
+        default=DEFAULT_BIND,
+        help=f"ZeroMQ address to bind (default: {DEFAULT_BIND}, this machine only)",
+    )
+    serve.add_argument(
+        "--keys",
+        type=Path,
+        metavar="DIR",
+        help="admit only the edges whose keys DIR/edges/ lists, over CURVE (`spo-des keys`)",
+    )
+    serve.add_argument(
+        "--insecure",
+        action="store_true",
+        help="bind beyond loopback without --keys: anyone who reaches the port is served",
+    )
     serve.add_argument(
         "--profile", type=Path, help="record every request's service time here (added to FILE)"
     )
@@ -150,11 +166,28 @@ def _parser() -> argparse.ArgumentParser:
         default="scenario",
         help="apply the scenario's links in user space (default), or send as the network is",
     )
+    live.add_argument(
+        "--keys",
+        type=Path,
+        metavar="DIR",
+        help="connect over CURVE with DIR/edge.key_secret to the server of DIR/server.key",
+    )
     live.add_argument("--set", dest="overrides", action="append", default=[])
     live.add_argument("--replicates", type=int, help="shorthand for --set replicates=N")
     live.add_argument("--out", type=Path, help="results folder (exactly this path)")
     live.add_argument("--resume", action="store_true", help="continue the live run in --out")
     live.add_argument("--no-report", action="store_true", help="skip the summary")
+    keys = sub.add_parser(
+        "keys", help="make CURVE keys: DIR/server for `serve --keys`, DIR/NAME for `live --keys`"
+    )
+    keys.add_argument("dir", type=Path, metavar="DIR")
+    keys.add_argument(
+        "--edges",
+        nargs="+",
+        default=["edge"],
+        metavar="NAME",
+        help="one key pair per edge (default: one named edge); the server's is made once",
+    )
     sub.add_parser(
         "bench",
         help="real-time factor and kernel overhead (make bench); `spo-des bench --help`",
@@ -204,6 +237,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _serve(args)
         if args.command == "live":
             return _live(args)
+        if args.command == "keys":
+            return _keys(args)
         if args.command == "bench":
             from spo_des.tools.bench import main as bench_main
 
@@ -287,18 +322,62 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace) -> int:
+    from spo_des.live.auth import KeysError, is_local, load_server_keys
     from spo_des.live.server import serve
     from spo_des.scenario import load_scenario
     from spo_des.study.run import prepare_scenario_models
 
+    if args.keys is None and not args.insecure and not is_local(args.bind):
+        print(
+            f"spo-des: error: --bind {args.bind} would serve anyone who reaches it, without "
+            "authentication: give --keys DIR (made by `spo-des keys DIR`), or --insecure "
+            'to accept that (docs/live.md, "Security")',
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    try:
+        keys = load_server_keys(args.keys) if args.keys is not None else None
+    except KeysError as error:
+        print(f"spo-des: error: --keys: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     scenario = load_scenario(args.scenario, args.overrides)
     for point in scenario.points():
         prepare_scenario_models(point.scenario)
-    serve(scenario, args.bind, args.profile)
+
+    def ready(endpoint: str) -> None:
+        if keys is not None:
+            print(f"CURVE: admitting the {len(keys.edges)} edge(s) of {args.keys / 'edges'}")
+        print(f"serving {scenario.name} on {endpoint}", flush=True)
+
+    stats = serve(scenario, args.bind, args.profile, keys, ready)
+    print(f"stopped: {stats.line()}", flush=True)
+    return 0
+
+
+def _keys(args: argparse.Namespace) -> int:
+    from spo_des.live.auth import KeysError, make_keys
+
+    try:
+        written = make_keys(args.dir, args.edges)
+    except KeysError as error:
+        print(f"spo-des: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    server = args.dir / "server"
+    if server not in written:
+        print(f"{server}: kept; restart `spo-des serve` so that it admits the new edge(s)")
+    for folder in written:
+        if folder == server:
+            print(f"{folder}: for the cloud host: `spo-des serve SCENARIO --keys {folder}`")
+        else:
+            print(
+                f"{folder}: for robot {folder.name}: "
+                f"`spo-des live SCENARIO --server ADDRESS --keys {folder}`"
+            )
     return 0
 
 
 def _live(args: argparse.Namespace) -> int:
+    from spo_des.live.auth import KeysError, load_edge_keys
     from spo_des.live.study import PROFILE_FILE, local_server, run_live
     from spo_des.live.transport import ServerLost
     from spo_des.scenario import load_scenario
@@ -307,6 +386,15 @@ def _live(args: argparse.Namespace) -> int:
     overrides = list(args.overrides)
     if args.replicates is not None:
         overrides.append(f"replicates={args.replicates}")
+    if args.keys is not None and args.serve_local:
+        print("spo-des: error: --keys is for --server; --serve-local serves on loopback",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_INPUT
+    try:
+        keys = load_edge_keys(args.keys) if args.keys is not None else None
+    except KeysError as error:
+        print(f"spo-des: error: --keys: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     scenario = load_scenario(args.scenario, overrides)
     _check_live(scenario)
     out = args.out or default_run_dir(scenario, Path("results") / "live")
@@ -335,6 +423,7 @@ def _live(args: argparse.Namespace) -> int:
                 overrides=overrides,
                 progress=bar.update,
                 report=not args.no_report,
+                keys=keys,
             )
     except ServerLost as error:
         bar.close()

@@ -17,6 +17,7 @@ that µs). With ``shaper: none`` messages go straight to the socket and back.
 from __future__ import annotations
 
 import gc
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -27,12 +28,16 @@ import simpy
 
 from spo_des.core.messages import Request, reply_to
 from spo_des.live import protocol
+from spo_des.live.auth import EdgeKeys
 from spo_des.live.clock import RealTime
+from spo_des.live.session import StrategyBounds, strategy_bounds
 from spo_des.live.transport import Connection, ServerLost
 from spo_des.network.path import Element, Unwired
 from spo_des.sim.assembly import cache_alignment, robot_streams, simulate
 from spo_des.sim.safe_stop import make_safe_stop
 from spo_des.sim.verifier import nominal_weights
+
+log = logging.getLogger(__name__)
 
 SHAPERS = ("scenario", "none")
 #: After the server is lost, the episode ends once the robot has held this many ticks.
@@ -53,6 +58,10 @@ class RemoteCloud:
     as the edge saw it: from the real send to the reply's arrival, a service time that
     includes the socket, the loopback, the server's own I/O and its hand-over to a slot
     (docs/live.md, "The validity study").
+
+    A request beyond the bounds the server holds the strategy to (``bounds``) is not
+    sent, and the first is logged: the strategy then waits as for a lost reply, where
+    the server would have ended the episode (docs/live.md, "Security").
     """
 
     def __init__(
@@ -61,10 +70,13 @@ class RemoteCloud:
         connection: Connection,
         servers: int,
         clock: Callable[[], int],
+        shape: tuple[int, StrategyBounds],
     ) -> None:
         self.env = env
         self.connection = connection
         self.clock = clock
+        self.d_a, self.bounds = shape
+        self.unsent = 0  # requests beyond the bounds
         self.out: Element = Unwired("cloud")
         self.slots = Slots(servers)
         self.busy_us = 0
@@ -79,7 +91,17 @@ class RemoteCloud:
 
     def put(self, request: Request) -> None:
         """A request reached the cloud's side of the link: send it now."""
-        frame = protocol.encode_request(request)
+        queued = 0 if request.queued_actions is None else len(request.queued_actions)
+        if request.horizon > self.bounds.horizon or queued > self.bounds.queued:
+            if not self.unsent:
+                log.warning(
+                    "request %d (horizon %d, %d queued) is beyond what the server serves "
+                    "(%d, %d queued): not sent", request.request_id, request.horizon,
+                    queued, self.bounds.horizon, self.bounds.queued,
+                )  # fmt: skip
+            self.unsent += 1
+            return
+        frame = protocol.encode_request(request, self.d_a)
         sent_us = self.clock()  # before the send: a stall after it is part of the hop
         if self.connection.send(frame):
             self._sent[request.request_id] = request, sent_us
@@ -115,18 +137,26 @@ class RemoteCloud:
 class LiveRuntime:
     """What ``assembly.simulate`` needs to run an episode live instead of simulated."""
 
-    def __init__(self, connection: Connection, *, shaper: str, servers: int) -> None:
+    def __init__(
+        self,
+        connection: Connection,
+        *,
+        shaper: str,
+        servers: int,
+        shape: tuple[int, StrategyBounds],
+    ) -> None:
         if shaper not in SHAPERS:
             raise ValueError(f"shaper must be one of {SHAPERS}, got {shaper!r}")
         self.connection = connection
         self.shaped = shaper == "scenario"
         self.servers = servers
+        self.shape = shape  # the task's d_a and the strategy's bounds
         self.clock = RealTime(connection.poll)
         self.cloud: RemoteCloud | None = None
         self.lost_at_tick = -1
 
     def make_cloud(self, env: simpy.Environment) -> RemoteCloud:
-        self.cloud = RemoteCloud(env, self.connection, self.servers, self.clock.now_us)
+        self.cloud = RemoteCloud(env, self.connection, self.servers, self.clock.now_us, self.shape)
         return self.cloud
 
     def run(self, env: simpy.Environment, done: simpy.Event, edge_state: Any) -> None:
@@ -166,6 +196,7 @@ def run_live_episode(
     *,
     shaper: str = "scenario",
     connect_timeout_s: float = 30.0,
+    keys: EdgeKeys | None = None,
 ) -> LiveEpisode:
     """One episode of ``scenario`` live against the server at ``address``."""
     if scenario.cloud.robots != 1:
@@ -176,10 +207,13 @@ def run_live_episode(
     world.make_fresh()
     world.reset(streams["task_init"])
     hold = make_safe_stop(task, scenario.edge, 1.0 / scenario.control.rate_hz)
-    connection = Connection(address)
+    shape = task.d_a, strategy_bounds(scenario.strategy(key.strategy))
+    connection = Connection(address, keys=keys)
     try:
         connection.request_reply(protocol.HELLO, hello(scenario, key, weights), connect_timeout_s)
-        runtime = LiveRuntime(connection, shaper=shaper, servers=scenario.cloud.servers)
+        runtime = LiveRuntime(
+            connection, shaper=shaper, servers=scenario.cloud.servers, shape=shape
+        )
         # A full collection can take tens of ms: none runs while the robot is paced.
         gc.collect()
         gc.disable()

@@ -1,10 +1,11 @@
-"""Live mode's wire format (docs/live.md): the paper's float32 arrays behind a 32-byte header.
+"""Live mode's wire format (docs/live.md, "Wire format"): float32 arrays behind a 32-byte header.
 
 A data message is one ZeroMQ frame: a fixed little-endian header packed with
 ``struct``, then the float32 arrays, row-major. A request is ``32 + 4·(d_s + q·d_a)``
 bytes and a reply ``32 + 4·(n_s·d_s + K·d_a)`` bytes (n_s = K, or K + 1 with the state
 after the last action), the sizes the DES charges its links (design.md §2.7). Control
-messages (hello, ready, bye, error) are rare and carry a small JSON document instead.
+messages (hello, ready, bye, error) are rare and carry a JSON object of at most
+``MAX_CONTROL_BYTES`` after a 4-byte header.
 """
 
 from __future__ import annotations
@@ -31,7 +32,14 @@ BYE = 5  # edge → cloud: the episode ended
 ERROR = 6  # cloud → edge: the cloud cannot serve (JSON: message)
 
 _FROM_HOLD, _ROLLOUT, _REPLACEABLE, _FROM_REST = 1, 2, 4, 8
+#: every flag bit a request may set; any other bit is refused
+REQUEST_FLAGS = _FROM_HOLD | _ROLLOUT | _REPLACEABLE | _FROM_REST
 _POST_STATE = 1
+
+#: The largest JSON document a control message may carry (bytes, after its header).
+MAX_CONTROL_BYTES = 16_384
+#: An error message's text is cut to this many characters.
+MAX_ERROR_CHARS = 1000
 
 #: magic, version, type, flags, request id, horizon, queued rows, d_s, d_a, observation
 #: time (µs), start tick, label
@@ -40,6 +48,7 @@ _REQUEST = struct.Struct("<cBBBIHHHHqii")
 #: queue µs, batch size, 6 bytes of padding
 _REPLY = struct.Struct("<cBBBIHHHHIIH6x")
 _CONTROL = struct.Struct("<cBBB")
+CONTROL_HEADER_BYTES = _CONTROL.size
 assert _REQUEST.size == _REPLY.size == MESSAGE_HEADER_BYTES
 
 
@@ -57,24 +66,45 @@ def message_type(frame: bytes) -> int:
 
 
 def encode_control(kind: int, document: dict[str, Any]) -> bytes:
-    return _CONTROL.pack(MAGIC, VERSION, kind, 0) + json.dumps(document).encode()
+    body = json.dumps(document, allow_nan=False).encode()
+    if len(body) > MAX_CONTROL_BYTES:
+        raise ValueError(f"a {len(body)}-byte control document (at most {MAX_CONTROL_BYTES})")
+    return _CONTROL.pack(MAGIC, VERSION, kind, 0) + body
+
+
+def error_frame(message: str) -> bytes:
+    """An ``error`` message (its text cut to ``MAX_ERROR_CHARS``)."""
+    return encode_control(ERROR, {"error": message[:MAX_ERROR_CHARS]})
 
 
 def decode_control(frame: bytes) -> dict[str, Any]:
-    document = json.loads(frame[_CONTROL.size :].decode())
+    """The JSON object of a control message (at most ``MAX_CONTROL_BYTES``, UTF-8)."""
+    size = len(frame) - _CONTROL.size
+    if size > MAX_CONTROL_BYTES:
+        raise ProtocolError(f"a {size}-byte control document (at most {MAX_CONTROL_BYTES})")
+    try:
+        document = json.loads(frame[_CONTROL.size :].decode(), parse_constant=_no_constant)
+    except (ValueError, RecursionError) as error:
+        raise ProtocolError(f"a control document that is not JSON ({error})") from None
     if not isinstance(document, dict):
         raise ProtocolError("a control message carries a JSON object")
     return document
 
 
-def encode_request(request: Request) -> bytes:
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def encode_request(request: Request, d_a: int) -> bytes:
+    """The frame of ``request`` from an edge whose actions are ``d_a`` long."""
     obs = np.asarray(request.observation, dtype="<f4")
     queued = (
-        np.zeros((0, 0), dtype="<f4")
+        np.zeros((0, d_a), dtype="<f4")
         if request.queued_actions is None
         else np.asarray(request.queued_actions, dtype="<f4")
     )
-    d_a = int(queued.shape[1]) if queued.size else 0
+    if queued.ndim != 2 or queued.shape[1] != d_a:
+        raise ValueError(f"queued actions of shape {queued.shape}, expected (q, {d_a})")
     flags = (
         (_FROM_HOLD if request.from_hold else 0)
         | (_ROLLOUT if request.rollout else 0)
@@ -83,29 +113,59 @@ def encode_request(request: Request) -> bytes:
     )
     header = _REQUEST.pack(
         MAGIC, VERSION, REQUEST, flags, request.request_id, request.horizon,
-        int(queued.shape[0]) if queued.size else 0, int(obs.shape[0]), d_a,
+        int(queued.shape[0]), int(obs.shape[0]), d_a,
         request.obs_time_us, request.start_tick, request.label,
     )  # fmt: skip
     return header + obs.tobytes() + queued.tobytes()
 
 
+@dataclass(frozen=True)
+class RequestHeader:
+    """A request's header fields, read before its body so that they can be checked first."""
+
+    flags: int
+    request_id: int
+    horizon: int
+    queued: int  # rows of queued actions
+    d_s: int
+    d_a: int
+    obs_time_us: int
+    start_tick: int
+    label: int
+
+    def frame_bytes(self) -> int:
+        """The size of the frame this header describes."""
+        return request_bytes(self.d_s, self.d_a, self.queued)
+
+
+def request_bytes(d_s: int, d_a: int, queued: int) -> int:
+    """A request's size: the header, the observation, the queued actions."""
+    return _REQUEST.size + 4 * (d_s + queued * d_a)
+
+
+def request_header(frame: bytes) -> RequestHeader:
+    """The header of a request frame (its type and size not yet matched to the body)."""
+    fields = _unpack(_REQUEST, frame, REQUEST)
+    return RequestHeader(*fields[3:])
+
+
 def decode_request(frame: bytes, robot: int = 0) -> Request:
     """The request a frame carries (as float64 arrays, the models' dtype)."""
-    fields = _unpack(_REQUEST, frame, REQUEST)
-    flags, request_id, horizon, n_queued, d_s, d_a, obs_us, start_tick, label = fields[3:]
+    head = request_header(frame)
+    d_s, d_a, n_queued, flags = head.d_s, head.d_a, head.queued, head.flags
     body = _floats(frame, _REQUEST.size, d_s + n_queued * d_a)
     return Request(
-        request_id,
-        obs_us,
+        head.request_id,
+        head.obs_time_us,
         body[:d_s].astype(np.float64),
-        horizon,
+        head.horizon,
         bool(flags & _FROM_HOLD),
         bool(flags & _ROLLOUT),
         queued_actions=body[d_s:].reshape(n_queued, d_a).astype(np.float64) if n_queued else None,
-        start_tick=start_tick,
+        start_tick=head.start_tick,
         replaceable=bool(flags & _REPLACEABLE),
         robot=robot,
-        label=label,
+        label=head.label,
         from_rest=bool(flags & _FROM_REST),
     )
 
@@ -150,9 +210,16 @@ def decode_reply(frame: bytes) -> Reply:
     return Reply(request_id, states, actions, service_us, queue_us, batch)
 
 
+def reply_bytes(d_s: int, d_a: int, horizon: int, post_state: bool) -> int:
+    """A reply's size: the header, K (or K + 1) states, K actions."""
+    return _REPLY.size + 4 * ((horizon + int(post_state)) * d_s + horizon * d_a)
+
+
 def _unpack(layout: struct.Struct, frame: bytes, kind: int) -> tuple[Any, ...]:
-    if message_type(frame) != kind or len(frame) < layout.size:
+    if message_type(frame) != kind:
         raise ProtocolError(f"expected a message of type {kind}, got {frame[2]}")
+    if len(frame) < layout.size:
+        raise ProtocolError(f"a {len(frame)}-byte frame; its header alone is {layout.size}")
     return layout.unpack_from(frame)
 
 

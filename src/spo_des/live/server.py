@@ -6,9 +6,14 @@ time) is a *session*, opened by its hello. Requests queue in arrival order for o
 oracle's replica is a PyBullet client, which is not shared between threads). With
 ``cloud.batch_window_ms > 0`` the requests arriving within the window of a batch's
 first are served together by one slot, one after another: a CPU has no lock-step
-batching to offer, so a batch costs the sum of its rollouts. A replaceable request
-(async inference) takes the queue place of the same edge's replaceable request that
-still waits, as in the DES cloud (design.md §2.6).
+batching to offer, so a batch costs the sum of its rollouts. An edge has at most one
+request waiting for a slot: a newer one takes its place, as a replaceable request
+(async inference) does in the DES cloud (design.md §2.6).
+
+Every message is checked against the scenario's bounds before any of it reaches a slot
+(``spo_des.live.session``; docs/live.md, "Security"); a refused message ends its
+edge's session with an ``error`` and is logged once per edge. With keys, only the
+listed edges complete the CURVE handshake (``spo_des.live.auth``).
 
 Each served request's real service time (µs, the rollout only) and queue wait are
 sent back in the reply's header and, with ``--profile FILE``, recorded for the DES to
@@ -17,73 +22,99 @@ draw from (``cloud.service.samples_file``, design.md §2.8).
 
 from __future__ import annotations
 
+import itertools
 import logging
 import queue
 import signal
 import threading
 import time
-from collections.abc import Iterator
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pyarrow.parquet as pq
 import zmq
 
 from spo_des.core.messages import Request
 from spo_des.core.seeding import episode_streams
 from spo_des.live import protocol
+from spo_des.live.auth import (
+    CURVE_FRAME_OVERHEAD,
+    EdgeList,
+    HandshakeLog,
+    ServerKeys,
+    curve_server,
+    start_authenticator,
+)
+from spo_des.live.session import (
+    Hello,
+    Refusals,
+    Refused,
+    check_hello,
+    check_request,
+    largest_frame,
+    scenario_bounds,
+)
+from spo_des.live.slot import REPLIES, Job, Session, Slot
 from spo_des.live.transport import HEARTBEAT_IVL_MS, HEARTBEAT_TIMEOUT_MS
 from spo_des.models.runtime.prediction_noise import PredictionNoise
-from spo_des.sim.cloud import rollout
-from spo_des.sim.safe_stop import make_safe_stop
-from spo_des.study.resources import EpisodeResources
 
 log = logging.getLogger(__name__)
 
-_REPLIES = "inproc://spo-des-replies"
+#: Messages taken from the socket per turn of the loop, so replies go out between them.
+RECEIVE_BATCH = 64
 
 
 @dataclass
-class Session:
-    """One edge's episode: its scenario point and what its rollouts need."""
+class ServerStats:
+    """What a server did: served requests, refused messages and handshakes."""
 
-    identity: bytes
-    point: int
-    predict_last: bool
-    noise: PredictionNoise | None
-    waiting: list[Request] | None = None  # its replaceable request still queued
+    served: int = 0
+    replaced: int = 0  # waiting requests a newer one of the same edge took the place of
+    refused: int = 0
+    refused_edges: int = 0
+    refused_handshakes: int = 0
 
-
-@dataclass
-class Job:
-    """Requests served together (one, without batching), each with its arrival (ns)."""
-
-    entries: list[tuple[Session, list[Request], int]] = field(default_factory=list)
+    def line(self) -> str:
+        return (
+            f"served {self.served} requests ({self.replaced} replaced while waiting); "
+            f"refused {self.refused} messages from {self.refused_edges} edge(s) and "
+            f"{self.refused_handshakes} handshakes"
+        )
 
 
 class Server:
     """Serves ``scenario`` (its sweep points) on ``bind``; ``run`` until ``stop``."""
 
-    def __init__(self, scenario: Any, bind: str, profile: Path | None = None) -> None:
+    def __init__(
+        self,
+        scenario: Any,
+        bind: str,
+        profile: Path | None = None,
+        keys: ServerKeys | None = None,
+    ) -> None:
         self.scenario = scenario
         self.points = {point.index: point.scenario for point in scenario.points()}
+        self.bounds = scenario_bounds(scenario)
         self.profile_path = profile
         # a profile that exists is added to (a resumed live study's server records on)
         self.profile_rows: list[dict[str, int]] = (
             pq.read_table(profile).to_pylist() if profile is not None and profile.exists() else []
         )
         self.context = zmq.Context()
-        self.router = self.context.socket(zmq.ROUTER)
-        self.router.setsockopt(zmq.LINGER, 0)
-        self.router.setsockopt(zmq.HEARTBEAT_IVL, HEARTBEAT_IVL_MS)
-        self.router.setsockopt(zmq.HEARTBEAT_TIMEOUT, HEARTBEAT_TIMEOUT_MS)
-        self.router.bind(bind)
+        self.authenticator: Any = None
+        self.edge_list: EdgeList | None = None
+        if keys is not None:
+            self.authenticator, self.edge_list = start_authenticator(self.context, keys)
+        self.router = self._router(bind, keys)
         self.endpoint = self.router.getsockopt_string(zmq.LAST_ENDPOINT)
         self.replies = self.context.socket(zmq.PULL)
-        self.replies.bind(_REPLIES)
+        self.replies.bind(REPLIES)
         self.sessions: dict[bytes, Session] = {}
+        self.refusals = Refusals()
+        self.stats = ServerStats()
+        self._serials = itertools.count()
         self.jobs: queue.Queue[Job | None] = queue.Queue()
         self.lock = threading.Lock()
         self.stopping = threading.Event()
@@ -92,6 +123,21 @@ class Server:
         self._open: Job | None = None
         self._open_until_ns = 0
         self.slots = [Slot(self, i) for i in range(cloud.servers)]
+
+    def _router(self, bind: str, keys: ServerKeys | None) -> zmq.Socket[Any]:
+        router = self.context.socket(zmq.ROUTER)
+        router.setsockopt(zmq.LINGER, 0)
+        router.setsockopt(zmq.HEARTBEAT_IVL, HEARTBEAT_IVL_MS)
+        router.setsockopt(zmq.HEARTBEAT_TIMEOUT, HEARTBEAT_TIMEOUT_MS)
+        # a bigger frame closes its connection before it is read (docs/live.md, "Security")
+        largest = self.largest_frame = largest_frame(self.bounds)
+        if keys is not None:
+            curve_server(router, keys)
+            largest += CURVE_FRAME_OVERHEAD  # the limit counts the encrypted frame
+        router.setsockopt(zmq.MAXMSGSIZE, largest)
+        self.handshakes = HandshakeLog(router)
+        router.bind(bind)
+        return router
 
     def start(self) -> None:
         """Start the slots and wait until each has loaded its models."""
@@ -105,6 +151,7 @@ class Server:
         poller = zmq.Poller()
         poller.register(self.router, zmq.POLLIN)
         poller.register(self.replies, zmq.POLLIN)
+        poller.register(self.handshakes.monitor, zmq.POLLIN)
         try:
             while not self.stopping.is_set():
                 timeout = 100
@@ -115,6 +162,8 @@ class Server:
                     self._send_replies()
                 if self.router in events:
                     self._receive()
+                if self.handshakes.monitor in events:
+                    self.handshakes.read()
                 if self._open is not None and time.monotonic_ns() >= self._open_until_ns:
                     self.jobs.put(self._open)
                     self._open = None
@@ -122,59 +171,76 @@ class Server:
             self.close()
 
     def _receive(self) -> None:
-        for identity, frame in _pending(self.router):
+        for parts in _pending(self.router, RECEIVE_BATCH):
+            identity = parts[0]
             try:
-                self._handle(identity, frame, time.monotonic_ns())
+                if len(parts) != 2:
+                    raise Refused(f"a message of {len(parts) - 1} frames; every message is one")
+                self._handle(identity, parts[1], time.monotonic_ns())
+            except (Refused, protocol.ProtocolError) as error:
+                self._refuse(identity, str(error))
             except Exception as error:  # a bad message ends that edge's session, not the server
-                log.warning("edge %s: %s", identity.hex(), error)
-                self.sessions.pop(identity, None)
-                answer = protocol.encode_control(protocol.ERROR, {"error": str(error)})
-                self.router.send_multipart([identity, answer])
+                log.exception("edge %s: a message the checks let through failed", identity.hex())
+                self._refuse(identity, f"{type(error).__name__}: {error}")
+
+    def _refuse(self, identity: bytes, reason: str) -> None:
+        session = self.sessions.pop(identity, None)
+        if session is not None:
+            self._end(session)
+        self.refusals.refuse(identity, reason)
+        self.router.send_multipart([identity, protocol.error_frame(reason)])
 
     def _handle(self, identity: bytes, frame: bytes, arrived_ns: int) -> None:
         kind = protocol.message_type(frame)
         if kind == protocol.HELLO:
-            self.sessions[identity] = self._session(identity, protocol.decode_control(frame))
+            hello = check_hello(protocol.decode_control(frame), self.scenario.name, self.bounds)
+            old = self.sessions.pop(identity, None)
+            if old is not None:
+                self._end(old)
+            self.sessions[identity] = self._session(identity, hello)
             ready = protocol.encode_control(protocol.READY, {"servers": len(self.slots)})
             self.router.send_multipart([identity, ready])
         elif kind == protocol.BYE:
-            self.sessions.pop(identity, None)
-            self.write_profile()
+            session = self.sessions.pop(identity, None)
+            if session is not None:  # a bye outside a session changes nothing
+                self._end(session)
+                self.write_profile()
         elif kind == protocol.REQUEST:
             session = self.sessions.get(identity)
             if session is None:
-                raise protocol.ProtocolError("a request before the episode's hello")
-            self._queue(session, protocol.decode_request(frame), arrived_ns)
+                raise Refused("request: before the episode's hello")
+            bounds = self.bounds[session.hello.point]
+            self._queue(session, check_request(frame, bounds, session.hello.strategy), arrived_ns)
         else:
-            raise protocol.ProtocolError(f"unexpected message of type {kind}")
+            raise Refused(f"a message of type {kind}; an edge sends hello, request or bye")
 
-    def _session(self, identity: bytes, hello: dict[str, Any]) -> Session:
-        point = self.points.get(int(hello["point"]))
-        if point is None or hello.get("scenario") != self.scenario.name:
-            raise ValueError(
-                f"this server serves scenario {self.scenario.name!r} (points "
-                f"{sorted(self.points)}); the edge runs {hello.get('scenario')!r} point "
-                f"{hello.get('point')}"
-            )
+    def _session(self, identity: bytes, hello: Hello) -> Session:
         noise = None
+        point = self.points[hello.point]
         cfg = point.model.prediction_noise
         if cfg is not None and cfg.size != 0:
             # the stream the DES cloud draws a degraded oracle's errors from (design.md §4.8)
-            rng = episode_streams(point.seed, int(hello["point"]), int(hello["replicate"]))
-            weights = np.asarray(hello["weights"], dtype=np.float64)
+            rng = episode_streams(point.seed, hello.point, hello.replicate)
             noise = PredictionNoise(
-                rng["prediction_noise"], weights, size=cfg.size, growth=cfg.growth
+                rng["prediction_noise"], hello.weights, size=cfg.size, growth=cfg.growth
             )
-        return Session(identity, int(hello["point"]), bool(hello["predict_last"]), noise)
+        return Session(identity, next(self._serials), hello, noise)
+
+    def _end(self, session: Session) -> None:
+        """A session is over: its waiting request, if any, is never served."""
+        with self.lock:
+            if session.waiting is not None:
+                session.waiting[0] = None
+                session.waiting = None
 
     def _queue(self, session: Session, request: Request, arrived_ns: int) -> None:
         with self.lock:
-            if request.replaceable and session.waiting is not None:
+            if session.waiting is not None:  # one waiting request per edge: the newest
                 session.waiting[0] = request
+                self.stats.replaced += 1
                 return
-            holder = [request]
-            if request.replaceable:
-                session.waiting = holder
+            holder: list[Request | None] = [request]
+            session.waiting = holder
         entry = (session, holder, arrived_ns)
         if self.window_ns <= 0:
             self.jobs.put(Job([entry]))
@@ -185,13 +251,19 @@ class Server:
             self._open_until_ns = arrived_ns + self.window_ns
 
     def _send_replies(self) -> None:
-        for identity, frame in _pending(self.replies):
-            if identity in self.sessions:
-                self.router.send_multipart([identity, frame])
+        for identity, serial, frame in _pending(self.replies, RECEIVE_BATCH):
+            session = self.sessions.get(identity)
+            if session is None or session.serial != int.from_bytes(serial, "little"):
+                continue  # its session ended while the slot served it
+            if protocol.message_type(frame) == protocol.ERROR:
+                self.sessions.pop(identity)
+                self._end(session)
+            self.router.send_multipart([identity, frame])
 
     def record(self, row: dict[str, int]) -> None:
         with self.lock:
             self.profile_rows.append(row)
+            self.stats.served += 1
 
     def write_profile(self) -> None:
         if self.profile_path is None:
@@ -209,92 +281,37 @@ class Server:
         for slot in self.slots:
             slot.join()
         self.write_profile()
+        self.stats.refused = self.refusals.messages
+        self.stats.refused_edges = self.refusals.edges
+        self.stats.refused_handshakes = self.handshakes.failed + (
+            self.edge_list.refused if self.edge_list is not None else 0
+        )
+        self.handshakes.close()
+        if self.authenticator is not None:
+            self.authenticator.stop()
         self.replies.close(0)
         self.router.close(0)
         self.context.term()
 
 
-def _pending(socket: zmq.Socket[Any]) -> Iterator[list[bytes]]:
-    """The multipart messages already waiting on ``socket``, without blocking."""
-    while True:
+def _pending(socket: zmq.Socket[Any], most: int) -> Iterator[list[bytes]]:
+    """Up to ``most`` multipart messages already waiting on ``socket``, without blocking."""
+    for _ in range(most):
         try:
             yield socket.recv_multipart(zmq.NOBLOCK)
         except zmq.Again:
             return
 
 
-class Slot(threading.Thread):
-    """One server slot: its own models; serves one job at a time."""
-
-    def __init__(self, server: Server, index: int) -> None:
-        super().__init__(name=f"slot-{index}", daemon=True)
-        self.server = server
-        self.ready = threading.Event()
-        self._session: Session | None = None  # whose episode the replica last served
-
-    def run(self) -> None:
-        server = self.server
-        out = server.context.socket(zmq.PUSH)
-        out.connect(_REPLIES)
-        with EpisodeResources() as resources:
-            models = {}
-            for index, point in server.points.items():
-                task = resources.task(point.task)
-                hold = make_safe_stop(task, point.edge, 1.0 / point.control.rate_hz)
-                models[index] = (*resources.models(point), hold)
-            self.ready.set()
-            while (job := server.jobs.get()) is not None:
-                self._serve(job, models, out)
-        out.close(0)
-
-    def _serve(self, job: Job, models: dict[int, Any], out: zmq.Socket[Any]) -> None:
-        server = self.server
-        started_ns = time.monotonic_ns()
-        compute_ns = 0
-        requests = []
-        with server.lock:
-            for session, holder, _ in job.entries:
-                if session.waiting is holder:
-                    session.waiting = None
-                requests.append(holder[0])
-        results = []
-        for (session, _, arrived_ns), request in zip(job.entries, requests, strict=True):
-            policy, world_model, hold = models[session.point]
-            begin = getattr(world_model, "begin_episode", None)
-            if begin is not None and self._session is not session:
-                begin()  # a fresh replica for each episode it serves (design.md §4.7)
-                self._session = session
-            rollout_ns = time.monotonic_ns()
-            states, actions = rollout(
-                policy,
-                world_model,
-                hold,
-                request,
-                predict_last=session.predict_last,
-                noise=session.noise,
-            )
-            compute_ns += time.monotonic_ns() - rollout_ns
-            results.append((session, request, arrived_ns, states, actions))
-        service_us = compute_ns // 1000  # the rollouts' own time, not the replica's reset
-        # a batch is recorded at its longest request's steps, where the DES draws it (§2.8)
-        steps = max(r.horizon + (0 if r.queued_actions is None else len(r.queued_actions))
-                    for r in requests)  # fmt: skip
-        for session, request, arrived_ns, states, actions in results:
-            queue_us = (started_ns - arrived_ns) // 1000
-            frame = protocol.encode_reply(
-                request.request_id, states, actions,
-                service_us=service_us, queue_us=queue_us, batch=len(results),
-            )  # fmt: skip
-            out.send_multipart([session.identity, frame])
-            server.record({
-                "steps": steps, "horizon": request.horizon,
-                "batch": len(results), "service_us": service_us, "queue_us": queue_us,
-            })  # fmt: skip
-
-
-def serve(scenario: Any, bind: str, profile: Path | None = None) -> None:
-    """Serve until SIGINT or SIGTERM; prints ``serving on ENDPOINT`` once ready."""
-    server = Server(scenario, bind, profile)
+def serve(
+    scenario: Any,
+    bind: str,
+    profile: Path | None = None,
+    keys: ServerKeys | None = None,
+    ready: Callable[[str], None] = lambda endpoint: None,
+) -> ServerStats:
+    """Serve until SIGINT or SIGTERM; ``ready(endpoint)`` once the models are loaded."""
+    server = Server(scenario, bind, profile, keys)
 
     def stop(signum: int, frame: Any) -> None:
         server.stopping.set()
@@ -302,5 +319,6 @@ def serve(scenario: Any, bind: str, profile: Path | None = None) -> None:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     server.start()
-    print(f"serving {scenario.name} on {server.endpoint}", flush=True)
+    ready(server.endpoint)
     server.run()
+    return server.stats

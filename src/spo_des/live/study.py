@@ -27,6 +27,7 @@ import pyarrow.parquet as pq
 from spo_des.core.results import EPISODE_SCHEMA
 from spo_des.core.service_profile import PROFILE_SCHEMA, write_profile
 from spo_des.core.storage import atomic_write_json, atomic_write_table, read_table
+from spo_des.live.auth import EdgeKeys
 from spo_des.live.edge import run_live_episode
 from spo_des.live.transport import ServerLost
 from spo_des.study.resources import EpisodeResources
@@ -58,17 +59,28 @@ class LocalServer:
 
 @contextlib.contextmanager
 def local_server(
-    scenario_path: Path, overrides: Sequence[str], profile: Path | None
+    scenario_path: Path,
+    overrides: Sequence[str],
+    profile: Path | None,
+    keys: Path | None = None,
+    stderr: Any = None,
 ) -> Iterator[LocalServer]:
-    """A ``spo-des serve`` child process on a free loopback port, stopped at the end."""
+    """A ``spo-des serve`` child process on a free loopback port, stopped at the end
+    (with ``keys``, a ``DIR/server`` folder: admitting only its edges)."""
     command = [sys.executable, "-m", "spo_des.cli", "serve", str(scenario_path)]
     command += ["--bind", "tcp://127.0.0.1:*"]
     for override in overrides:
         command += ["--set", override]
     if profile is not None:
         command += ["--profile", str(profile)]
+    if keys is not None:
+        command += ["--keys", str(keys)]
     child = subprocess.Popen(
-        command, stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"}
+        command,
+        stdout=subprocess.PIPE,
+        stderr=stderr,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     try:
         yield LocalServer(_wait_for_address(child), child)
@@ -104,6 +116,7 @@ def run_live(
     overrides: Sequence[str] = (),
     progress: Callable[[int, int, int], None] | None = None,
     report: bool = True,
+    keys: EdgeKeys | None = None,
 ) -> LiveSummary:
     """Run (or resume) ``scenario`` live against ``address``; stops at a lost server."""
     live = {"server": address, "shaper": shaper}
@@ -118,8 +131,9 @@ def run_live(
         for job in todo:
             try:
                 episode = run_live_episode(
-                    job.scenario, job.key, job.weights, resources, address, shaper=shaper
-                )
+                    job.scenario, job.key, job.weights, resources, address, shaper=shaper,
+                    keys=keys,
+                )  # fmt: skip
             except ServerLost as error:
                 folder.record_failure(job.key, traceback.format_exc())
                 summary.failures.append((job.key.name, str(error)))

@@ -5,7 +5,8 @@ connection watches its own socket: a socket monitor reports the TCP connection c
 (a server that exits or is killed), and ZMTP heartbeats close it when a server stops
 answering while its process lives on (hung, stopped). Either way the connection is
 marked ``lost`` with the reason, and the edge stops sending (docs/live.md, "When the
-server dies").
+server dies"). A handshake the server refuses (an edge key it does not list, CURVE on
+one side only, another server's key) is lost at once, with what to check.
 """
 
 from __future__ import annotations
@@ -17,10 +18,21 @@ import zmq
 import zmq.utils.monitor
 
 from spo_des.live import protocol
+from spo_des.live.auth import EdgeKeys, curve_client
 
 #: ZMTP heartbeats: a ping every interval; no traffic for the timeout closes the link.
 HEARTBEAT_IVL_MS = 250
 HEARTBEAT_TIMEOUT_MS = 1000
+
+
+#: The socket events the connection watches.
+_EVENTS = (
+    zmq.EVENT_CONNECTED
+    | zmq.EVENT_DISCONNECTED
+    | zmq.EVENT_HANDSHAKE_FAILED_AUTH
+    | zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL
+    | zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL
+)
 
 
 class ServerLost(RuntimeError):
@@ -30,14 +42,22 @@ class ServerLost(RuntimeError):
 class Connection:
     """A connection to ``address``; ``poll`` returns the frames that arrived."""
 
-    def __init__(self, address: str, context: zmq.Context[Any] | None = None) -> None:
+    def __init__(
+        self,
+        address: str,
+        context: zmq.Context[Any] | None = None,
+        keys: EdgeKeys | None = None,
+    ) -> None:
         self.address = address
         self.context = context or zmq.Context.instance()
+        self.keys = keys
         self.socket = self.context.socket(zmq.DEALER)
         self.socket.setsockopt(zmq.LINGER, 0)
         self.socket.setsockopt(zmq.HEARTBEAT_IVL, HEARTBEAT_IVL_MS)
         self.socket.setsockopt(zmq.HEARTBEAT_TIMEOUT, HEARTBEAT_TIMEOUT_MS)
-        self.monitor = self.socket.get_monitor_socket(zmq.EVENT_CONNECTED | zmq.EVENT_DISCONNECTED)
+        if keys is not None:
+            curve_client(self.socket, keys)
+        self.monitor = self.socket.get_monitor_socket(_EVENTS)
         self.socket.connect(address)
         self.poller = zmq.Poller()
         self.poller.register(self.socket, zmq.POLLIN)
@@ -72,10 +92,30 @@ class Connection:
                 event = zmq.utils.monitor.recv_monitor_message(self.monitor, zmq.NOBLOCK)
             except zmq.Again:
                 return
-            if event["event"] == zmq.EVENT_CONNECTED:
+            kind = event["event"]
+            if kind == zmq.EVENT_CONNECTED:
                 self.connected = True
-            elif event["event"] == zmq.EVENT_DISCONNECTED and not self.lost:
+            elif self.lost:
+                continue
+            elif kind == zmq.EVENT_DISCONNECTED:
                 self.lost = f"the connection to the cloud server at {self.address} closed"
+            else:
+                self.lost = self._refused(kind)
+
+    def _refused(self, kind: int) -> str:
+        """Why the handshake failed, and what to check."""
+        where = f"the cloud server at {self.address}"
+        if kind == zmq.EVENT_HANDSHAKE_FAILED_AUTH:
+            return (
+                f"{where} refused this edge's key: its edge.key must be listed in the "
+                "server's edges/ folder (`spo-des keys DIR --edges NAME`, then restart it)"
+            )
+        if self.keys is None:
+            return f"{where} uses CURVE keys and this edge has none: give `--keys DIR`"
+        return (
+            f"the handshake with {where} failed: is it started with `--keys`, and is the "
+            "server.key in this edge's --keys folder its public key?"
+        )
 
     def request_reply(self, kind: int, document: dict[str, Any], timeout_s: float) -> bytes:
         """Send a control message and wait for the server's answer (READY or ERROR)."""

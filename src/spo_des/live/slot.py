@@ -1,0 +1,149 @@
+"""A server slot: a thread with its own policy and world model, serving one job at a time.
+
+A job is the requests one slot serves together (one, without batching; design.md §2.6).
+A rollout that fails ends its edge's episode with an ``error``; the slot serves on.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import zmq
+
+from spo_des.core.messages import Request
+from spo_des.live import protocol
+from spo_des.live.session import Hello
+from spo_des.models.runtime.prediction_noise import PredictionNoise
+from spo_des.sim.cloud import rollout
+from spo_des.sim.safe_stop import make_safe_stop
+from spo_des.study.resources import EpisodeResources
+
+log = logging.getLogger(__name__)
+
+#: Where the slots send their replies, for the server's socket thread to pass on.
+REPLIES = "inproc://spo-des-replies"
+
+
+@dataclass
+class Session:
+    """One edge's episode: its scenario point, its strategy and what its rollouts need."""
+
+    identity: bytes
+    serial: int  # tells a reply for this session from one for an earlier session
+    hello: Hello
+    noise: PredictionNoise | None
+    waiting: list[Request | None] | None = None  # its request still queued (None: cancelled)
+
+
+@dataclass
+class Job:
+    """Requests served together (one, without batching), each with its arrival (ns)."""
+
+    entries: list[tuple[Session, list[Request | None], int]] = field(default_factory=list)
+
+
+class StepBudget:
+    """A world model that steps at most ``steps`` times: one rollout's, so that a hold
+    that never comes to rest ends that edge's episode, not the slot's time."""
+
+    def __init__(self, model: Any, steps: int) -> None:
+        self.model = model
+        self.steps = steps
+        self.left = steps
+
+    def step(self, states: Any, actions: Any) -> Any:
+        self.left -= 1
+        if self.left < 0:
+            raise RuntimeError(f"the rollout needs more than its {self.steps} world-model steps")
+        return self.model.step(states, actions)
+
+
+class Slot(threading.Thread):
+    """One server slot: its own models; serves one job at a time."""
+
+    def __init__(self, server: Any, index: int) -> None:
+        super().__init__(name=f"slot-{index}", daemon=True)
+        self.server = server
+        self.ready = threading.Event()
+        self._session: Session | None = None  # whose episode the replica last served
+
+    def run(self) -> None:
+        server = self.server
+        out = server.context.socket(zmq.PUSH)
+        out.connect(REPLIES)
+        with EpisodeResources() as resources:
+            models = {}
+            for index, point in server.points.items():
+                task = resources.task(point.task)
+                hold = make_safe_stop(task, point.edge, 1.0 / point.control.rate_hz)
+                models[index] = (*resources.models(point), hold)
+            self.ready.set()
+            while (job := server.jobs.get()) is not None:
+                self._serve(job, models, out)
+        out.close(0)
+
+    def _take(self, job: Job) -> list[tuple[Session, Request, int]]:
+        """The job's requests still to serve (a session that ended cancelled its own)."""
+        taken = []
+        with self.server.lock:
+            for session, holder, arrived_ns in job.entries:
+                if session.waiting is holder:
+                    session.waiting = None
+                if holder[0] is not None:
+                    taken.append((session, holder[0], arrived_ns))
+        return taken
+
+    def _rollout(self, session: Session, request: Request, models: dict[int, Any]) -> Any:
+        policy, world_model, hold = models[session.hello.point]
+        begin = getattr(world_model, "begin_episode", None)
+        if begin is not None and self._session is not session:
+            begin()  # a fresh replica for each episode it serves (design.md §4.7)
+            self._session = session
+        budget = self.server.bounds[session.hello.point].most_steps(request)
+        started_ns = time.monotonic_ns()
+        states, actions = rollout(
+            policy,
+            StepBudget(world_model, budget),
+            hold,
+            request,
+            predict_last=session.hello.predict_last,
+            noise=session.noise,
+        )
+        return states, actions, time.monotonic_ns() - started_ns
+
+    def _serve(self, job: Job, models: dict[int, Any], out: zmq.Socket[Any]) -> None:
+        started_ns = time.monotonic_ns()
+        compute_ns = 0
+        results = []
+        for session, request, arrived_ns in self._take(job):
+            serial = session.serial.to_bytes(8, "little")
+            try:
+                states, actions, took_ns = self._rollout(session, request, models)
+            except Exception as error:  # that edge's episode ends; the slot serves on
+                log.warning("edge %s: its rollout failed: %s", session.identity.hex(), error)
+                message = f"the rollout failed: {type(error).__name__}: {error}"
+                out.send_multipart([session.identity, serial, protocol.error_frame(message)])
+                continue
+            compute_ns += took_ns
+            results.append((session, serial, request, arrived_ns, states, actions))
+        if not results:
+            return
+        service_us = compute_ns // 1000  # the rollouts' own time, not the replica's reset
+        # a batch is recorded at its longest request's steps, where the DES draws it (§2.8)
+        steps = max(r.horizon + (0 if r.queued_actions is None else len(r.queued_actions))
+                    for _, _, r, *_ in results)  # fmt: skip
+        for session, serial, request, arrived_ns, states, actions in results:
+            queue_us = (started_ns - arrived_ns) // 1000
+            frame = protocol.encode_reply(
+                request.request_id, states, actions,
+                service_us=service_us, queue_us=queue_us, batch=len(results),
+            )  # fmt: skip
+            self.server.record({  # before the reply leaves: a reply's request is counted
+                "steps": steps, "horizon": request.horizon,
+                "batch": len(results), "service_us": service_us, "queue_us": queue_us,
+            })  # fmt: skip
+            out.send_multipart([session.identity, serial, frame])
