@@ -76,6 +76,7 @@ class RemoteCloud:
         self.connection = connection
         self.clock = clock
         self.d_a, self.bounds = shape
+        self.sent = 0  # requests sent (resends included)
         self.unsent = 0  # requests beyond the bounds
         self.out: Element = Unwired("cloud")
         self.slots = Slots(servers)
@@ -104,6 +105,7 @@ class RemoteCloud:
         frame = protocol.encode_request(request, self.d_a)
         sent_us = self.clock()  # before the send: a stall after it is part of the hop
         if self.connection.send(frame):
+            self.sent += 1
             self._sent[request.request_id] = request, sent_us
 
     def receive(self, frame: bytes) -> None:
@@ -185,6 +187,7 @@ class LiveEpisode:
     row: dict[str, Any]
     ticks: pa.Table
     hops: list[dict[str, int]]  # the cloud as the edge saw it, one row per reply
+    sent: int = 0  # requests sent to the server, resends included
 
 
 def run_live_episode(
@@ -234,7 +237,7 @@ def run_live_episode(
     ticks = ticks.append_column("tick_late_ms", pa.array(late_ms, pa.float64()))
     ticks = ticks.append_column("tick_busy_ms", pa.array(busy_ms, pa.float64()))
     assert runtime.cloud is not None
-    return LiveEpisode(outcome.rows[0], ticks, runtime.cloud.hops)
+    return LiveEpisode(outcome.rows[0], ticks, runtime.cloud.hops, runtime.cloud.sent)
 
 
 def hello(scenario: Any, key: Any, weights: Any) -> dict[str, Any]:
