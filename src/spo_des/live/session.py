@@ -133,12 +133,12 @@ def check_hello(document: dict[str, Any], name: str, bounds: dict[int, PointBoun
     if point not in bounds:
         raise Refused(f"hello: point {point}; {name} has points {_ranges(sorted(bounds))}")
     at = bounds[point]
+    replicate = _index(document, "replicate", MAX_REPLICATE)
     strategy = document["strategy"]
     if not isinstance(strategy, str) or strategy not in at.strategies:
         raise Refused(
             f"hello: strategy {strategy!r}; point {point} runs {', '.join(at.strategies)}"
         )
-    replicate = _index(document, "replicate", MAX_REPLICATE)
     if not isinstance(document["predict_last"], bool):
         raise Refused(f"hello: predict_last {document['predict_last']!r} is not true or false")
     weights = document["weights"]
