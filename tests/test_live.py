@@ -318,6 +318,22 @@ def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
         np.testing.assert_array_equal(reply.states[0], observation.astype(np.float32))
 
 
+def test_a_slot_that_cannot_get_ready_stops_the_server_instead_of_a_hang(
+    scenario_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import spo_des.live.slot as slot
+    from spo_des.live.server import Server
+
+    def broken(*args: Any, **kw: Any) -> Any:
+        raise RuntimeError("no such model")
+
+    monkeypatch.setattr(slot, "rollout", broken)  # the warm-up's rollout fails
+    server = Server(load_scenario(scenario_file), "tcp://127.0.0.1:*")
+    with pytest.raises(RuntimeError, match="slot 0 could not load its models: no such model"):
+        server.start()
+    assert server.context.closed
+
+
 def test_the_pacing_ceiling_ticks_every_tick_never_early() -> None:
     from spo_des.live.pacing import pacing_lateness
 

@@ -56,8 +56,9 @@ from spo_des.live.session import (
     largest_frame,
     scenario_bounds,
 )
-from spo_des.live.slot import REPLIES, Job, Session, Slot
+from spo_des.live.slot import REPLIES, Job, Session, Slot, first_states
 from spo_des.live.transport import HEARTBEAT_IVL_MS, HEARTBEAT_TIMEOUT_MS
+from spo_des.models.protocols import FloatArray
 from spo_des.models.runtime.prediction_noise import PredictionNoise
 
 log = logging.getLogger(__name__)
@@ -96,6 +97,7 @@ class Server:
     ) -> None:
         self.scenario = scenario
         self.points = {point.index: point.scenario for point in scenario.points()}
+        self.first_states: dict[str, FloatArray] = {}  # per task, the slots' warm-up state
         self.bounds = scenario_bounds(scenario)
         self.profile_path = profile
         # a profile that exists is added to (a resumed live study's server records on)
@@ -140,11 +142,18 @@ class Server:
         return router
 
     def start(self) -> None:
-        """Start the slots and wait until each has loaded its models."""
+        """Start the slots and wait until each has loaded and warmed up its models."""
+        self.first_states = first_states(self.points)
         for slot in self.slots:
             slot.start()
         for slot in self.slots:
             slot.ready.wait()
+        failed = [slot for slot in self.slots if slot.failed is not None]
+        if failed:
+            self.stopping.set()
+            self.close()
+            raise RuntimeError(f"server slot {failed[0].index} could not load its models: "
+                               f"{failed[0].failed}")  # fmt: skip
 
     def run(self) -> None:
         """Answer edges until ``stopping`` is set; then close everything."""

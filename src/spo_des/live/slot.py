@@ -2,6 +2,12 @@
 
 A job is the requests one slot serves together (one, without batching; design.md §2.6).
 A rollout that fails ends its edge's episode with an ``error``; the slot serves on.
+
+Before it says it is ready, a slot rolls out one request per model from the state an
+episode starts from (replicate 0's): what a model loads on first use (the expert's
+kinematics client: 0.15 to 0.25 s at a load average of 12, 0.5 s at 14 to 15) is then
+never charged to an edge's first request, nor recorded in the profile as a service time
+(design.md §6.7; docs/live.md, "The server").
 """
 
 from __future__ import annotations
@@ -17,7 +23,9 @@ import zmq
 from spo_des.core.messages import Request
 from spo_des.live import protocol
 from spo_des.live.session import Hello
+from spo_des.models.protocols import FloatArray
 from spo_des.models.runtime.prediction_noise import PredictionNoise
+from spo_des.sim.assembly import robot_streams
 from spo_des.sim.cloud import rollout
 from spo_des.sim.safe_stop import make_safe_stop
 from spo_des.study.resources import EpisodeResources
@@ -62,29 +70,64 @@ class StepBudget:
         return self.model.step(states, actions)
 
 
+def first_states(points: dict[int, Any]) -> dict[str, FloatArray]:
+    """Per task, the state an episode starts from (its first point's replicate 0): the
+    slots' warm-up rollouts start there."""
+    states: dict[str, FloatArray] = {}
+    with EpisodeResources() as resources:
+        for index, point in points.items():
+            if point.task not in states:
+                world = resources.edge_world(point)
+                world.reset(robot_streams(point.seed, index, 0, 0)["task_init"])
+                states[point.task] = world.state()
+    return states
+
+
 class Slot(threading.Thread):
     """One server slot: its own models; serves one job at a time."""
 
     def __init__(self, server: Any, index: int) -> None:
         super().__init__(name=f"slot-{index}", daemon=True)
         self.server = server
+        self.index = index
         self.ready = threading.Event()
+        self.failed: Exception | None = None  # why it could not get ready, if it could not
+        #: Each sweep point's policy, world model and hold (loaded by the thread).
+        self.models: dict[int, tuple[Any, Any, Any]] = {}
         self._session: Session | None = None  # whose episode the replica last served
 
     def run(self) -> None:
         server = self.server
         out = server.context.socket(zmq.PUSH)
         out.connect(REPLIES)
-        with EpisodeResources() as resources:
-            models = {}
-            for index, point in server.points.items():
-                task = resources.task(point.task)
-                hold = make_safe_stop(task, point.edge, 1.0 / point.control.rate_hz)
-                models[index] = (*resources.models(point), hold)
-            self.ready.set()
-            while (job := server.jobs.get()) is not None:
-                self._serve(job, models, out)
-        out.close(0)
+        try:
+            with EpisodeResources() as resources:
+                try:
+                    self._load(resources)
+                except Exception as error:  # the server says so rather than wait forever
+                    log.exception("slot %d could not load its models", self.index)
+                    self.failed = error
+                    return
+                finally:
+                    self.ready.set()
+                while (job := server.jobs.get()) is not None:
+                    self._serve(job, self.models, out)
+        finally:
+            out.close(0)
+
+    def _load(self, resources: EpisodeResources) -> None:
+        """Each point's policy, world model and hold, each model warmed up by one rollout."""
+        warmed: set[tuple[int, int]] = set()
+        for index, point in self.server.points.items():
+            task = resources.task(point.task)
+            hold = make_safe_stop(task, point.edge, 1.0 / point.control.rate_hz)
+            policy, world_model = resources.models(point)
+            self.models[index] = policy, world_model, hold
+            if (id(policy), id(world_model)) not in warmed:
+                warmed.add((id(policy), id(world_model)))
+                request = Request(0, 0, self.server.first_states[point.task], 1, False)
+                # the first episode's first request rebuilds the replica it stepped
+                rollout(policy, world_model, hold, request, predict_last=True)
 
     def _take(self, job: Job) -> list[tuple[Session, Request, int]]:
         """The job's requests still to serve (a session that ended cancelled its own)."""
