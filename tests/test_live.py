@@ -9,6 +9,7 @@ episode) are checked, and lateness is reported by `make live-check`, not tested.
 from __future__ import annotations
 
 import json
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -316,6 +317,50 @@ def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
     for reply in decoded.values():  # a 4-step chunk rolled out from the observation sent
         assert reply.actions.shape[0] == 4
         np.testing.assert_array_equal(reply.states[0], observation.astype(np.float32))
+
+
+def test_a_slot_warms_up_before_it_is_ready_and_rebuilds_its_replica_once_per_episode(
+    scenario_file: Path,
+) -> None:
+    """The real server in a thread, one slot, three edges asking in lock step (so the
+    order of what the slot serves is set here, not by timing). Each episode's first
+    request gets a fresh replica, rebuilt if anything stepped it, and the first one's
+    is rebuilt too: the warm-up stepped it before the slot was ready (without a warm-up
+    the counts would be 0, 1, 1, 1, 1, 2). Coming back to an episode after serving
+    another's does not rebuild it again (rebuilding at every switch: 1, 2, 3, 4, 5, 6)."""
+    import zmq
+
+    from spo_des.live.server import Server
+
+    point, key, weights = _job(scenario_file)
+    server = Server(load_scenario(scenario_file), "tcp://127.0.0.1:*")
+    server.start()
+    replica = server.slots[0].models[0][1].world
+    assert replica.rebuilds == 0
+    thread = threading.Thread(target=server.run)
+    thread.start()
+    context = zmq.Context()
+    edges = [context.socket(zmq.DEALER) for _ in range(3)]
+    rebuilds = []
+    try:
+        for socket in edges:
+            socket.connect(server.endpoint)
+            socket.send(_hello(point, key, weights))
+        assert sorted(i for i, _ in _answers(edges, 3)) == [0, 1, 2]
+        observation = server.first_states[point.task]
+        for request_id, asking in enumerate([0, 1, 0, 1, 0, 2]):
+            message = Request(request_id, 0, observation, 3, False)
+            edges[asking].send(protocol.encode_request(message, 8))
+            ((_, frame),) = _answers([edges[asking]], 1)
+            assert protocol.decode_reply(frame).request_id == request_id
+            rebuilds.append(replica.rebuilds)
+    finally:
+        server.stopping.set()
+        thread.join()
+        for socket in edges:
+            socket.close(0)
+        context.term()
+    assert rebuilds == [1, 2, 2, 2, 2, 3]  # rebuilt for edges 1 and 2's first requests only
 
 
 def test_a_slot_that_cannot_get_ready_stops_the_server_instead_of_a_hang(

@@ -45,6 +45,7 @@ class Session:
     hello: Hello
     noise: PredictionNoise | None
     waiting: list[Request | None] | None = None  # its request still queued (None: cancelled)
+    fresh_on: set[int] = field(default_factory=set)  # slots that made their replica fresh for it
 
 
 @dataclass
@@ -94,7 +95,6 @@ class Slot(threading.Thread):
         self.failed: Exception | None = None  # why it could not get ready, if it could not
         #: Each sweep point's policy, world model and hold (loaded by the thread).
         self.models: dict[int, tuple[Any, Any, Any]] = {}
-        self._session: Session | None = None  # whose episode the replica last served
 
     def run(self) -> None:
         server = self.server
@@ -143,9 +143,11 @@ class Slot(threading.Thread):
     def _rollout(self, session: Session, request: Request, models: dict[int, Any]) -> Any:
         policy, world_model, hold = models[session.hello.point]
         begin = getattr(world_model, "begin_episode", None)
-        if begin is not None and self._session is not session:
-            begin()  # a fresh replica for each episode it serves (design.md §4.7)
-            self._session = session
+        if begin is not None and self.index not in session.fresh_on:
+            # a fresh replica before the first request of each episode it serves (design.md
+            # §4.7); not again when it comes back to an episode after serving another's
+            begin()
+            session.fresh_on.add(self.index)
         budget = self.server.bounds[session.hello.point].most_steps(request)
         started_ns = time.monotonic_ns()
         states, actions = rollout(
