@@ -1,9 +1,12 @@
 """Live mode with its real parts: a `spo-des serve` process, ZeroMQ over loopback, the
 PyBullet world paced by the host clock, the scenario's links as the shaper.
 
-Nothing here asserts a time: the live episode's facts that do not depend on the
-machine's speed (every tick ran, the server answered, the schema, the end of the
-episode) are checked, and lateness is reported by `make live-check`, not tested.
+Nothing here asserts a time, and nothing waits for one: an episode that must be served
+runs until the edge has executed ``SERVED_STEPS`` of the server's actions (its
+``max_steps``), under a time limit that is only a cap, so it ends served however loaded
+the machine is; an episode that runs to its time limit asks nothing of the server's
+speed. What is checked is what was served and how the episode ended; lateness is
+reported by `make live-check`, not tested.
 """
 
 from __future__ import annotations
@@ -23,16 +26,22 @@ from spo_des.core.results import EPISODE_SCHEMA, TICK_SCHEMA
 from spo_des.live import protocol
 from spo_des.live.edge import RemoteCloud, run_live_episode
 from spo_des.live.study import local_server, run_live
-from spo_des.live.transport import ServerLost
+from spo_des.live.transport import Connection, ServerLost
 from spo_des.scenario import load_scenario
 from spo_des.study.episode import EpisodeKey
 from spo_des.study.resources import EpisodeResources
 from spo_des.study.run import Calibrator
 
-SECONDS = 2.0  # of real time per live episode
+SECONDS = 2.0  # of real time, for an episode that runs to its time limit
+#: An episode that must be served ends once the edge has executed this many actions of
+#: the server's chunks; its time limit (a cap no healthy run comes near, on any load) only
+#: stops a broken one.
+SERVED_STEPS = 10
+CAP_S = 300
+UNTIL_SERVED = (f"control.max_steps={SERVED_STEPS}", f"control.time_limit_s={CAP_S}")
 #: Episodes whose server is lost end when the loss is noticed (about 1 s after, for a
 #: hung server); their time limit only has to be out of reach.
-LOSS_TIME_LIMIT = ("control.time_limit_s=20",)
+LOSS_TIME_LIMIT = (f"control.time_limit_s={CAP_S}",)
 
 SCENARIO = {
     "name": "live_test",
@@ -54,11 +63,20 @@ def scenario_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+def _point(path: Path, overrides: tuple[str, ...] = ()) -> Any:
+    return load_scenario(path, list(overrides)).points()[0].scenario
+
+
 def _job(path: Path, overrides: tuple[str, ...] = ()) -> tuple[Any, Any, Any]:
-    scenario = load_scenario(path, list(overrides))
-    point = scenario.points()[0].scenario
+    point = _point(path, overrides)
     spec = point.strategies[0]
     return point, EpisodeKey(0, "", spec.label, spec.kind, 0), Calibrator()(point)
+
+
+def _served(row: dict[str, Any]) -> None:
+    """The episode ended because the server's chunks were executed, not at its cap."""
+    assert (row["end_reason"], row["exec_steps"]) == ("max_steps", SERVED_STEPS)
+    assert row["pred_generated"] >= SERVED_STEPS and row["ticks"] > SERVED_STEPS
 
 
 def test_a_request_and_a_reply_cross_the_wire_in_the_sizes_the_des_charges() -> None:
@@ -94,18 +112,19 @@ def test_a_request_and_a_reply_cross_the_wire_in_the_sizes_the_des_charges() -> 
 def test_a_live_study_runs_against_a_real_server_and_writes_the_des_schema(
     scenario_file: Path, tmp_path: Path
 ) -> None:
-    scenario = load_scenario(scenario_file)
+    scenario = load_scenario(scenario_file, list(UNTIL_SERVED))
     out = tmp_path / "run"
     profile = tmp_path / "profile.parquet"
     with local_server(scenario_file, [], profile) as server:
-        summary = run_live(scenario, out, address=server.address, report=True)
+        summary = run_live(
+            scenario, out, address=server.address, overrides=UNTIL_SERVED, report=True
+        )
     assert summary.failures == [] and summary.ran == 1
     episodes = pq.read_table(out / "episodes.parquet")
     assert episodes.schema == EPISODE_SCHEMA
     row = episodes.to_pylist()[0]
-    # every tick of the time limit ran, and the real server's chunks were executed
-    assert row["ticks"] == round(SECONDS * 50) and row["end_reason"] == "time_limit"
-    assert row["requests"] > 0 and row["pred_generated"] > 0 and row["exec_steps"] > 0
+    _served(row)  # the real server's chunks were executed
+    assert row["requests"] > 0
     assert row["cloud_busy_s"] > 0  # the server measured its compute and said so
     ticks = pq.read_table(out / "ticks.parquet")
     assert ticks.column_names == [*TICK_SCHEMA.names, "tick_late_ms", "tick_busy_ms"]
@@ -134,7 +153,7 @@ def test_a_live_study_runs_against_a_real_server_and_writes_the_des_schema(
 def _after_third_reply(monkeypatch: pytest.MonkeyPatch, action: Any) -> list[bytes]:
     """Run ``action`` once the edge has received its third reply (the server's fate is
     then decided mid-episode, at a point that does not depend on timing); returns the
-    replies received."""
+    replies received (a reply already on its way may follow the third)."""
     receive = RemoteCloud.receive
     replies: list[bytes] = []
 
@@ -158,7 +177,7 @@ def test_a_server_that_dies_mid_episode_gives_a_clean_hold_and_a_clear_error(
             run_live_episode(scenario, key, weights, resources, server.address)
     message = str(lost.value)
     assert "closed" in message and "the robot was held" in message
-    assert len(replies) == 3
+    assert len(replies) >= 3  # it died mid-episode, after serving three
 
 
 def test_a_server_that_hangs_mid_episode_is_noticed_by_its_heartbeats(
@@ -179,21 +198,27 @@ def test_a_server_that_hangs_mid_episode_is_noticed_by_its_heartbeats(
 
 
 def test_without_the_shaper_messages_skip_the_scenarios_links(scenario_file: Path) -> None:
-    """Links of 2 s each way would answer nothing within a 2 s episode; unshaped, the
-    loopback answers."""
+    """Links of 2 s each way answer nothing within a 2 s episode (a request reaches the
+    server's side of the uplink at 2 s at the earliest, after the last tick); unshaped,
+    the loopback answers, and that episode runs until it has been served."""
     slow = {"uplink": "delay 2000ms", "downlink": "delay 2000ms"}
     document = {**SCENARIO, "network": slow}
     path = scenario_file.parent / "slow.yaml"
     path.write_text(yaml.safe_dump(document), encoding="utf-8")
-    scenario, key, weights = _job(path)
-    rows = {}
+    shaped, key, weights = _job(path)
+    unshaped = _point(path, UNTIL_SERVED)
     with local_server(path, [], None) as server, EpisodeResources() as resources:
-        for shaper in ("scenario", "none"):
-            rows[shaper] = run_live_episode(
+        rows = {
+            shaper: run_live_episode(
                 scenario, key, weights, resources, server.address, shaper=shaper
             ).row
+            for shaper, scenario in (("scenario", shaped), ("none", unshaped))
+        }
+    assert (rows["scenario"]["end_reason"], rows["scenario"]["ticks"]) == (
+        "time_limit", round(SECONDS * 50),
+    )  # fmt: skip
     assert rows["scenario"]["pred_generated"] == 0 and rows["scenario"]["exec_steps"] == 0
-    assert rows["none"]["pred_generated"] > 0 and rows["none"]["exec_steps"] > 0
+    _served(rows["none"])
 
 
 def test_an_edge_with_no_server_fails_with_the_address_not_a_hang(scenario_file: Path) -> None:
@@ -204,25 +229,50 @@ def test_an_edge_with_no_server_fails_with_the_address_not_a_hang(scenario_file:
         )
 
 
-def test_one_server_serves_two_edges_at_once(scenario_file: Path, tmp_path: Path) -> None:
-    """Two live edges (threads, each with its own world) on one server, at the same time."""
-    import threading
+def test_one_server_serves_two_edges_at_once(
+    scenario_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Two live edges (threads, each with its own world) on one server, at the same time.
 
-    scenario, key, weights = _job(scenario_file)
-    rows: dict[int, dict[str, Any]] = {}
+    Each edge waits for the other after its hello and again after its first reply, so
+    both episodes are open on the server when each is served, whatever the load (a server
+    that served one session at a time would never get past the second wait). Each then
+    runs on until it has executed ``SERVED_STEPS`` of the server's actions.
+    """
+    scenario, key, weights = _job(scenario_file, UNTIL_SERVED)
+    opened, answered = threading.Barrier(2, timeout=CAP_S), threading.Barrier(2, timeout=CAP_S)
+    request_reply, receive = Connection.request_reply, RemoteCloud.receive
+
+    def hello_then_wait(self: Connection, kind: int, document: Any, timeout_s: float) -> bytes:
+        frame = request_reply(self, kind, document, timeout_s)
+        opened.wait()  # both sessions are open before either episode starts
+        return frame
+
+    def receive_then_wait(self: RemoteCloud, frame: bytes) -> None:
+        first = not self.hops
+        receive(self, frame)
+        if first and self.hops:
+            answered.wait()  # neither goes on (or ends) before both have been served
+
+    monkeypatch.setattr(Connection, "request_reply", hello_then_wait)
+    monkeypatch.setattr(RemoteCloud, "receive", receive_then_wait)
+    episodes: dict[int, Any] = {}
     errors: list[BaseException] = []
 
     def edge(replicate: int, address: str) -> None:
         try:
             with EpisodeResources() as resources:
                 episode_key = EpisodeKey(0, "", key.strategy, key.kind, replicate)
-                rows[replicate] = run_live_episode(
+                episodes[replicate] = run_live_episode(
                     scenario, episode_key, weights, resources, address
-                ).row
+                )
         except BaseException as error:  # reported below, in the test's thread
             errors.append(error)
+            opened.abort()  # the other edge stops waiting for this one
+            answered.abort()
 
-    with local_server(scenario_file, [], tmp_path / "profile.parquet") as server:
+    profile = tmp_path / "profile.parquet"
+    with local_server(scenario_file, [], profile) as server:
         edges = [threading.Thread(target=edge, args=(r, server.address)) for r in (0, 1)]
         for thread in edges:
             thread.start()
@@ -230,14 +280,13 @@ def test_one_server_serves_two_edges_at_once(scenario_file: Path, tmp_path: Path
             thread.join()
     assert errors == []
     for replicate in (0, 1):
-        assert rows[replicate]["replicate"] == replicate
-        assert rows[replicate]["ticks"] == round(SECONDS * 50)
-        assert rows[replicate]["pred_generated"] > 0
-    # both edges were served: more requests than either sent (at most one each was
-    # still on its uplink when its episode ended)
-    served = pq.read_table(tmp_path / "profile.parquet").num_rows
-    assert max(rows[0]["requests"], rows[1]["requests"]) < served
-    assert served <= rows[0]["requests"] + rows[1]["requests"]
+        assert episodes[replicate].row["replicate"] == replicate
+        _served(episodes[replicate].row)
+    # the server recorded every request it served, before its reply left: at least the
+    # replies the edges got, at most the requests they sent
+    served = pq.read_table(profile).num_rows
+    got = sum(len(episode.hops) for episode in episodes.values())
+    assert 2 <= got <= served <= sum(episode.sent for episode in episodes.values())
 
 
 def _hello(scenario: Any, key: Any, weights: Any) -> bytes:
@@ -269,8 +318,6 @@ def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
     """The real server in a thread, two edge sockets; a batch window of 2 s holds every
     request sent here in one batch, so what is batched and replaced does not depend on
     timing."""
-    import threading
-
     import zmq
 
     from spo_des.live.server import Server

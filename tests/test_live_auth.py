@@ -24,6 +24,9 @@ from spo_des.live.transport import Connection, ServerLost
 from spo_des.scenario import load_scenario
 
 WAIT_S = 30.0  # the longest an answer may take on a loaded machine, never a measure
+#: The live episode runs until it has executed this many of the server's actions; its
+#: time limit is a cap no healthy run comes near, so it ends served on any load.
+SERVED = ("control.max_steps=10", "control.time_limit_s=300")
 SCENARIO = {
     "name": "auth_test",
     "task": "stack_blocks",
@@ -197,7 +200,7 @@ def test_across_two_processes_a_listed_edge_runs_its_episode_and_an_unlisted_one
     from spo_des.study.resources import EpisodeResources
     from spo_des.study.run import Calibrator
 
-    scenario = load_scenario(scenario_file).points()[0].scenario
+    scenario = load_scenario(scenario_file, list(SERVED)).points()[0].scenario
     key, weights = EpisodeKey(0, "", "spo", "spo", 0), Calibrator()(scenario)
     log = tmp_path / "serve.err"
     with log.open("w") as err, EpisodeResources() as resources:
@@ -214,7 +217,9 @@ def test_across_two_processes_a_listed_edge_runs_its_episode_and_an_unlisted_one
                 )  # fmt: skip
             server.process.terminate()
             out, _ = server.process.communicate(timeout=WAIT_S)
-    assert row["ticks"] == 100 and row["pred_generated"] > 0  # served every tick over CURVE
+    # served over CURVE: it ended because it executed the server's chunks
+    assert (row["end_reason"], row["exec_steps"]) == ("max_steps", 10)
+    assert row["pred_generated"] >= 10
     assert server.process.returncode == 0
     stopped = [line for line in out.splitlines() if line.startswith("stopped: ")]
     assert len(stopped) == 1 and "refused 0 messages" in stopped[0]

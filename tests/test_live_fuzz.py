@@ -33,7 +33,8 @@ WAIT_S = 600.0  # a cap on the fuzzer's run on a loaded machine, never a measure
 SCENARIO = {
     "name": "fuzz_test",
     "task": "stack_blocks",
-    "control": {"rate_hz": 50, "max_steps": 600, "time_limit_s": 120},
+    # run to success (about 11 s beside the fuzzer); the time limit is only a cap
+    "control": {"rate_hz": 50, "max_steps": 600, "time_limit_s": 600},
     "network": {"uplink": "delay 20ms 5ms", "downlink": "delay 20ms 5ms"},
     "model": {"kind": "oracle"},
     "edge": {"epsilon_base": 20},
