@@ -426,6 +426,31 @@ def test_a_slot_that_cannot_get_ready_stops_the_server_instead_of_a_hang(
     assert server.context.closed
 
 
+def test_a_local_server_that_prints_no_address_is_given_up_on_not_waited_for_forever() -> None:
+    """`local_server`'s wait for the address: a child that never prints one (here, one
+    that sleeps) is killed after the cap; one that exits says its status; once the
+    address is read, what the child prints later is still the caller's to read."""
+    import subprocess
+    import sys
+
+    from spo_des.live.study import _wait_for_address
+
+    def child(code: str) -> subprocess.Popen[str]:
+        return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+
+    silent = child("import time; time.sleep(600)")
+    with pytest.raises(ServerLost, match=r"printed no address within 0\.5 s"):
+        _wait_for_address(silent, within_s=0.5)
+    assert silent.returncode is not None
+    with pytest.raises(ServerLost, match=r"did not start \(exit status 3\)"):
+        _wait_for_address(child("import sys; print('loading'); sys.exit(3)"))
+    talking = child(
+        "print('CURVE: ...'); print('serving x on tcp://127.0.0.1:7'); print('stopped')"
+    )
+    assert _wait_for_address(talking) == "tcp://127.0.0.1:7"
+    assert talking.communicate(timeout=CAP_S)[0] == "stopped\n"
+
+
 def test_the_pacing_ceiling_ticks_every_tick_never_early() -> None:
     from spo_des.live.pacing import pacing_lateness
 

@@ -9,10 +9,12 @@ reply's size and content against the doc. Nothing here asserts a time.
 
 from __future__ import annotations
 
+import itertools
 import json
 import struct
 import subprocess
 import sys
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -22,6 +24,7 @@ import pytest
 import zmq
 
 WAIT_MS = 30_000  # the longest an answer may take on a loaded machine, never a measure
+START_S = 300  # the longest `spo-des serve` may take to load its models, never a measure
 D_S, D_A = 46, 8  # stack_blocks (docs/tasks.md); d_a is 8 for every task
 
 # the doc's message types, flags and header layouts
@@ -56,10 +59,21 @@ def address(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     command = [sys.executable, "-m", "spo_des.cli", "serve", str(path), "--bind",
                "tcp://127.0.0.1:*"]  # fmt: skip
     server = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
-    assert server.stdout is not None
-    line = next(line for line in server.stdout if line.startswith("serving "))
-    yield line.rsplit(" on ", 1)[1].strip()
-    server.terminate()
+    stdout = server.stdout
+    assert stdout is not None
+    serving: list[str] = []
+
+    def read() -> None:  # in a thread, so that a server that never serves is not waited on
+        serving.extend(itertools.islice((x for x in stdout if x.startswith("serving ")), 1))
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        reader.join(START_S)  # returns at the address, or when the server exits
+        assert serving, f"`spo-des serve` printed no address (exit status {server.poll()})"
+        yield serving[0].rsplit(" on ", 1)[1].strip()
+    finally:
+        server.terminate()
     assert server.wait(timeout=60) == 0
 
 

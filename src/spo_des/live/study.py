@@ -13,6 +13,7 @@ import contextlib
 import os
 import subprocess
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -37,8 +38,9 @@ from spo_des.study.runner import join_parts
 
 PROFILE_FILE = "service_profile.parquet"  # the server's: the rollouts' compute
 EDGE_PROFILE_FILE = "edge_profile.parquet"  # the edge's: real send to the reply's arrival
-#: How long ``--serve-local`` waits for its server to load the models and bind.
-SERVER_START_S = 120.0
+#: How long ``--serve-local`` waits for its server to load the models and bind: a cap
+#: far above the tens of seconds a start takes on a loaded machine, not a measure.
+SERVER_START_S = 300.0
 
 
 @dataclass
@@ -94,17 +96,41 @@ def local_server(
                 child.wait()
 
 
-def _wait_for_address(child: subprocess.Popen[str]) -> str:
-    """The address the child prints once it serves (``serving NAME on ADDRESS``)."""
+def _wait_for_address(child: subprocess.Popen[str], within_s: float = SERVER_START_S) -> str:
+    """The address the child prints once it serves (``serving NAME on ADDRESS``), read in
+    a thread so that a child that prints nothing is given up on after ``within_s``."""
     assert child.stdout is not None
-    deadline = time.monotonic() + SERVER_START_S
-    for line in child.stdout:
-        if line.startswith("serving ") and " on " in line:
-            return line.rsplit(" on ", 1)[1].strip()
-        if time.monotonic() > deadline:
-            break
-    child.kill()
-    raise ServerLost(f"the local server did not start (exit status {child.wait()})")
+    fd = child.stdout.fileno()
+    found: list[str] = []
+
+    def read() -> None:
+        for line in _lines(fd):  # stops at the address: the rest is the caller's to read
+            if line.startswith("serving ") and " on " in line:
+                found.append(line.rsplit(" on ", 1)[1].strip())
+                return
+
+    reader = threading.Thread(target=read, name="serve-local-start", daemon=True)
+    reader.start()
+    reader.join(within_s)
+    if found:
+        return found[0]
+    why = ""
+    if child.poll() is None:
+        child.kill()  # the reader then sees the end of its output
+        why = f"it printed no address within {within_s:g} s"
+    status = child.wait()
+    reader.join()
+    raise ServerLost(f"the local server did not start ({why or f'exit status {status}'})")
+
+
+def _lines(fd: int) -> Iterator[str]:
+    """The lines of ``fd``, read a byte at a time: nothing past a line is taken from it."""
+    line = bytearray()
+    while byte := os.read(fd, 1):
+        line += byte
+        if byte == b"\n":
+            yield line.decode()
+            line.clear()
 
 
 def run_live(
