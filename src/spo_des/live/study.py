@@ -119,7 +119,6 @@ def _wait_for_address(child: subprocess.Popen[str], within_s: float = SERVER_STA
         child.kill()  # the reader then sees the end of its output
         why = f"it printed no address within {within_s:g} s"
     status = child.wait()
-    reader.join()
     raise ServerLost(f"the local server did not start ({why or f'exit status {status}'})")
 
 
