@@ -114,12 +114,16 @@ def _wait_for_address(child: subprocess.Popen[str], within_s: float = SERVER_STA
     reader.join(within_s)
     if found:
         return found[0]
-    why = ""
-    if child.poll() is None:
-        child.kill()  # the reader then sees the end of its output
-        why = f"it printed no address within {within_s:g} s"
-    status = child.wait()
-    raise ServerLost(f"the local server did not start ({why or f'exit status {status}'})")
+    if reader.is_alive():  # still reading: nothing came within the cap
+        child.kill()
+        child.wait()
+        raise ServerLost(f"the local server printed no address within {within_s:g} s")
+    try:  # its output ended without an address: it is exiting
+        status = child.wait(timeout=within_s)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        status = child.wait()
+    raise ServerLost(f"the local server did not start (exit status {status})")
 
 
 def _lines(fd: int) -> Iterator[str]:
