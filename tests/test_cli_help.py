@@ -10,7 +10,7 @@ from spo_des.cli import main
 from spo_des.tools.arguments import SET_HELP, parser
 
 COMMANDS = ("run", "validate", "list", "report", "snapshot", "replay", "collect", "train",
-            "serve", "live", "bench")  # fmt: skip
+            "serve", "live", "keys", "bench")  # fmt: skip
 
 
 def _subparsers() -> dict[str, argparse.ArgumentParser]:

@@ -62,6 +62,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _serve(args)
         if args.command == "live":
             return _live(args)
+        if args.command == "keys":
+            return _keys(args)
         if args.command == "bench":
             from spo_des.tools.bench import main as bench_main
 
@@ -184,18 +186,58 @@ def _training_command(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace) -> int:
+    from spo_des.live.auth import KeysError, is_local, load_server_keys
     from spo_des.live.server import serve
     from spo_des.scenario import load_scenario
     from spo_des.study.run import prepare_scenario_models
 
+    if args.keys is None and not args.insecure and not is_local(args.bind):
+        raise _BadInput(
+            f"--bind {args.bind} would serve anyone who reaches it, without "
+            "authentication: give --keys DIR (made by `spo-des keys DIR`), or --insecure "
+            'to accept that (docs/live.md, "Security")'
+        )
+    try:
+        keys = load_server_keys(args.keys) if args.keys is not None else None
+    except KeysError as error:
+        raise _BadInput(f"--keys: {error}") from None
     scenario = load_scenario(args.scenario, args.overrides)
     for point in scenario.points():
         prepare_scenario_models(point.scenario)
-    serve(scenario, args.bind, args.profile)
+
+    def ready(endpoint: str) -> None:
+        if keys is not None:
+            print(f"CURVE: admitting the {len(keys.edges)} edge(s) of {args.keys / 'edges'}")
+        print(f"serving {scenario.name} on {endpoint}", flush=True)
+
+    stats = serve(scenario, args.bind, args.profile, keys, ready)
+    print(f"stopped: {stats.line()}", flush=True)
+    return 0
+
+
+def _keys(args: argparse.Namespace) -> int:
+    from spo_des.live.auth import KeysError, make_keys
+
+    try:
+        written = make_keys(args.dir, args.edges)
+    except KeysError as error:
+        raise _BadInput(str(error)) from None
+    server = args.dir / "server"
+    if server not in written:
+        print(f"{server}: kept; restart `spo-des serve` so that it admits the new edge(s)")
+    for folder in written:
+        if folder == server:
+            print(f"{folder}: for the cloud host: `spo-des serve SCENARIO --keys {folder}`")
+        else:
+            print(
+                f"{folder}: for robot {folder.name}: "
+                f"`spo-des live SCENARIO --server ADDRESS --keys {folder}`"
+            )
     return 0
 
 
 def _live(args: argparse.Namespace) -> int:
+    from spo_des.live.auth import KeysError, load_edge_keys
     from spo_des.live.study import PROFILE_FILE, local_server, run_live
     from spo_des.live.transport import ServerLost
     from spo_des.scenario import load_scenario
@@ -204,13 +246,19 @@ def _live(args: argparse.Namespace) -> int:
     overrides = list(args.overrides)
     if args.replicates is not None:
         overrides.append(f"replicates={args.replicates}")
+    if args.keys is not None and args.serve_local:
+        raise _BadInput("--keys is for --server; --serve-local serves on loopback")
+    try:
+        keys = load_edge_keys(args.keys) if args.keys is not None else None
+    except KeysError as error:
+        raise _BadInput(f"--keys: {error}") from None
     scenario = load_scenario(args.scenario, overrides)
     _check_live(scenario)
     if args.server:  # a refused connection: one line before anything is written
         from spo_des.live.transport import check_server
 
         try:
-            check_server(args.server)
+            check_server(args.server, keys)
         except ServerLost as error:
             raise _BadInput(str(error)) from None
     out = args.out or default_run_dir(scenario, Path("results") / "live")
@@ -239,6 +287,7 @@ def _live(args: argparse.Namespace) -> int:
                 overrides=overrides,
                 progress=bar.update,
                 report=not args.no_report,
+                keys=keys,
             )
     except ServerLost as error:
         bar.close()

@@ -13,6 +13,7 @@ import contextlib
 import os
 import subprocess
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -27,6 +28,7 @@ import pyarrow.parquet as pq
 from spo_des.core.results import EPISODE_SCHEMA
 from spo_des.core.service_profile import PROFILE_SCHEMA, write_profile
 from spo_des.core.storage import atomic_write_json, atomic_write_table, read_table
+from spo_des.live.auth import EdgeKeys
 from spo_des.live.edge import run_live_episode
 from spo_des.live.transport import ServerLost
 from spo_des.study.resources import EpisodeResources
@@ -36,8 +38,9 @@ from spo_des.study.runner import join_parts
 
 PROFILE_FILE = "service_profile.parquet"  # the server's: the rollouts' compute
 EDGE_PROFILE_FILE = "edge_profile.parquet"  # the edge's: real send to the reply's arrival
-#: How long ``--serve-local`` waits for its server to load the models and bind.
-SERVER_START_S = 120.0
+#: How long ``--serve-local`` waits for its server to load the models and bind: a cap
+#: far above the tens of seconds a start takes on a loaded machine, not a measure.
+SERVER_START_S = 300.0
 
 
 @dataclass
@@ -58,17 +61,28 @@ class LocalServer:
 
 @contextlib.contextmanager
 def local_server(
-    scenario_path: Path, overrides: Sequence[str], profile: Path | None
+    scenario_path: Path,
+    overrides: Sequence[str],
+    profile: Path | None,
+    keys: Path | None = None,
+    stderr: Any = None,
 ) -> Iterator[LocalServer]:
-    """A ``spo-des serve`` child process on a free loopback port, stopped at the end."""
+    """A ``spo-des serve`` child process on a free loopback port, stopped at the end
+    (with ``keys``, a ``DIR/server`` folder: admitting only its edges)."""
     command = [sys.executable, "-m", "spo_des.cli", "serve", str(scenario_path)]
     command += ["--bind", "tcp://127.0.0.1:*"]
     for override in overrides:
         command += ["--set", override]
     if profile is not None:
         command += ["--profile", str(profile)]
+    if keys is not None:
+        command += ["--keys", str(keys)]
     child = subprocess.Popen(
-        command, stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"}
+        command,
+        stdout=subprocess.PIPE,
+        stderr=stderr,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     try:
         yield LocalServer(_wait_for_address(child), child)
@@ -82,17 +96,44 @@ def local_server(
                 child.wait()
 
 
-def _wait_for_address(child: subprocess.Popen[str]) -> str:
-    """The address the child prints once it serves (``serving NAME on ADDRESS``)."""
+def _wait_for_address(child: subprocess.Popen[str], within_s: float = SERVER_START_S) -> str:
+    """The address the child prints once it serves (``serving NAME on ADDRESS``), read in
+    a thread so that a child that prints nothing is given up on after ``within_s``."""
     assert child.stdout is not None
-    deadline = time.monotonic() + SERVER_START_S
-    for line in child.stdout:
-        if line.startswith("serving ") and " on " in line:
-            return line.rsplit(" on ", 1)[1].strip()
-        if time.monotonic() > deadline:
-            break
-    child.kill()
-    raise ServerLost(f"the local server did not start (exit status {child.wait()})")
+    fd = child.stdout.fileno()
+    found: list[str] = []
+
+    def read() -> None:
+        for line in _lines(fd):  # stops at the address: the rest is the caller's to read
+            if line.startswith("serving ") and " on " in line:
+                found.append(line.rsplit(" on ", 1)[1].strip())
+                return
+
+    reader = threading.Thread(target=read, name="serve-local-start", daemon=True)
+    reader.start()
+    reader.join(within_s)
+    if found:
+        return found[0]
+    if reader.is_alive():  # still reading: nothing came within the cap
+        child.kill()
+        child.wait()
+        raise ServerLost(f"the local server printed no address within {within_s:g} s")
+    try:  # its output ended without an address: it is exiting
+        status = child.wait(timeout=within_s)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        status = child.wait()
+    raise ServerLost(f"the local server did not start (exit status {status})")
+
+
+def _lines(fd: int) -> Iterator[str]:
+    """The lines of ``fd``, read a byte at a time: nothing past a line is taken from it."""
+    line = bytearray()
+    while byte := os.read(fd, 1):
+        line += byte
+        if byte == b"\n":
+            yield line.decode()
+            line.clear()
 
 
 def run_live(
@@ -104,6 +145,7 @@ def run_live(
     overrides: Sequence[str] = (),
     progress: Callable[[int, int, int], None] | None = None,
     report: bool = True,
+    keys: EdgeKeys | None = None,
 ) -> LiveSummary:
     """Run (or resume) ``scenario`` live against ``address``; stops at a lost server."""
     live = {"server": address, "shaper": shaper}
@@ -118,8 +160,9 @@ def run_live(
         for job in todo:
             try:
                 episode = run_live_episode(
-                    job.scenario, job.key, job.weights, resources, address, shaper=shaper
-                )
+                    job.scenario, job.key, job.weights, resources, address, shaper=shaper,
+                    keys=keys,
+                )  # fmt: skip
             except ServerLost as error:
                 folder.record_failure(job.key, traceback.format_exc())
                 summary.failures.append((job.key.name, str(error)))

@@ -12,6 +12,8 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 EXIT_BAD_INPUT = 2
+#: spo-des serve's address: loopback, this machine only (docs/live.md, "Security").
+DEFAULT_BIND = "tcp://127.0.0.1:5555"
 DESCRIPTION = "Simulate cloud-robotic manipulation under network latency: SPO and its baselines."
 EPILOG = "Run 'spo-des COMMAND --help' for a command's arguments; docs/running.md covers them all."
 SET_HELP = "override a field of the scenario, e.g. network.rtt_ms=100 (repeatable)"
@@ -199,8 +201,15 @@ def _add_live(sub: Any) -> None:
     )
     serve.add_argument("scenario", type=Path, metavar="SCENARIO",
                        help="scenario file whose model: section is served")  # fmt: skip
-    serve.add_argument("--bind", default="tcp://*:5555", metavar="ADDRESS",
-                       help="ZeroMQ address to bind (default tcp://*:5555)")  # fmt: skip
+    serve.add_argument("--bind", default=DEFAULT_BIND, metavar="ADDRESS",
+                       help=f"ZeroMQ address to bind (default {DEFAULT_BIND}, this machine "
+                       "only)")  # fmt: skip
+    serve.add_argument("--keys", type=Path, metavar="DIR",
+                       help="admit only the edges whose keys DIR/edges/ lists, over CURVE "
+                       "(spo-des keys)")  # fmt: skip
+    serve.add_argument("--insecure", action="store_true",
+                       help="bind beyond loopback without --keys: anyone who reaches the "
+                       "port is served")  # fmt: skip
     serve.add_argument(
         "--profile", type=Path, metavar="FILE",
         help="record every request's service time here (added to FILE)",
@@ -220,6 +229,9 @@ def _add_live(sub: Any) -> None:
         default="scenario",
         help="apply the scenario's links in user space (default), or send as the network is",
     )
+    live.add_argument("--keys", type=Path, metavar="DIR",
+                      help="connect over CURVE with DIR/edge.key_secret to the server of "
+                      "DIR/server.key")  # fmt: skip
     _add_set(live)
     live.add_argument("--replicates", type=_count, metavar="N",
                       help="shorthand for --set replicates=N")  # fmt: skip
@@ -227,3 +239,9 @@ def _add_live(sub: Any) -> None:
                       help="results folder, exactly this path")  # fmt: skip
     live.add_argument("--resume", action="store_true", help="continue the live run in --out")
     live.add_argument("--no-report", action="store_true", help="skip the summary and report")
+    keys = _add_command(sub, "keys", "make CURVE keys: DIR/server for serve --keys, DIR/NAME "
+                        "for live --keys")  # fmt: skip
+    keys.add_argument("dir", type=Path, metavar="DIR", help="the keys' folder")
+    keys.add_argument("--edges", nargs="+", default=["edge"], metavar="NAME",
+                      help="one key pair per edge (default: one named edge); the server's is "
+                      "made once")  # fmt: skip
