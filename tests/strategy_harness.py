@@ -15,7 +15,7 @@ import numpy as np
 
 from spo_des.core.messages import Chunk, Request, carry_back
 from spo_des.sim.cache import EdgeCache
-from spo_des.sim.edge import RequestDesk
+from spo_des.sim.requests import RequestDesk
 from spo_des.sim.verifier import Verifier
 from spo_des.strategies import Counters, Decision, EdgeView, RequestSpec, make_strategy
 

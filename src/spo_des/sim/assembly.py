@@ -34,8 +34,9 @@ from spo_des.network.path import Demux, Wire
 from spo_des.sim.cache import EdgeCache
 from spo_des.sim.cloud import BatchCost, CloudServer, InferenceCost
 from spo_des.sim.drift import Drift, Push, random_pushes, scenario_sensor_std
-from spo_des.sim.edge import EdgeLimits, EdgeNode, EdgeState, RequestDesk
+from spo_des.sim.edge import EdgeLimits, EdgeNode, EdgeState
 from spo_des.sim.metrics import Accounting, episode_row
+from spo_des.sim.requests import RequestDesk
 from spo_des.sim.verifier import TubeWeights, Verifier, nominal_weights
 from spo_des.strategies import Counters, EdgeView, Strategy, make_strategy, resolve_strategy
 
