@@ -1,11 +1,15 @@
-"""The only coupling between the simulator kernel and the models it drives.
+"""The only coupling between the simulator kernel and the models and worlds it drives.
 
-Both calls are batched: row ``i`` of the output belongs to row ``i`` of the input.
-Arrays are float64, ``d_s`` the task's state size, ``d_a`` its action size.
+``Policy`` and ``WorldModel`` are what the cloud runs. Both calls are batched: row ``i``
+of the output belongs to row ``i`` of the input. Arrays are float64, ``d_s`` the task's
+state size, ``d_a`` its action size. ``World`` is what the edge drives
+(``spo_des.robot.World`` is one), so the kernel itself never imports PyBullet
+(design.md §1.2).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -30,4 +34,60 @@ class WorldModel(Protocol):
 
     def step(self, states: FloatArray, actions: FloatArray) -> FloatArray:
         """``states[N, d_s]``, ``actions[N, d_a]`` → ``next_states[N, d_s]``."""
+        ...
+
+
+class RestThresholds(Protocol):
+    """Speeds below which every part of the cell counts as at rest (all strict ``<``).
+
+    ``spo_des.scenario.QuiescenceConfig`` is one, with the measured defaults of
+    ``spo_des.core.constants``; ``spo_des.robot.rest`` judges a state against it.
+    """
+
+    @property
+    def joint_vel_rad_s(self) -> float: ...
+    @property
+    def finger_vel_m_s(self) -> float: ...
+    @property
+    def linear_m_s(self) -> float: ...
+    @property
+    def angular_rad_s(self) -> float: ...
+
+
+class StateLayout(Protocol):
+    """A task as the edge sees it: the named parts of its state vector."""
+
+    def components(self) -> dict[str, slice]: ...
+
+
+@runtime_checkable
+class World(Protocol):
+    """The edge's world: one robot cell, stepped one control tick at a time (design.md §2.3)."""
+
+    @property
+    def task(self) -> StateLayout: ...
+
+    def state(self) -> FloatArray:
+        """The true state ``[d_s]``."""
+        ...
+
+    def apply(self, action: FloatArray) -> None:
+        """Command ``action`` (``[d_a]``) for the coming step."""
+
+    def step(self) -> None:
+        """Advance one control tick."""
+
+    def hold_at_rest(self, action: FloatArray, rest: RestThresholds) -> bool:
+        """Carry a quiescent hold's tick over unstepped (design.md §4.9); True if it did."""
+        ...
+
+    def push(self, target: str, impulse_ns: Sequence[float]) -> None:
+        """An instantaneous impulse (N·s) on ``target`` (design.md §4.4)."""
+
+    def evaluate(self) -> tuple[bool, int]:
+        """(success, sub-goals done) on the true state."""
+        ...
+
+    def peak_contact_force_n(self) -> float:
+        """The largest contact force (N) of the last step."""
         ...

@@ -12,24 +12,10 @@ that wants the creep simulated leaves ``control.quiescence.skip_holds`` off
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol
 
+from spo_des.models.protocols import RestThresholds
 
-class RestThresholds(Protocol):
-    """Speeds below which every part of the cell counts as at rest (all strict ``<``).
-
-    ``spo_des.scenario.QuiescenceConfig`` is one, with the measured defaults of
-    ``spo_des.core.constants``.
-    """
-
-    @property
-    def joint_vel_rad_s(self) -> float: ...
-    @property
-    def finger_vel_m_s(self) -> float: ...
-    @property
-    def linear_m_s(self) -> float: ...
-    @property
-    def angular_rad_s(self) -> float: ...
+__all__ = ["RestThresholds", "at_rest"]
 
 
 def _below(values: Sequence[float], limit: float) -> bool:

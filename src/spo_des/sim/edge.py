@@ -13,7 +13,7 @@ from spo_des.core.constants import N_ARM_JOINTS
 from spo_des.core.kernel import call_at, tick_time_us
 from spo_des.core.messages import Chunk
 from spo_des.core.trace import TickTrace
-from spo_des.models.protocols import FloatArray
+from spo_des.models.protocols import FloatArray, RestThresholds, World
 from spo_des.network.path import Element, Unwired
 from spo_des.sim.cache import EdgeCache
 from spo_des.sim.detection import DetectionLog
@@ -82,7 +82,7 @@ class EdgeNode:
         self,
         env: simpy.Environment,
         *,
-        world,  # spo_des.robot.World: duck-typed to keep the kernel free of PyBullet
+        world: World,
         strategy: Strategy,
         desk: RequestDesk,
         cache: EdgeCache,
@@ -94,7 +94,7 @@ class EdgeNode:
         trace: TickTrace,
         state: EdgeState,
         robot: int = 0,
-        rest: object | None = None,
+        rest: RestThresholds | None = None,
         hold_watch: Verifier | None = None,
         rest_anchor_after: int = 0,
     ) -> None:
@@ -265,8 +265,9 @@ class EdgeNode:
         if self._replays:
             self._replay(action)
         # A quiescent hold (design.md §4.9) carries the world over unstepped.
-        quiescent = held and not pushed and self.rest is not None
-        if not (quiescent and self.world.hold_at_rest(action, self.rest)):
+        rest = self.rest
+        carried = held and not pushed and rest is not None and self.world.hold_at_rest(action, rest)
+        if not carried:
             self.world.apply(action)
             self.world.step()
         self.state.success, self.state.subgoals_done = self.world.evaluate()
