@@ -35,7 +35,9 @@ from spo_des.sim.cache import EdgeCache
 from spo_des.sim.cloud import BatchCost, CloudServer, InferenceCost
 from spo_des.sim.drift import Drift, Push, random_pushes, scenario_sensor_std
 from spo_des.sim.edge import EdgeLimits, EdgeNode, EdgeState
+from spo_des.sim.holds import HoldWatch, RestAnchor
 from spo_des.sim.metrics import Accounting, episode_row
+from spo_des.sim.pushes import PushSchedule
 from spo_des.sim.requests import RequestDesk
 from spo_des.sim.verifier import TubeWeights, Verifier, nominal_weights
 from spo_des.strategies import Counters, EdgeView, Strategy, make_strategy, resolve_strategy
@@ -166,14 +168,13 @@ def simulate(
     replies = Demux()
     cloud.out = replies
     runs: list[RobotRun] = []
+    clock = None if runtime is None else runtime.clock.now_us
     for robot, (robot_stream, world) in enumerate(zip(streams, worlds, strict=True)):
         shared = runs[0].outages if runs and scenario.cloud.shared_outages else None
         run = _build_robot(
-            env, scenario, key, weights, robot_stream, task, world, hold, shared, robot, alignment
-        )
-        run.edge.push_replay = push_replay
-        if runtime is not None:
-            run.edge.clock = runtime.clock.now_us
+            env, scenario, key, weights, robot_stream, task, world, hold, shared, robot, alignment,
+            push_replay, clock,
+        )  # fmt: skip
         _wire(env, run, cloud, replies, shaped=runtime is None or runtime.shaped)
         runs.append(run)
     for event in scenario.events:
@@ -221,7 +222,10 @@ def _row(
     )
 
 
-def _build_robot(env, scenario, key, weights, streams, task, world, hold, shared, robot, alignment):
+def _build_robot(
+    env, scenario, key, weights, streams, task, world, hold, shared, robot, alignment, push_replay,
+    clock,
+):  # fmt: skip
     """Links, strategy, drift and edge node of one robot (wired to the cloud by ``_wire``)."""
     control, edge_cfg = scenario.control, scenario.edge
     horizon_us = s_to_us(control.time_limit_s)
@@ -259,26 +263,26 @@ def _build_robot(env, scenario, key, weights, streams, task, world, hold, shared
         world=world,
         strategy=strategy,
         desk=desk,
-        cache=cache,
         drift=_drift(scenario, task, streams["drift"]),
         hold_action=hold,
         limits=EdgeLimits(control.rate_hz, control.max_steps, horizon_us),
-        pushes=pushes,
+        pushes=PushSchedule(pushes, state.detection, push_replay),
         outage_active=outages.active,
         trace=trace,
         state=state,
         robot=robot,
         rest=control.quiescence if control.quiescence.skip_holds else None,
-        hold_watch=_hold_watch(edge_cfg, weights, epsilon, task),
-        rest_anchor_after=edge_cfg.anchor_after,
+        watch=_hold_watch(edge_cfg, weights, epsilon, task),
+        anchor=RestAnchor(edge_cfg.anchor_after, cache) if edge_cfg.anchor_after > 0 else None,
+        clock=clock,
     )
     return RobotRun(
         robot, edge, desk, state, cache, counters, accounting, trace, outages, links, epsilon
     )
 
 
-def _hold_watch(edge_cfg: Any, weights: Any, epsilon: float, task: Any) -> Verifier | None:
-    """The tube a held world at rest is checked in (design.md §5.7), or None when off.
+def _hold_watch(edge_cfg: Any, weights: Any, epsilon: float, task: Any) -> HoldWatch | None:
+    """The hold watch and its tube, a held world at rest's (design.md §5.7), or None: off.
 
     Its W is the tube's nominal one (a hold is no chunk, §3.10), on the movable objects.
     """
@@ -292,7 +296,7 @@ def _hold_watch(edge_cfg: Any, weights: Any, epsilon: float, task: Any) -> Verif
             objects[part] = 1.0
             objects[components[f"{name[:-4]}.pose"]] = 1.0
     radius = edge_cfg.hold_watch_epsilon or epsilon
-    return Verifier(nominal * objects, radius, components)
+    return HoldWatch(Verifier(nominal * objects, radius, components))
 
 
 def _outages(scenario: Any, streams: Streams, horizon_us: int) -> OutageSchedule:

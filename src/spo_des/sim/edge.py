@@ -1,10 +1,15 @@
-"""The edge node: the robot-side control loop, woken every Δt (design.md §2.3)."""
+"""The edge node: the robot-side control loop, woken every Δt (design.md §2.3).
+
+The tick loop is all it does. Its collaborators come through the constructor: the
+request desk (``sim/requests.py``), the pushes and their replay (``sim/pushes.py``),
+and, optional, the hold watch and the rest anchor (``sim/holds.py``) and the live
+mode's wall clock.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import simpy
@@ -15,30 +20,13 @@ from spo_des.core.messages import Chunk
 from spo_des.core.trace import TickTrace
 from spo_des.models.protocols import FloatArray, RestThresholds, World
 from spo_des.network.path import Element, Unwired
-from spo_des.sim.cache import EdgeCache
 from spo_des.sim.detection import DetectionLog
 from spo_des.sim.deviation import BodyPositions, DeviationLog
-from spo_des.sim.drift import Drift, Push
+from spo_des.sim.drift import Drift
+from spo_des.sim.holds import HoldWatch, RestAnchor, Seen
+from spo_des.sim.pushes import PushSchedule
 from spo_des.sim.requests import RequestDesk
-from spo_des.sim.verifier import Verifier
 from spo_des.strategies.base import Decision, Strategy
-
-#: Held ticks commanding the arm to rest after which the edge counts its world at rest
-#: for the rest anchor (design.md §3.11).
-REST_HOLDS = 2
-#: Held ticks commanding the arm to rest after which the hold watch takes its reference
-#: (§5.7): the velocity servo stops the arm within the first.
-WATCH_HOLDS = 1
-
-
-@dataclass
-class PendingReplay:
-    """A push whose window is still running: the true state before it, the actions since."""
-
-    tick: int
-    state: FloatArray
-    push: Push
-    actions: list[FloatArray] = field(default_factory=list)
 
 
 @dataclass
@@ -66,7 +54,7 @@ class EdgeState:
     peak_contact_force_n: float = 0.0
     deviation: DeviationLog = field(default_factory=DeviationLog)  # metres, per cached action
     detection: DetectionLog = field(default_factory=DetectionLog)  # pushes and their misses
-    # live mode only (EdgeNode.clock): each tick's start − n·Δt, and its wall time (µs)
+    # live mode only (EdgeNode's clock): each tick's start − n·Δt, and its wall time (µs)
     tick_late_us: list[int] = field(default_factory=list)
     tick_busy_us: list[int] = field(default_factory=list)
 
@@ -74,8 +62,14 @@ class EdgeState:
 class EdgeNode:
     """Drains the inbox, observes, lets the strategy decide, acts, steps physics.
 
-    A path element: requests leave through ``out`` (the uplink); replies come back
+    A path element: requests leave through ``out`` (the uplink, wired with the rest of
+    the message path by the episode's assembly, design.md §1.3); replies come back
     through ``put`` (the downlink's ``out`` is the edge).
+
+    ``rest``: speeds of a world at rest (``World.hold_at_rest``, design.md §4.9); None:
+    every tick is stepped. ``watch`` and ``anchor``: the hold watch (§5.7) and the rest
+    anchor (§3.11), None when off. ``clock``: live mode's wall µs since the episode
+    began, for each tick's lateness and busy time (None in the DES, which has no wall).
     """
 
     def __init__(
@@ -85,51 +79,37 @@ class EdgeNode:
         world: World,
         strategy: Strategy,
         desk: RequestDesk,
-        cache: EdgeCache,
         drift: Drift,
         hold_action: Callable[[FloatArray], FloatArray],
         limits: EdgeLimits,
-        pushes: Sequence[Push],
+        pushes: PushSchedule,
         outage_active: Callable[[int], bool],
         trace: TickTrace,
         state: EdgeState,
         robot: int = 0,
         rest: RestThresholds | None = None,
-        hold_watch: Verifier | None = None,
-        rest_anchor_after: int = 0,
+        watch: HoldWatch | None = None,
+        anchor: RestAnchor | None = None,
+        clock: Callable[[], int] | None = None,
     ) -> None:
         self.env = env
         self.world = world
         self.strategy = strategy
         self.desk = desk
-        self.cache = cache
         self.drift = drift
         self.hold_action = hold_action
-        self.out: Element = Unwired("edge")  # the uplink, wired by the episode's assembly
+        self.out: Element = Unwired("edge")
         self.limits = limits
-        self.pushes = sorted(pushes, key=lambda push: push.at_us)
+        self.pushes = pushes
         self.outage_active = outage_active
         self.trace = trace
         self.state = state
         self.robot = robot
-        #: Speeds of a world at rest (``World.hold_at_rest``); None: every tick is stepped.
         self.rest = rest
-        #: The tube a world held at rest is checked in against "nothing moves" (§5.7).
-        self.hold_watch = hold_watch
-        #: After this many refuted rests in a row the next chunk starts where the robot
-        #: rests (the rest anchor, §3.11); 0: never.
-        self.rest_anchor_after = rest_anchor_after
-        self._refuted = 0  # refuted rests since the last executed action
-        #: Replays each push's window with and without it (``robot.counterfactual``
-        #: ``PushReplay``, set by the assembly), for what the push moved (design.md §5.6);
-        #: None: not measured.
-        self.push_replay: Any = None
-        self._replays: list[PendingReplay] = []  # pushes whose window is still running
+        self.watch = watch
+        self.anchor = anchor
+        self.clock = clock
         self._rest_holds = 0  # consecutive held ticks that commanded the arm to rest
-        self._reference: FloatArray | None = None  # the world as the rest hold found it
-        self._settling = False  # after an alarm: until the world is at rest again
-        #: Live mode: wall µs since the episode began (None in the DES, which has no wall).
-        self.clock: Callable[[], int] | None = None
         self.done = simpy.Event(env)
         self._joint_vel = world.task.components()["joint_vel"]
         self._bodies = BodyPositions.of(world.task.components())
@@ -150,14 +130,15 @@ class EdgeNode:
         started_us = self.clock() if self.clock is not None else 0
         delivered = self._drain()
         observation = self.drift.observe(self.world.state())
-        if self.hold_watch is not None:
-            self._watch(observation)
-        checks_rest = self._checks_rest()
+        if self.watch is not None:
+            self._watch(self.watch, observation)
+        anchor = self.anchor
+        checks_rest = anchor is not None and anchor.checks_rest(self._rest_holds)
         decision = self.strategy.decide(observation, now)
         self.state.detection.checked(
             self.state.ticks, verified=not np.isnan(decision.error), miss=decision.miss
         )
-        anchored = self._anchored(checks_rest, decision)
+        anchored = anchor is not None and anchor.anchored(checks_rest, decision)
         request = self.desk.request(decision, observation, now, at_rest=anchored)
         if request is not None:
             self.out.put(request)
@@ -173,59 +154,14 @@ class EdgeNode:
             self.state.ticks += 1
             self.done.succeed()
 
-    def _checks_rest(self) -> bool:
-        """This tick checks a chunk's first entry while the robot rests (design.md §3.11).
-
-        A miss there refutes the cloud's prediction of the rest the robot is in.
-        """
-        return (
-            self.rest_anchor_after > 0
-            and self._rest_holds >= REST_HOLDS
-            and len(self.cache) > 0
-            and self.cache.peek().index == 0
-        )
-
-    def _anchored(self, checks_rest: bool, decision: Decision) -> bool:
-        """Count the refuted rests; True: the request sent on this miss is anchored."""
-        if checks_rest and decision.miss:
-            self._refuted += 1
-            return self._refuted >= self.rest_anchor_after
-        if decision.entry is not None:
-            self._refuted = 0
-        return False
-
-    def _watch(self, observation: FloatArray) -> None:
-        """The hold watch (design.md §5.7): a world held at rest should not move.
-
-        After two held ticks that commanded the arm to rest, the first observation is
-        the hold's reference, and every later one is checked against it in the watch's
-        tube (the movable objects' components only). Leaving it is an alarm: the
-        replies still awaited were planned from a world that is gone, so they are
-        abandoned and the strategy asks again from this observation. A pushed object
-        slides on for several ticks, and asking again on each would only abandon the
-        replies that describe where it comes to rest; so after an alarm the reference
-        follows the world, tick by tick, until one tick stays inside the tube around
-        the last, and the watch is armed again from there. Each of those ticks that leaves
-        it is still a check that missed, for push detection (§5.6), but no new alarm.
-        """
-        watch = self.hold_watch
-        if watch is None or self._rest_holds < WATCH_HOLDS:
-            self._reference, self._settling = None, False
-            return
-        reference, self._reference = self._reference, observation
-        if reference is None:
-            return
-        moved = not watch.within(watch.error(observation, reference))
-        if self._settling:
-            self._settling = moved
-            if moved:  # still moving: a check that missed, but no new alarm
-                self.state.detection.checked(self.state.ticks, verified=True, miss=True)
-        elif moved:
+    def _watch(self, watch: HoldWatch, observation: FloatArray) -> None:
+        """The hold watch's verdict (design.md §5.7): an alarm abandons every reply awaited."""
+        seen = watch.observe(observation, self._rest_holds)
+        if seen is Seen.ALARM:
             self.desk.outstanding.supersede()
             self.state.detection.alarm(self.state.ticks)
-            self._settling = True
-        else:
-            self._reference = reference  # armed: keep the hold's first observation
+        elif seen is Seen.MOVING:
+            self.state.detection.checked(self.state.ticks, verified=True, miss=True)
 
     def _drain(self) -> int:
         inbox, self.state.inbox = self.state.inbox, []
@@ -251,19 +187,7 @@ class EdgeNode:
         self.state.held.append(held)
         at_rest = held and not np.any(action[:N_ARM_JOINTS])
         self._rest_holds = self._rest_holds + 1 if at_rest else 0
-        pushed = False
-        before = None  # the true state before this tick's pushes, for their replay
-        while self.pushes and self.pushes[0].at_us <= now:
-            if before is None and self.push_replay is not None:
-                before = self.world.state().copy()
-            push = self.pushes.pop(0)
-            self.world.push(push.target, push.impulse_ns)
-            self.state.detection.pushed(self.state.ticks)
-            if before is not None:
-                self._replays.append(PendingReplay(self.state.ticks, before, push))
-            pushed = True
-        if self._replays:
-            self._replay(action)
+        pushed = self.pushes.apply_due(self.world, now, self.state.ticks, action)
         # A quiescent hold (design.md §4.9) carries the world over unstepped.
         rest = self.rest
         carried = held and not pushed and rest is not None and self.world.hold_at_rest(action, rest)
@@ -274,20 +198,6 @@ class EdgeNode:
         self.state.joint_vel.append(self.world.state()[self._joint_vel])
         force_n = self.world.peak_contact_force_n()
         self.state.peak_contact_force_n = max(self.state.peak_contact_force_n, force_n)
-
-    def _replay(self, action: FloatArray) -> None:
-        """Give each push's replay this tick's action; a full window is replayed (§5.6)."""
-        replay, window = self.push_replay, self.state.detection.window_ticks
-        still = []
-        for pending in self._replays:
-            pending.actions.append(action)
-            if len(pending.actions) < window:
-                still.append(pending)
-                continue
-            push = pending.push
-            effect = replay.effect_m(pending.state, push.target, push.impulse_ns, pending.actions)
-            self.state.detection.moved(pending.tick, effect)
-        self._replays = still
 
     def _record(self, decision: Decision, now: int, delivered: int) -> None:
         entry = decision.entry
