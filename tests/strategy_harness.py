@@ -1,9 +1,10 @@
 """A scripted edge for strategy tests: the real request desk, cache, verifier and strategy.
 
 The harness plays the tick loop by hand: it drives the edge's own ``RequestDesk`` (the
-code ``EdgeNode`` runs: request building and counting, the outstanding tracker, stale
-replies) on chunks the test writes itself, so each test can state the exact action
-sequence it expects. Only time and the network are scripted.
+code ``EdgeNode`` runs: counting each decision, request building, the outstanding
+tracker, stale replies) and its cache (which counts what it discards) on chunks the
+test writes itself, so each test can state the exact action sequence it expects. Only
+time and the network are scripted.
 """
 
 from __future__ import annotations
@@ -15,9 +16,10 @@ import numpy as np
 
 from spo_des.core.messages import Chunk, Request, carry_back
 from spo_des.sim.cache import EdgeCache
+from spo_des.sim.counters import Counters
 from spo_des.sim.requests import RequestDesk
 from spo_des.sim.verifier import Verifier
-from spo_des.strategies import Counters, Decision, EdgeView, RequestSpec, make_strategy
+from spo_des.strategies import Decision, EdgeView, RequestSpec, make_strategy
 
 D_S, D_A = 2, 2
 TICK_US = 20_000
@@ -51,13 +53,12 @@ class ScriptedEdge:
 
     def __post_init__(self) -> None:
         verifier = Verifier(np.ones(D_S), self.epsilon, {"x": slice(0, D_S)})
-        self.cache = EdgeCache()
         self.counters = Counters()
+        self.cache = EdgeCache(counters=self.counters)
         self.desk = RequestDesk(self.counters)
         self.view = EdgeView(
             verifier=verifier,
             cache=self.cache,
-            counters=self.counters,
             request_timeout_us=self.timeout_ticks * TICK_US,
             is_outstanding=self.desk.is_outstanding,
             last_request_us=self.desk.last_sent_us,
@@ -89,6 +90,7 @@ class ScriptedEdge:
         state = np.zeros(D_S) if observation is None else np.asarray(observation, dtype=float)
         now_us = self.tick * TICK_US
         decision = self.strategy.decide(state, now_us)
+        self.desk.count(decision, self.strategy)
         request = self.desk.request(decision, state, now_us)
         if request is not None:
             self.requests[request.request_id] = request

@@ -22,7 +22,7 @@ _EXPORTS = {
     "Decision": "spo_des.strategies.base",
     "RequestSpec": "spo_des.strategies.base",
     "EdgeView": "spo_des.strategies.base",
-    "Counters": "spo_des.strategies.base",
+    "Counters": "spo_des.sim.counters",
     "param": "spo_des.strategies.params",
     "ParamError": "spo_des.strategies.params",
     "NoParams": "spo_des.strategies.params",

@@ -33,6 +33,7 @@ from spo_des.network import OutageSchedule, build_link
 from spo_des.network.path import Demux, Wire
 from spo_des.sim.cache import EdgeCache
 from spo_des.sim.cloud import BatchCost, CloudServer, InferenceCost
+from spo_des.sim.counters import Counters
 from spo_des.sim.drift import Drift, Push, random_pushes, scenario_sensor_std
 from spo_des.sim.edge import EdgeLimits, EdgeNode, EdgeState
 from spo_des.sim.holds import HoldWatch, RestAnchor
@@ -40,7 +41,7 @@ from spo_des.sim.metrics import Accounting, episode_row
 from spo_des.sim.pushes import PushSchedule
 from spo_des.sim.requests import RequestDesk
 from spo_des.sim.verifier import TubeWeights, Verifier, nominal_weights
-from spo_des.strategies import Counters, EdgeView, Strategy, make_strategy, resolve_strategy
+from spo_des.strategies import EdgeView, Strategy, make_strategy, resolve_strategy
 
 Streams = dict[str, np.random.Generator]
 
@@ -203,7 +204,7 @@ def _row(
     run: RobotRun, scenario: Any, key: Any, task: Any, cloud: Any, span_us: int
 ) -> dict[str, Any]:
     """One robot's episode row, once the whole fleet has ended."""
-    run.accounting.close(run.cache, run.counters)
+    run.accounting.close(run.cache)
     end_us = tick_time_us(run.state.ticks - 1, scenario.control.rate_hz)
     return episode_row(
         scenario=scenario,
@@ -242,14 +243,13 @@ def _build_robot(
         for direction in ("uplink", "downlink")
     }
     epsilon = edge_cfg.epsilon_base if edge_cfg.epsilon_base is not None else task.epsilon_default
-    cache = EdgeCache(alignment)
     counters, state, accounting = Counters(), EdgeState(), Accounting()
+    cache = EdgeCache(alignment, counters)
     verifier = Verifier(weights, epsilon, task.components())
     desk = RequestDesk(counters, robot)
     strategy = _strategy(scenario, key, EdgeView(
         verifier=verifier,
         cache=cache,
-        counters=counters,
         request_timeout_us=ms_to_us(edge_cfg.request_timeout_ms),
         is_outstanding=desk.is_outstanding,
         last_request_us=desk.last_sent_us,

@@ -135,6 +135,7 @@ class EdgeNode:
         anchor = self.anchor
         checks_rest = anchor is not None and anchor.checks_rest(self._rest_holds)
         decision = self.strategy.decide(observation, now)
+        self.desk.count(decision, self.strategy)
         self.state.detection.checked(
             self.state.ticks, verified=not np.isnan(decision.error), miss=decision.miss
         )

@@ -11,7 +11,7 @@ import numpy as np
 from spo_des.core.messages import Chunk
 from spo_des.network.path import Element, Unwired
 from spo_des.sim.cache import EdgeCache
-from spo_des.strategies.base import Counters
+from spo_des.sim.counters import Counters
 
 
 @dataclass
@@ -32,9 +32,9 @@ class Accounting:
         self.lost += chunk.horizon
         chunk.discarded += chunk.horizon
 
-    def close(self, cache: EdgeCache, counters: Counters) -> None:
+    def close(self, cache: EdgeCache) -> None:
         """At the episode's end: what is still cached or in flight is discarded."""
-        self.left_at_end = cache.flush()
+        self.left_at_end = cache.left_at_end()
         for chunk in self.generated_chunks:
             unused = chunk.unused()
             if unused:
@@ -107,15 +107,6 @@ def episode_row(
     """One row of ``episodes.parquet`` (column order and types: results.EPISODE_SCHEMA)."""
     dt_s = 1.0 / rate_hz
     ticks = edge.ticks
-    checked = counters.hits + counters.misses + counters.empty_requests
-    discarded = (
-        counters.flushed
-        + counters.stale
-        + counters.superseded
-        + counters.merged
-        + accounting.lost
-        + accounting.left_at_end
-    )
     staleness = edge.staleness_ms
     peak_accel, peak_jerk = peak_accel_jerk(edge.joint_vel, dt_s)
     hold_accel, hold_jerk = peak_accel_jerk(edge.joint_vel, dt_s, edge.held)
@@ -135,6 +126,40 @@ def episode_row(
         "sim_time_s": ticks * dt_s,
         "exec_steps": edge.exec_steps,
         "idle_s": (ticks - edge.exec_steps) * dt_s,
+        **_check_columns(counters, accounting),
+        "staleness_p50_ms": _percentile(staleness, 50),
+        "staleness_p99_ms": _percentile(staleness, 99),
+        "bytes_up": bytes_up,
+        "bytes_down": accounting.bytes_down,
+        "cloud_busy_s": cloud.busy_us / 1e6,
+        "outage_s": outage_us / 1e6,
+        "epsilon_base": float(epsilon),
+        **_discard_columns(counters, accounting),
+        "safe_stop": scenario.edge.safe_stop,
+        "peak_joint_accel_rad_s2": peak_accel,
+        "peak_joint_jerk_rad_s3": peak_jerk,
+        "peak_contact_force_n": float(edge.peak_contact_force_n),
+        "hold_peak_joint_accel_rad_s2": hold_accel,
+        "hold_peak_joint_jerk_rad_s3": hold_jerk,
+        **_cloud_columns(cloud, cloud_span_us),
+        **edge.deviation.columns(),
+        "robot": robot,
+        **edge.detection.columns(),
+    }
+
+
+def _check_columns(counters: Counters, accounting: Accounting) -> dict[str, Any]:
+    """Checks, requests and where the predicted steps went, with the tracking error."""
+    checked = counters.hits + counters.misses + counters.empty_requests
+    discarded = (
+        counters.flushed
+        + counters.stale
+        + counters.superseded
+        + counters.merged
+        + accounting.lost
+        + accounting.left_at_end
+    )
+    return {
         "hits": counters.hits,
         "misses": counters.misses,
         "empty_requests": counters.empty_requests,
@@ -146,29 +171,18 @@ def episode_row(
         "pred_discarded": discarded,
         "e_max": max(counters.errors) if counters.errors else math.nan,
         "e_p95": _percentile(counters.errors, 95),
-        "staleness_p50_ms": _percentile(staleness, 50),
-        "staleness_p99_ms": _percentile(staleness, 99),
-        "bytes_up": bytes_up,
-        "bytes_down": accounting.bytes_down,
-        "cloud_busy_s": cloud.busy_us / 1e6,
-        "outage_s": outage_us / 1e6,
-        "epsilon_base": float(epsilon),
+    }
+
+
+def _discard_columns(counters: Counters, accounting: Accounting) -> dict[str, Any]:
+    """The discarded steps by cause (design.md §5.3)."""
+    return {
         "pred_flushed": counters.flushed,
         "pred_stale": counters.stale,
         "pred_superseded": counters.superseded,
         "pred_merged": counters.merged,
         "pred_lost": accounting.lost,
         "pred_left_at_end": accounting.left_at_end,
-        "safe_stop": scenario.edge.safe_stop,
-        "peak_joint_accel_rad_s2": peak_accel,
-        "peak_joint_jerk_rad_s3": peak_jerk,
-        "peak_contact_force_n": float(edge.peak_contact_force_n),
-        "hold_peak_joint_accel_rad_s2": hold_accel,
-        "hold_peak_joint_jerk_rad_s3": hold_jerk,
-        **_cloud_columns(cloud, cloud_span_us),
-        **edge.deviation.columns(),
-        "robot": robot,
-        **edge.detection.columns(),
     }
 
 

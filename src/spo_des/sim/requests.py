@@ -2,15 +2,19 @@
 
 A strategy's decision names the request it wants (a ``RequestSpec``); the desk is the
 one place that turns it into the ``Request`` that is sent, counts it, tracks what is
-outstanding and sorts each reply. ``EdgeNode`` runs it every tick, and the strategy
-tests drive the same desk (``tests/strategy_harness.py``).
+outstanding and sorts each reply. It also counts each decision's check, so that no
+strategy counts anything itself (design.md §5.2). ``EdgeNode`` runs it every tick, and
+the strategy tests drive the same desk (``tests/strategy_harness.py``).
 """
 
 from __future__ import annotations
 
+import math
+
 from spo_des.core.messages import Chunk, Request
 from spo_des.models.protocols import FloatArray
-from spo_des.strategies.base import Counters, Decision, RequestSpec, Strategy
+from spo_des.sim.counters import Counters
+from spo_des.strategies.base import Decision, RequestSpec, Strategy
 
 
 class Outstanding:
@@ -59,8 +63,9 @@ class Outstanding:
 class RequestDesk:
     """The edge's side of the request contract, also what strategy tests drive.
 
-    It turns a decision's :class:`RequestSpec` into the one :class:`Request` that is
-    sent, counts it (a new request and its horizon, or a resend), tracks what is
+    It counts each tick's decision (its check: the error, a hit or a miss; an empty
+    request), turns the decision's :class:`RequestSpec` into the one :class:`Request`
+    that is sent, counts it (a new request and its horizon, or a resend), tracks what is
     outstanding, and sorts each reply: accepted by the strategy, or stale and discarded.
     """
 
@@ -79,6 +84,24 @@ class RequestDesk:
     def last_sent_us(self) -> int:
         """When the newest request was sent (``EdgeView.last_request_us``)."""
         return self.last_request_us
+
+    def count(self, decision: Decision, strategy: Strategy) -> None:
+        """Count a tick's ``decision``: its check and whether it asks on an empty cache.
+
+        A check (an ``error`` that is not NaN) is a hit or, if it missed, a miss, unless
+        ``strategy.counts_checks`` is off (``blocking``); its error counts either way.
+        """
+        if decision.empty and decision.request is None:
+            raise ValueError(f"{type(strategy).__name__}: an empty request with no request")
+        if not math.isnan(decision.error):
+            self.counters.errors.append(decision.error)
+            if strategy.counts_checks:
+                if decision.miss:
+                    self.counters.misses += 1
+                else:
+                    self.counters.hits += 1
+        if decision.empty:
+            self.counters.empty_requests += 1
 
     def request(
         self, decision: Decision, observation: FloatArray, now_us: int, *, at_rest: bool = False

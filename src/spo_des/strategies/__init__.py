@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from spo_des.strategies.base import Counters, Decision, EdgeView, RequestSpec, Strategy
+from spo_des.strategies.base import Decision, EdgeView, RequestSpec, Strategy
 from spo_des.strategies.params import NoParams, ParamError, param
 from spo_des.strategies.registry import (
     STRATEGIES,
@@ -13,7 +13,6 @@ from spo_des.strategies.registry import (
 
 __all__ = [
     "STRATEGIES",
-    "Counters",
     "Decision",
     "EdgeView",
     "NoParams",

@@ -73,17 +73,17 @@ class AsyncThreshold(Strategy):
 
     def accept(self, chunk: Chunk) -> None:
         """Index from the observation's timestep; drop the past, merge the overlap."""
-        counters = self.view.counters
+        cache = self.view.cache
         self._must_go_armed = True
         for index in range(chunk.horizon):
             timestep = chunk.label + index
             new = Prediction(chunk, index, chunk.actions[index])
             if timestep < self.next_timestep:
-                drop(new, counters, merged=False)
+                drop(new, cache, merged=False)
                 continue
             old = self.queue.get(timestep)
             if old is not None:
-                drop(old, counters, merged=True)
+                drop(old, cache, merged=True)
                 new = Prediction(chunk, index, self.aggregate(old.action, new.action))
             self.queue[timestep] = new
 
@@ -94,27 +94,18 @@ class AsyncThreshold(Strategy):
         if prediction is not None:
             entry = entry_of(prediction, self.view.cache.alignment)
             error, outside, culprit = self.check(observation, entry)
-            self._count(outside)
             decision = Decision(entry, error, outside, culprit)
             self.next_timestep += 1
         if len(self.queue) / self.k <= self.threshold:
             self._send(decision, label)
         return decision
 
-    def _count(self, outside: bool) -> None:
-        if outside:
-            self.view.counters.misses += 1
-        else:
-            self.view.counters.hits += 1
-
     def _send(self, decision: Decision, label: int) -> None:
-        counters = self.view.counters
         empty = not self.queue
         must_go = empty and self._must_go_armed
         if must_go:
             self._must_go_armed = False
-        if empty:
-            counters.empty_requests += 1
         decision.request = RequestSpec(
             self.k, from_hold=empty and decision.entry is None, replaceable=not must_go, label=label
         )
+        decision.empty = empty

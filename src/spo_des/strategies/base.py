@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from spo_des.core.constants import CONTROL_RATE_HZ
@@ -14,23 +14,6 @@ from spo_des.models.protocols import FloatArray
 from spo_des.sim.cache import EdgeCache, Entry
 from spo_des.sim.verifier import Verifier
 from spo_des.strategies.params import NoParams
-
-
-@dataclass
-class Counters:
-    """Per-episode tallies the metrics are computed from."""
-
-    hits: int = 0
-    misses: int = 0
-    empty_requests: int = 0
-    requests: int = 0
-    resends: int = 0
-    horizons: list[int] = field(default_factory=list)
-    flushed: int = 0
-    stale: int = 0
-    errors: list[float] = field(default_factory=list)
-    superseded: int = 0  # replaced by a spliced chunk, or planned for a tick already past
-    merged: int = 0  # blended into an executed action that another chunk's step carried
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,10 +36,13 @@ class RequestSpec:
 class Decision:
     """What the strategy does at one tick: run ``entry`` (or hold), maybe send ``request``.
 
-    ``supersede`` and ``resend`` are orders to the edge about ``request``, not its
-    content: supersede abandons every request still outstanding (their replies become
-    stale); resend sends ``request`` as another copy of the outstanding one (the first
-    reply to any copy answers it), counted as a resend rather than a new request.
+    ``error``, ``miss`` and ``miss_component`` are the tick's check (NaN: nothing was
+    checked); the edge counts it as a hit or a miss (design.md §5.2). ``supersede``,
+    ``resend`` and ``empty`` are about ``request``, not its content: supersede abandons
+    every request still outstanding (their replies become stale); resend sends
+    ``request`` as another copy of the outstanding one (the first reply to any copy
+    answers it), counted as a resend rather than a new request; empty says it is sent
+    with nothing queued to run, counted as an empty request.
     """
 
     entry: Entry | None = None
@@ -66,6 +52,7 @@ class Decision:
     request: RequestSpec | None = None
     supersede: bool = False
     resend: bool = False
+    empty: bool = False
 
 
 def _tick_zero() -> int:
@@ -74,11 +61,10 @@ def _tick_zero() -> int:
 
 @dataclass
 class EdgeView:
-    """The parts of the edge a strategy may use."""
+    """The parts of the edge a strategy may use (it counts nothing itself: the edge does)."""
 
     verifier: Verifier
     cache: EdgeCache
-    counters: Counters
     request_timeout_us: int
     is_outstanding: Callable[[], bool]
     last_request_us: Callable[[], int]
@@ -97,6 +83,10 @@ class Strategy(ABC):
     kind: ClassVar[str]
     Params: ClassVar[type] = NoParams
     verifies: ClassVar[bool] = True
+    #: Whether a check counts as a hit or a miss (design.md §5.2). ``blocking`` runs the
+    #: action computed for the observation itself, nothing speculated: its error is still
+    #: measured (§3.9), but no check of it is a hit or a miss, so its hit rate is 0.
+    counts_checks: ClassVar[bool] = True
     #: Which state an entry is checked against: ``None`` uses ``edge.verify_alignment``.
     cache_alignment: ClassVar[str | None] = None
 
@@ -133,7 +123,6 @@ class Strategy(ABC):
         verifier = self.view.verifier
         position = entry.index if entry.chunk.after_hold else None  # design.md §3.10
         error = verifier.error(observation, entry.check_state, position)
-        self.view.counters.errors.append(error)
         if verifier.within(error):
             return error, False, ""
         return error, True, verifier.worst_component(observation, entry.check_state, position)

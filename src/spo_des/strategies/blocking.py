@@ -13,11 +13,13 @@ class Blocking(Strategy):
     """One request per action; the action runs unverified on arrival.
 
     The tracking error against the observation the request carried is still measured,
-    so reports can show how far the world moved while the robot waited.
+    so reports can show how far the world moved while the robot waited; nothing was
+    speculated, so it is no hit or miss (design.md §3.9).
     """
 
     kind = "blocking"
     verifies = False
+    counts_checks = False
     cache_alignment = "pre"  # the action belongs to the observation it was computed from
 
     def horizon(self) -> int:
@@ -33,5 +35,4 @@ class Blocking(Strategy):
             if self.resend_due(now_us):
                 return Decision(request=ONE_ACTION, resend=True)
             return Decision()
-        view.counters.empty_requests += 1
-        return Decision(request=ONE_ACTION)
+        return Decision(request=ONE_ACTION, empty=True)

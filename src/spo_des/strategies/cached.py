@@ -14,27 +14,21 @@ class CachedStrategy(Strategy):
     """Runs cached entries while they pass the ε-tube; requests when empty or flushed."""
 
     def decide(self, observation: FloatArray, now_us: int) -> Decision:
-        view, counters = self.view, self.view.counters
+        view = self.view
         if len(view.cache) > 0:
             entry = view.cache.peek()
             error, outside, culprit = self.check(observation, entry)
             if outside and self.verifies:
-                counters.misses += 1
-                counters.flushed += view.cache.flush()
+                view.cache.flush()
                 self.on_miss(error)
                 return Decision(None, error, True, culprit, self._new_request())
-            view.cache.pop()
-            if outside:
-                counters.misses += 1  # an unverified strategy runs it anyway
-            else:
-                counters.hits += 1
+            view.cache.pop()  # an unverified strategy runs it even outside the tube
             return Decision(entry, error, outside, culprit)
         if view.is_outstanding():
             if self.resend_due(now_us):
                 return Decision(request=RequestSpec(self.horizon(), from_hold=True), resend=True)
             return Decision()
-        counters.empty_requests += 1
-        return Decision(request=self._new_request())
+        return Decision(request=self._new_request(), empty=True)
 
     def _new_request(self) -> RequestSpec:
         return RequestSpec(self.next_horizon(), from_hold=True)

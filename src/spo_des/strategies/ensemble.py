@@ -62,7 +62,7 @@ class TemporalEnsemble(Strategy):
             tick = chunk.label + index
             prediction = Prediction(chunk, index, chunk.actions[index])
             if tick < now_tick:
-                drop(prediction, self.view.counters, merged=False)
+                drop(prediction, self.view.cache, merged=False)
                 continue
             bucket = self.timeline.setdefault(tick, [])
             bucket.append(prediction)
@@ -70,23 +70,19 @@ class TemporalEnsemble(Strategy):
 
     def decide(self, observation: FloatArray, now_us: int) -> Decision:
         tick = self.view.current_tick()
-        counters = self.view.counters
         decision = Decision()
         bucket = self.timeline.pop(tick, [])
         if bucket:
             weights = ensemble_weights(len(bucket), self.m)
             action = np.tensordot(weights, np.asarray([p.action for p in bucket]), axes=1)
             for older in bucket[:-1]:
-                drop(older, counters, merged=True)
+                drop(older, self.view.cache, merged=True)
             newest = bucket[-1]
             entry = entry_of(Prediction(newest.chunk, newest.index, action), self.alignment)
             error, outside, culprit = self.check(observation, entry)
-            counters.misses += int(outside)
-            counters.hits += int(not outside)
             decision = Decision(entry, error, outside, culprit)
-        if not bucket:
-            counters.empty_requests += 1
         decision.request = RequestSpec(self.k, label=tick)
+        decision.empty = not bucket
         return decision
 
     @property

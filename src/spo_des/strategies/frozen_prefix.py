@@ -104,11 +104,11 @@ class FrozenPrefixBlend(Strategy):
             if previous is not None:
                 blended[i] = weights[i] * previous + (1 - weights[i]) * chunk.actions[i]
         chunk.actions = blended
-        self.view.counters.superseded += self.view.cache.load_at(chunk, first, now_tick)
+        self.view.cache.load_at(chunk, first, now_tick)
         self._executed_of_current = 0
 
     def decide(self, observation: FloatArray, now_us: int) -> Decision:
-        view, counters = self.view, self.view.counters
+        view = self.view
         tick = view.current_tick()
         decision = Decision()
         if self._executed_of_current >= self.s and not view.is_outstanding():
@@ -116,14 +116,12 @@ class FrozenPrefixBlend(Strategy):
         if len(view.cache) > 0 and view.cache.peek().tick <= tick:
             entry = view.cache.pop()
             error, outside, culprit = self.check(observation, entry)
-            counters.misses += int(outside)
-            counters.hits += int(not outside)
             decision.entry, decision.error, decision.miss = entry, error, outside
             decision.miss_component = culprit
             self._executed_of_current += 1
         elif decision.request is None and not view.is_outstanding():
-            counters.empty_requests += 1
             decision.request = RequestSpec(self.k, from_hold=True)
+            decision.empty = True
         elif decision.request is None and self.resend_due(now_us):
             decision.request = RequestSpec(self.k, from_hold=True)
             decision.resend = True

@@ -91,29 +91,26 @@ class PipelinedSPO(Strategy):
         first = chunk.start_tick
         if first < 0 or (chunk.after_hold and first < now_tick):
             first = now_tick  # at rest since: ŝ_1 still holds, so it runs from here
-        self.view.counters.superseded += self.view.cache.load_at(chunk, first, now_tick)
+        self.view.cache.load_at(chunk, first, now_tick)
 
     def decide(self, observation: FloatArray, now_us: int) -> Decision:
-        view, counters = self.view, self.view.counters
+        view = self.view
         tick = view.current_tick()
         if len(view.cache) > 0 and view.cache.peek().tick <= tick:
             entry = view.cache.peek()
             error, outside, culprit = self.check(observation, entry)
             if outside:
-                counters.misses += 1
-                counters.flushed += view.cache.flush()
+                view.cache.flush()
                 self._miss_error = error
                 # a prefetch in flight is now wrong: supersede it
                 return Decision(None, error, True, culprit, self._new_request(True), supersede=True)
             view.cache.pop()
-            counters.hits += 1
             return self._with_prefetch(Decision(entry, error), entry, tick)
         if len(view.cache) > 0 or view.is_outstanding():
             if self.resend_due(now_us) and len(view.cache) == 0:
                 return Decision(request=RequestSpec(self.ahs.k, from_hold=True), resend=True)
             return Decision()  # a planned hold before a hand-over, or waiting for a reply
-        counters.empty_requests += 1
-        return Decision(request=self._new_request(True))
+        return Decision(request=self._new_request(True), empty=True)
 
     def _with_prefetch(self, decision: Decision, entry: Entry, tick: int) -> Decision:
         """Add a prefetch to this tick's decision when the cache runs out within a round trip."""

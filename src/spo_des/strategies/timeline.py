@@ -12,8 +12,7 @@ from dataclasses import dataclass
 
 from spo_des.core.messages import Chunk
 from spo_des.models.protocols import FloatArray
-from spo_des.sim.cache import Entry
-from spo_des.strategies.base import Counters
+from spo_des.sim.cache import EdgeCache, Entry
 
 
 @dataclass(frozen=True)
@@ -33,10 +32,7 @@ def entry_of(prediction: Prediction, alignment: str) -> Entry:
     return Entry(chunk, index, chunk.states[index + offset], prediction.action)
 
 
-def drop(prediction: Prediction, counters: Counters, *, merged: bool) -> None:
-    """A prediction that will not run: blended into another, or for a step already past."""
-    prediction.chunk.discarded += 1
-    if merged:
-        counters.merged += 1
-    else:
-        counters.superseded += 1
+def drop(prediction: Prediction, cache: EdgeCache, *, merged: bool) -> None:
+    """A prediction that will not run: blended into another, or for a step already past
+    (counted by the edge's ``cache``)."""
+    cache.discard(prediction.chunk, merged=merged)
