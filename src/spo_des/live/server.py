@@ -35,6 +35,7 @@ from spo_des.core.messages import Request
 from spo_des.core.seeding import episode_streams
 from spo_des.live import protocol
 from spo_des.live.transport import HEARTBEAT_IVL_MS, HEARTBEAT_TIMEOUT_MS
+from spo_des.models.protocols import Episodic
 from spo_des.models.runtime.prediction_noise import PredictionNoise
 from spo_des.sim.cloud import rollout
 from spo_des.sim.safe_stop import make_safe_stop
@@ -260,9 +261,8 @@ class Slot(threading.Thread):
         results = []
         for (session, _, arrived_ns), request in zip(job.entries, requests, strict=True):
             policy, world_model, hold = models[session.point]
-            begin = getattr(world_model, "begin_episode", None)
-            if begin is not None and self._session is not session:
-                begin()  # a fresh replica for each episode it serves (design.md §4.7)
+            if isinstance(world_model, Episodic) and self._session is not session:
+                world_model.begin_episode()  # a fresh replica per episode served (design.md §4.7)
                 self._session = session
             rollout_ns = time.monotonic_ns()
             states, actions = rollout(

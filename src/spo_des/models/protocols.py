@@ -2,9 +2,12 @@
 
 ``Policy`` and ``WorldModel`` are what the cloud runs. Both calls are batched: row ``i``
 of the output belongs to row ``i`` of the input. Arrays are float64, ``d_s`` the task's
-state size, ``d_a`` its action size. ``World`` is what the edge drives
-(``spo_des.robot.World`` is one), so the kernel itself never imports PyBullet
-(design.md §1.2).
+state size, ``d_a`` its action size. A model's lifecycle is declared here too:
+``Episodic`` (state of its own that each episode starts afresh, the oracle's replica),
+``Closable`` (resources to release) and ``Replicated`` (a physics world of its own);
+callers go through ``begin_episode``, ``close_model`` and ``replica_steps``. ``World``
+is what the edge drives (``spo_des.robot.World`` is one), so the kernel itself never
+imports PyBullet (design.md §1.2).
 """
 
 from __future__ import annotations
@@ -35,6 +38,56 @@ class WorldModel(Protocol):
     def step(self, states: FloatArray, actions: FloatArray) -> FloatArray:
         """``states[N, d_s]``, ``actions[N, d_a]`` → ``next_states[N, d_s]``."""
         ...
+
+
+@runtime_checkable
+class Episodic(Protocol):
+    """A model with state of its own across calls: each episode starts it afresh."""
+
+    def begin_episode(self) -> None:
+        """Make it as freshly built, so that no episode depends on the ones before
+        (design.md §4.7)."""
+        ...
+
+
+@runtime_checkable
+class Closable(Protocol):
+    """A model (or task) holding resources to release: a PyBullet client, a process."""
+
+    def close(self) -> None: ...
+
+
+@runtime_checkable
+class Replicated(Protocol):
+    """A model that steps a physics world of its own (the oracle's replica)."""
+
+    @property
+    def world(self) -> PhysicsCounted: ...
+
+
+@runtime_checkable
+class PhysicsCounted(Protocol):
+    """A physics world that counts its ``stepSimulation`` calls."""
+
+    @property
+    def physics_steps(self) -> int: ...
+
+
+def begin_episode(model: object) -> None:
+    """Start an episode on ``model``: its ``begin_episode`` if it is ``Episodic``."""
+    if isinstance(model, Episodic):
+        model.begin_episode()
+
+
+def close_model(model: object) -> None:
+    """Release what ``model`` holds, if it is ``Closable``."""
+    if isinstance(model, Closable):
+        model.close()
+
+
+def replica_steps(model: object) -> int:
+    """The physics steps ``model``'s own world took (0: a model without one)."""
+    return model.world.physics_steps if isinstance(model, Replicated) else 0
 
 
 class RestThresholds(Protocol):

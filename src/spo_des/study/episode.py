@@ -7,7 +7,7 @@ from typing import Any
 
 import pyarrow as pa
 
-from spo_des.models.protocols import FloatArray
+from spo_des.models.protocols import FloatArray, begin_episode, replica_steps
 from spo_des.sim.assembly import robot_streams, simulate
 from spo_des.sim.safe_stop import make_safe_stop
 from spo_des.sim.verifier import TubeWeights
@@ -66,20 +66,18 @@ def run_episode(
         _own_world(scenario, task) for _ in range(1, robots)
     ]
     try:
-        steps_before = sum(w.physics_steps for w in worlds) + _physics_steps(world_model)
+        steps_before = sum(w.physics_steps for w in worlds) + replica_steps(world_model)
         skipped_before = sum(w.physics_skipped for w in worlds)
         for world, robot_stream in zip(worlds, streams, strict=True):
             world.make_fresh()  # no Bullet state carried over from an earlier episode
             world.reset(robot_stream["task_init"])
-        begin = getattr(world_model, "begin_episode", None)
-        if begin is not None:
-            begin()
+        begin_episode(world_model)
         hold = make_safe_stop(task, scenario.edge, 1.0 / scenario.control.rate_hz)
         outcome = simulate(
             scenario, key, weights, streams, task, worlds, (policy, world_model), hold,
             push_replay=_push_replay(scenario, task, resources),
         )  # fmt: skip
-        steps = sum(w.physics_steps for w in worlds) + _physics_steps(world_model) - steps_before
+        steps = sum(w.physics_steps for w in worlds) + replica_steps(world_model) - steps_before
         skipped = sum(w.physics_skipped for w in worlds) - skipped_before
     finally:
         for world in worlds[1:]:
@@ -118,8 +116,3 @@ def _push_replay(scenario: Any, task: Any, resources: EpisodeResources) -> Any:
 
     positions = BodyPositions.of(task.components()).index
     return PushReplay(resources.replay_world(scenario), positions)
-
-
-def _physics_steps(model: Any) -> int:
-    replica = getattr(model, "world", None)
-    return int(getattr(replica, "physics_steps", 0))

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from spo_des.models.protocols import Policy, WorldModel
+from spo_des.models.protocols import Policy, WorldModel, close_model
 
 
 class EpisodeResources:
@@ -71,9 +71,7 @@ class EpisodeResources:
             world.close()
         for policy, world_model in self._models.values():
             for model in (world_model, policy):
-                close = getattr(model, "close", None)
-                if close is not None:
-                    close()
+                close_model(model)
         for task in self._tasks.values():
             task.close()
         self._worlds.clear()

@@ -46,6 +46,7 @@ import pybullet as pb
 
 from spo_des.core.constants import CONTROL_DT_S, PHYSICS_SUBSTEPS
 from spo_des.core.seeding import generator
+from spo_des.models.protocols import Replicated
 from spo_des.scenario import load_scenario
 from spo_des.study.episode import EpisodeKey, run_episode
 from spo_des.study.executors import LocalProcesses
@@ -176,7 +177,8 @@ def bench_strategy(scenario: Any, weights: Any, label: str, kind: str) -> dict[s
         # ``World.step`` is the only caller of stepSimulation: timing it per tick
         # (a loop of ``physics_substeps`` calls) costs the timers less than timing
         # every call, and leaves a few µs of loop per tick on the physics side.
-        worlds = [getattr(holder, "world", holder) for holder in (world, world_model)]
+        replica = world_model.world if isinstance(world_model, Replicated) else world_model
+        worlds = [world, replica]
         runs = []
         for _ in range(REPEATS):
             resources.expert.seconds = 0.0

@@ -35,7 +35,13 @@ from spo_des.models.calibration.hold_starts import (
     hold_start_weights,
     one_hold_chunk,
 )
-from spo_des.models.protocols import FloatArray, Policy, WorldModel
+from spo_des.models.protocols import (
+    FloatArray,
+    Policy,
+    WorldModel,
+    begin_episode,
+    close_model,
+)
 from spo_des.models.runtime.oracle import ExpertPolicy, OracleWorldModel
 from spo_des.robot import Dynamics, World
 from spo_des.sim.cloud import rollout
@@ -158,9 +164,7 @@ def collect_residuals(
     for child in np.random.SeedSequence(seed).spawn(episodes):
         init, noise, starts = (np.random.Generator(np.random.PCG64(s)) for s in child.spawn(3))
         world.reset(init)
-        begin = getattr(model, "begin_episode", None)
-        if begin is not None:
-            begin()
+        begin_episode(model)
         edge = Drift(noise, actuation_noise_rad_s=drift.actuation_noise_rad_s,
                      sensor_std=drift.sensor_std)  # fmt: skip
         ticks = 0
@@ -245,9 +249,7 @@ def calibrate_residual(
             else float(variance_floor)
         )
     finally:
-        close = getattr(model, "close", None)
-        if close is not None:
-            close()
+        close_model(model)
         world.close()
         task.close()
     variance, weights = residual_weights(residuals, floor)

@@ -13,7 +13,7 @@ from collections.abc import Callable
 from typing import Any
 
 from spo_des.core.plugins import PluginError, describe_object, find
-from spo_des.models.protocols import Policy, WorldModel
+from spo_des.models.protocols import Policy, WorldModel, close_model
 
 MODEL_GROUP = "spo_des.models"
 
@@ -89,9 +89,7 @@ def prepare_models(scenario: Any) -> None:
         task = make_task(scenario.task)
         try:
             for model in call_factory(scenario, task):
-                close = getattr(model, "close", None)
-                if close is not None:
-                    close()
+                close_model(model)
         finally:
             task.close()
         return
