@@ -14,9 +14,9 @@ gates every robot's links.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -27,9 +27,10 @@ from spo_des.core.seeding import COMPONENTS, episode_streams, generator
 from spo_des.core.service_profile import ServiceProfile, read_profile
 from spo_des.core.trace import TickTrace
 from spo_des.core.units import ms_to_us, s_to_us
-from spo_des.models.protocols import FloatArray
+from spo_des.models.protocols import FloatArray, World
 from spo_des.models.runtime.prediction_noise import PredictionNoise
 from spo_des.network import OutageSchedule, build_link
+from spo_des.network.link import Link
 from spo_des.network.path import Demux, Wire
 from spo_des.sim.cache import EdgeCache
 from spo_des.sim.cloud import BatchCost, CloudServer, InferenceCost
@@ -38,10 +39,13 @@ from spo_des.sim.drift import Drift, Push, random_pushes, scenario_sensor_std
 from spo_des.sim.edge import EdgeLimits, EdgeNode, EdgeState
 from spo_des.sim.holds import HoldWatch, RestAnchor
 from spo_des.sim.metrics import Accounting, episode_row
-from spo_des.sim.pushes import PushSchedule
+from spo_des.sim.pushes import PushReplayer, PushSchedule
 from spo_des.sim.requests import RequestDesk
 from spo_des.sim.verifier import TubeWeights, Verifier, nominal_weights
 from spo_des.strategies import EdgeView, Strategy, make_strategy, resolve_strategy
+
+if TYPE_CHECKING:
+    from spo_des.robot.task import Task
 
 Streams = dict[str, np.random.Generator]
 
@@ -71,6 +75,26 @@ class RobotRun:
     outages: OutageSchedule
     links: dict[str, Any]
     epsilon: float
+
+
+@dataclass(frozen=True)
+class EpisodeParts:
+    """What every robot of one episode is built from; the fleet's robots share all of it.
+
+    ``hold``: the SafeStop hold action (``sim.safe_stop``); ``alignment``: which state a
+    cached entry is checked against; ``push_replay``: what each push moved, replayed
+    (design.md §5.6), or None; ``clock``: live mode's wall clock, None in the DES.
+    """
+
+    env: simpy.Environment
+    scenario: Any
+    key: Any
+    weights: FloatArray | TubeWeights
+    task: Task
+    hold: Callable[[FloatArray], FloatArray]
+    alignment: str
+    push_replay: PushReplayer | None = None
+    clock: Callable[[], int] | None = None
 
 
 @dataclass
@@ -170,12 +194,10 @@ def simulate(
     cloud.out = replies
     runs: list[RobotRun] = []
     clock = None if runtime is None else runtime.clock.now_us
+    parts = EpisodeParts(env, scenario, key, weights, task, hold, alignment, push_replay, clock)
     for robot, (robot_stream, world) in enumerate(zip(streams, worlds, strict=True)):
         shared = runs[0].outages if runs and scenario.cloud.shared_outages else None
-        run = _build_robot(
-            env, scenario, key, weights, robot_stream, task, world, hold, shared, robot, alignment,
-            push_replay, clock,
-        )  # fmt: skip
+        run = _build_robot(parts, robot, robot_stream, world, shared)
         _wire(env, run, cloud, replies, shaped=runtime is None or runtime.shaped)
         runs.append(run)
     for event in scenario.events:
@@ -191,7 +213,7 @@ def simulate(
     else:
         runtime.run(env, done, runs[0].state)
     span_us = int(env.now)
-    rows = [_row(run, scenario, key, task, cloud, span_us) for run in runs]
+    rows = [_row(run, parts, cloud, span_us) for run in runs]
     ticks = [
         run.trace.to_table(point=key.point, strategy=key.strategy, replicate=key.replicate)
         for run in runs
@@ -200,16 +222,15 @@ def simulate(
     return EpisodeOutcome(rows, ticks, joint_vel, [run.state for run in runs])
 
 
-def _row(
-    run: RobotRun, scenario: Any, key: Any, task: Any, cloud: Any, span_us: int
-) -> dict[str, Any]:
+def _row(run: RobotRun, parts: EpisodeParts, cloud: Any, span_us: int) -> dict[str, Any]:
     """One robot's episode row, once the whole fleet has ended."""
+    scenario = parts.scenario
     run.accounting.close(run.cache)
     end_us = tick_time_us(run.state.ticks - 1, scenario.control.rate_hz)
     return episode_row(
         scenario=scenario,
-        key=key,
-        task=task,
+        key=parts.key,
+        task=parts.task,
         edge=run.state,
         bytes_up=run.desk.bytes_up,
         counters=run.counters,
@@ -224,15 +245,63 @@ def _row(
 
 
 def _build_robot(
-    env, scenario, key, weights, streams, task, world, hold, shared, robot, alignment, push_replay,
-    clock,
-):  # fmt: skip
-    """Links, strategy, drift and edge node of one robot (wired to the cloud by ``_wire``)."""
+    parts: EpisodeParts,
+    robot: int,
+    streams: Streams,
+    world: World,
+    shared: OutageSchedule | None,
+) -> RobotRun:
+    """Links, strategy, drift and edge node of one robot (wired to the cloud by ``_wire``).
+
+    ``shared``: the fleet's one outage schedule (``cloud.shared_outages``), or None for
+    the robot's own.
+    """
+    scenario, task = parts.scenario, parts.task
     control, edge_cfg = scenario.control, scenario.edge
     horizon_us = s_to_us(control.time_limit_s)
-    events = list(scenario.events)
     outages = shared if shared is not None else _outages(scenario, streams, horizon_us)
-    links = {
+    links = _links(scenario, streams, outages)
+    epsilon = edge_cfg.epsilon_base if edge_cfg.epsilon_base is not None else task.epsilon_default
+    counters, state, accounting = Counters(), EdgeState(), Accounting()
+    cache = EdgeCache(parts.alignment, counters)
+    desk = RequestDesk(counters, robot)
+    strategy = _strategy(scenario, parts.key, EdgeView(
+        verifier=Verifier(parts.weights, epsilon, task.components()),
+        cache=cache,
+        request_timeout_us=ms_to_us(edge_cfg.request_timeout_ms),
+        is_outstanding=desk.is_outstanding,
+        last_request_us=desk.last_sent_us,
+        tick_us=control.tick_us,
+        current_tick=lambda: state.ticks,
+    ))  # fmt: skip
+    pushes = _pushes(scenario, streams["drift"], list(scenario.events))
+    trace = TickTrace()
+    edge = EdgeNode(
+        parts.env,
+        world=world,
+        strategy=strategy,
+        desk=desk,
+        drift=_drift(scenario, task, streams["drift"]),
+        hold_action=parts.hold,
+        limits=EdgeLimits(control.rate_hz, control.max_steps, horizon_us),
+        pushes=PushSchedule(pushes, state.detection, parts.push_replay),
+        outage_active=outages.active,
+        trace=trace,
+        state=state,
+        robot=robot,
+        rest=control.quiescence if control.quiescence.skip_holds else None,
+        watch=_hold_watch(edge_cfg, parts.weights, epsilon, task),
+        anchor=RestAnchor(edge_cfg.anchor_after, cache) if edge_cfg.anchor_after > 0 else None,
+        clock=parts.clock,
+    )
+    return RobotRun(
+        robot, edge, desk, state, cache, counters, accounting, trace, outages, links, epsilon
+    )
+
+
+def _links(scenario: Any, streams: Streams, outages: OutageSchedule) -> dict[str, Link]:
+    """The robot's uplink and downlink, each drawing from its own stream, gated by ``outages``."""
+    return {
         direction: build_link(
             getattr(scenario.network, direction),
             streams[direction],
@@ -242,61 +311,14 @@ def _build_robot(
         )
         for direction in ("uplink", "downlink")
     }
-    epsilon = edge_cfg.epsilon_base if edge_cfg.epsilon_base is not None else task.epsilon_default
-    counters, state, accounting = Counters(), EdgeState(), Accounting()
-    cache = EdgeCache(alignment, counters)
-    verifier = Verifier(weights, epsilon, task.components())
-    desk = RequestDesk(counters, robot)
-    strategy = _strategy(scenario, key, EdgeView(
-        verifier=verifier,
-        cache=cache,
-        request_timeout_us=ms_to_us(edge_cfg.request_timeout_ms),
-        is_outstanding=desk.is_outstanding,
-        last_request_us=desk.last_sent_us,
-        tick_us=control.tick_us,
-        current_tick=lambda: state.ticks,
-    ))  # fmt: skip
-    pushes = _pushes(scenario, streams["drift"], events)
-    trace = TickTrace()
-    edge = EdgeNode(
-        env,
-        world=world,
-        strategy=strategy,
-        desk=desk,
-        drift=_drift(scenario, task, streams["drift"]),
-        hold_action=hold,
-        limits=EdgeLimits(control.rate_hz, control.max_steps, horizon_us),
-        pushes=PushSchedule(pushes, state.detection, push_replay),
-        outage_active=outages.active,
-        trace=trace,
-        state=state,
-        robot=robot,
-        rest=control.quiescence if control.quiescence.skip_holds else None,
-        watch=_hold_watch(edge_cfg, weights, epsilon, task),
-        anchor=RestAnchor(edge_cfg.anchor_after, cache) if edge_cfg.anchor_after > 0 else None,
-        clock=clock,
-    )
-    return RobotRun(
-        robot, edge, desk, state, cache, counters, accounting, trace, outages, links, epsilon
-    )
 
 
 def _hold_watch(edge_cfg: Any, weights: Any, epsilon: float, task: Any) -> HoldWatch | None:
-    """The hold watch and its tube, a held world at rest's (design.md §5.7), or None: off.
-
-    Its W is the tube's nominal one (a hold is no chunk, §3.10), on the movable objects.
-    """
+    """The hold watch (design.md §5.7) in the tube's W, or None when off."""
     if not edge_cfg.hold_watch:
         return None
-    components = task.components()
-    nominal = nominal_weights(weights)
-    objects = np.zeros_like(nominal)  # the movable objects' pose and velocity components
-    for name, part in components.items():
-        if name.endswith(".vel"):
-            objects[part] = 1.0
-            objects[components[f"{name[:-4]}.pose"]] = 1.0
     radius = edge_cfg.hold_watch_epsilon or epsilon
-    return HoldWatch(Verifier(nominal * objects, radius, components))
+    return HoldWatch.on_objects(nominal_weights(weights), radius, task.components())
 
 
 def _outages(scenario: Any, streams: Streams, horizon_us: int) -> OutageSchedule:

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from enum import Enum
 
+import numpy as np
+
 from spo_des.models.protocols import FloatArray
 from spo_des.sim.cache import EdgeCache
 from spo_des.sim.verifier import Verifier
@@ -49,6 +51,19 @@ class HoldWatch:
         self.tube = tube
         self._reference: FloatArray | None = None  # the world as the rest hold found it
         self._settling = False  # after an alarm: until the world is at rest again
+
+    @classmethod
+    def on_objects(
+        cls, nominal: FloatArray, radius: float, components: dict[str, slice]
+    ) -> HoldWatch:
+        """A watch whose tube is ``nominal`` W (a hold is no chunk, §3.10) restricted to the
+        movable objects' pose and velocity components, of ``radius``."""
+        objects = np.zeros_like(nominal)
+        for name, part in components.items():
+            if name.endswith(".vel"):
+                objects[part] = 1.0
+                objects[components[f"{name[:-4]}.pose"]] = 1.0
+        return cls(Verifier(nominal * objects, radius, components))
 
     def observe(self, observation: FloatArray, rest_holds: int) -> Seen:
         """This tick's ``observation``, after ``rest_holds`` held ticks commanding rest."""
