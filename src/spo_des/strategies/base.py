@@ -13,7 +13,7 @@ from spo_des.core.messages import Chunk
 from spo_des.models.protocols import FloatArray
 from spo_des.sim.cache import EdgeCache, Entry
 from spo_des.sim.verifier import Verifier
-from spo_des.strategies.params import NoParams
+from spo_des.strategies.params import NoParams, param_specs
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,7 +77,9 @@ class Strategy(ABC):
 
     A subclass names its ``kind`` (the scenario's name for it) and its ``Params``, a
     frozen dataclass of :func:`~spo_des.strategies.params.param` fields; it gets an
-    instance of that class, checked and with defaults filled, as ``self.params``.
+    instance of that class, checked and with defaults filled, as ``self.params``. Both
+    are checked when the class is defined (``__init_subclass__``). An instance lives
+    for one episode: ``__init__(params, view)`` is where each episode starts it.
     """
 
     kind: ClassVar[str]
@@ -89,6 +91,21 @@ class Strategy(ABC):
     counts_checks: ClassVar[bool] = True
     #: Which state an entry is checked against: ``None`` uses ``edge.verify_alignment``.
     cache_alignment: ClassVar[str | None] = None
+
+    def __init_subclass__(cls, base: bool = False, **kwargs: Any) -> None:
+        """Refuse, where it is defined, a strategy class without a ``kind`` or whose
+        ``Params`` is no parameter class. An abstract class, or one declared
+        ``base=True`` (meant only to be subclassed, as ``FixedChunk``), needs no kind."""
+        super().__init_subclass__(**kwargs)
+        if base or _abstract(cls):
+            return
+        kind = getattr(cls, "kind", None)
+        if not (isinstance(kind, str) and kind):
+            raise TypeError(f"strategy class {cls.__qualname__} names no kind (kind = '...')")
+        try:
+            param_specs(cls.Params)
+        except TypeError as error:
+            raise TypeError(f"strategy class {cls.__qualname__}: its Params: {error}") from None
 
     def __init__(self, params: Any, view: EdgeView) -> None:
         if not isinstance(params, self.Params):
@@ -131,3 +148,10 @@ class Strategy(ABC):
         """An outstanding request has had no reply for longer than the timeout."""
         view = self.view
         return view.is_outstanding() and now_us - view.last_request_us() >= view.request_timeout_us
+
+
+def _abstract(cls: type) -> bool:
+    """Some method of ``cls`` is still abstract (computed as ``ABCMeta`` will, after this)."""
+    return any(
+        getattr(getattr(cls, name, None), "__isabstractmethod__", False) for name in dir(cls)
+    )

@@ -46,8 +46,8 @@ class FixedParams:
     k: int = param(10, "chunk size: actions per request", min=1, max=MAX_K)
 
 
-class FixedChunk(CachedStrategy):
-    """A fixed horizon ``k``."""
+class FixedChunk(CachedStrategy, base=True):
+    """A fixed horizon ``k`` (a base: NFTC, open-loop chunking, your own)."""
 
     Params = FixedParams
     params: FixedParams
