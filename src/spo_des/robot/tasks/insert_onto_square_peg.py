@@ -9,16 +9,10 @@ import numpy as np
 import pybullet as pb
 
 from spo_des.models.protocols import FloatArray
-from spo_des.robot.control import TopDownGrasper
-from spo_des.robot.geometry import (
-    distance_xy,
-    from_euler,
-    relative_features,
-    wrap_quarter_turn,
-    yaw_of,
-    z_axis,
-)
-from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, Row, SceneObject, Task
+from spo_des.robot.control import Target
+from spo_des.robot.geometry import distance_xy, relative_features, wrap_quarter_turn, yaw_of, z_axis
+from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, Row, SceneObject
+from spo_des.robot.tasks.grasping import GraspingTask
 from spo_des.robot.tasks.insert_onto_square_peg_expert import expert_target
 
 if TYPE_CHECKING:
@@ -28,7 +22,7 @@ if TYPE_CHECKING:
 PEGS = ("target_peg", "other_peg_1", "other_peg_2")
 
 
-class InsertOntoSquarePeg(Task):
+class InsertOntoSquarePeg(GraspingTask):
     """Pick up a square ring and slide it down over the one target peg of three.
 
     Description:
@@ -112,9 +106,6 @@ class InsertOntoSquarePeg(Task):
     grasp_tol_z_m = 0.005
     retreat_m = 0.08
 
-    def __init__(self) -> None:
-        self._grasper = TopDownGrasper()
-
     @property
     def hole_half_m(self) -> float:
         """Half the side of the ring's square hole."""
@@ -181,17 +172,17 @@ class InsertOntoSquarePeg(Task):
         slots = [target_slot, *(s for s in range(3) if s != target_slot)]
         axis = np.array([np.cos(base_yaw), np.sin(base_yaw)])
         plate_z = self.peg_base_half_extents_m[2]
-        world.place("peg_base", self._pose(base_xy, plate_z, base_yaw))
+        world.place("peg_base", self.upright_pose(base_xy, plate_z, base_yaw))
         peg_z = 2 * plate_z + self.peg_height_m / 2
         for peg, slot in zip(PEGS, slots, strict=True):
             xy = base_xy + (slot - 1) * self.peg_spacing_m * axis
-            world.place(peg, self._pose(xy, peg_z, base_yaw))
+            world.place(peg, self.upright_pose(xy, peg_z, base_yaw))
         lo, hi = [self.ring_x_m[0], self.ring_y_m[0]], [self.ring_x_m[1], self.ring_y_m[1]]
         ring_xy = rng.uniform(lo, hi)
         while self._plate_distance(ring_xy, base_xy, base_yaw) < self.ring_spacing_m:
             ring_xy = rng.uniform(lo, hi)
         ring_yaw = float(rng.uniform(-np.pi / 4, np.pi / 4))
-        world.place("ring", self._pose(ring_xy, self.ring_height_m / 2, ring_yaw))
+        world.place("ring", self.upright_pose(ring_xy, self.ring_height_m / 2, ring_yaw))
 
     def _plate_distance(self, xy: FloatArray, base_xy: FloatArray, base_yaw: float) -> float:
         """Distance from ``xy`` to the base plate's footprint (0 inside it)."""
@@ -201,19 +192,9 @@ class InsertOntoSquarePeg(Task):
         outside = np.maximum(np.abs(local) - np.asarray(self.peg_base_half_extents_m[:2]), 0.0)
         return float(np.linalg.norm(outside))
 
-    @staticmethod
-    def _pose(xy: FloatArray, z: float, yaw: float) -> list[float]:
-        """Upright pose at ``xy``, height ``z``, heading ``yaw``."""
-        return [float(xy[0]), float(xy[1]), z, *from_euler(0.0, 0.0, float(yaw))]
-
     def held(self, v: Row) -> bool:
         """Fingers closed across the ring's outside, the ring centred between the pads."""
-        ring, ee = v["ring.pose"], v["ee_pose"]
-        between = distance_xy(ring, ee) < 0.015 and abs(ring[2] - ee[2]) < 0.02
-        gap = self.pad_gap(v)
-        width = 2 * self.ring_outer_half_m
-        squeezing = width - 0.01 < gap < width + 0.004
-        return between and squeezing and self.gripper_closed(v)
+        return self.grips(v, v["ring.pose"], 2 * self.ring_outer_half_m, reach_z_m=0.02)
 
     def sensors(self, v: Row) -> list[bool]:
         """Four flags: does the ring's wall cover each point beside the target peg's faces?"""
@@ -259,18 +240,6 @@ class InsertOntoSquarePeg(Task):
         lifted = ring[2] - self.ring_height_m / 2 > 0.01
         return False, int(held or lifted)
 
-    def expert(self, states: FloatArray) -> FloatArray:
-        """Scripted pick-align-insert whose phase is read off each state (no memory)."""
-        return self._grasper.act(map(self.row, states), lambda v: expert_target(self, v))
-
-    def expert_command(self, states: FloatArray) -> FloatArray:
-        """The expert's twist and gripper command (``Task.expert_command``)."""
-        return self._grasper.commands(map(self.row, states), lambda v: expert_target(self, v))
-
-    def command_action(self, states: FloatArray, commands: FloatArray) -> FloatArray:
-        """The expert's own joint-space layer applied to ``commands``."""
-        return self._grasper.command_actions(map(self.row, states), commands)
-
-    def close(self) -> None:
-        """Release the expert's kinematics client, if one was opened."""
-        self._grasper.close()
+    def expert_target(self, v: Row) -> Target:
+        """Pick, align, insert: the gripper's next target, its phase read off the state row."""
+        return expert_target(self, v)

@@ -8,9 +8,10 @@ from typing import TYPE_CHECKING, ClassVar, NamedTuple
 import numpy as np
 
 from spo_des.models.protocols import FloatArray
-from spo_des.robot.control import CartesianGains, TopDownGrasper
+from spo_des.robot.control import CartesianGains, Target
 from spo_des.robot.geometry import distance_xy, from_euler
-from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, Row, SceneObject, Task
+from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, Row, SceneObject
+from spo_des.robot.tasks.grasping import GraspingTask
 from spo_des.robot.tasks.put_groceries_in_cupboard_expert import (
     Scene,
     carry_heading,
@@ -44,7 +45,7 @@ class ItemConstants(NamedTuple):
     round_: bool
 
 
-class PutGroceriesInCupboard(Task):
+class PutGroceriesInCupboard(GraspingTask):
     """Move seven grocery items from the table onto a cupboard's shelf, one by one.
 
     Description:
@@ -114,10 +115,10 @@ class PutGroceriesInCupboard(Task):
     lane_tol_m = 0.012
     release_height_tol_m = 0.004
     #: Faster than StackBlocks' default so that seven items fit well inside 3000 ticks.
-    gains = CartesianGains(kp_pos_per_s=7.0, v_max_m_s=0.35)
+    gains: ClassVar[CartesianGains | None] = CartesianGains(kp_pos_per_s=7.0, v_max_m_s=0.35)
 
     def __init__(self) -> None:
-        self._grasper = TopDownGrasper(self.gains)
+        super().__init__()
         self._items = _item_constants()
         self._pose_names = tuple(f"{item.name}.pose" for item in GROCERIES)
 
@@ -248,21 +249,9 @@ class PutGroceriesInCupboard(Task):
             float(current.done),
         ]
 
-    def expert(self, states: FloatArray) -> FloatArray:
-        """Scripted pick-and-place, one item at a time, its phase read off each state."""
-        return self._grasper.act(map(self.row, states), lambda v: expert_target(self, v))
-
-    def expert_command(self, states: FloatArray) -> FloatArray:
-        """The expert's twist and gripper command (``Task.expert_command``)."""
-        return self._grasper.commands(map(self.row, states), lambda v: expert_target(self, v))
-
-    def command_action(self, states: FloatArray, commands: FloatArray) -> FloatArray:
-        """The expert's own joint-space layer applied to ``commands``."""
-        return self._grasper.command_actions(map(self.row, states), commands)
-
-    def close(self) -> None:
-        """Release the expert's kinematics client, if one was opened."""
-        self._grasper.close()
+    def expert_target(self, v: Row) -> Target:
+        """One item at a time: the gripper's next target, its phase read off the state row."""
+        return expert_target(self, v)
 
 
 def _item_constants() -> tuple[ItemConstants, ...]:

@@ -9,16 +9,17 @@ import numpy as np
 import pybullet as pb
 
 from spo_des.models.protocols import FloatArray
-from spo_des.robot.control import TopDownGrasper
-from spo_des.robot.geometry import distance_xy, from_euler, relative_features
-from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, Row, SceneObject, Task
+from spo_des.robot.control import Target
+from spo_des.robot.geometry import distance_xy, relative_features
+from spo_des.robot.task import ROBOT_VARIANCE_FLOOR, Row, SceneObject
+from spo_des.robot.tasks.grasping import GraspingTask
 from spo_des.robot.tasks.stack_blocks_expert import expert_target
 
 if TYPE_CHECKING:
     from spo_des.robot.world import World
 
 
-class StackBlocks(Task):
+class StackBlocks(GraspingTask):
     """Pick up a cube and stack it on a fixed base block.
 
     Description:
@@ -86,9 +87,6 @@ class StackBlocks(Task):
     place_height_m = 0.001
     release_height_tol_m = 0.003
 
-    def __init__(self) -> None:
-        self._grasper = TopDownGrasper()
-
     @property
     def base_top_m(self) -> float:
         """Height of the base block's top face above the table."""
@@ -125,13 +123,8 @@ class StackBlocks(Task):
         while np.linalg.norm(base_xy - block_xy) < self.min_spacing_m:
             base_xy = rng.uniform(lo, hi)
         yaws = rng.uniform(-np.pi / 4, np.pi / 4, size=2)
-        world.place("block", self._pose(block_xy, self.block_size_m / 2, yaws[0]))
-        world.place("base", self._pose(base_xy, self.base_half_extents_m[2], yaws[1]))
-
-    @staticmethod
-    def _pose(xy: FloatArray, z: float, yaw: float) -> list[float]:
-        """Upright pose at ``xy``, height ``z``, heading ``yaw``."""
-        return [float(xy[0]), float(xy[1]), z, *from_euler(0.0, 0.0, float(yaw))]
+        world.place("block", self.upright_pose(block_xy, self.block_size_m / 2, yaws[0]))
+        world.place("base", self.upright_pose(base_xy, self.base_half_extents_m[2], yaws[1]))
 
     def on_base(self, v: Row) -> bool:
         """Cube centred over the base, its bottom on the base's top."""
@@ -144,11 +137,7 @@ class StackBlocks(Task):
 
     def held(self, v: Row) -> bool:
         """Fingers closed on the cube, with the cube between the pads."""
-        block, ee = v["block.pose"], v["ee_pose"]
-        between = distance_xy(block, ee) < 0.015 and abs(block[2] - ee[2]) < 0.02
-        gap = self.pad_gap(v)
-        squeezing = self.block_size_m - 0.01 < gap < self.block_size_m + 0.004
-        return between and squeezing and self.gripper_closed(v)
+        return self.grips(v, v["block.pose"], self.block_size_m, reach_z_m=0.02)
 
     def evaluate(self, state: FloatArray) -> tuple[bool, int]:
         """Success and the furthest sub-goal stage (see the class docstring)."""
@@ -170,18 +159,6 @@ class StackBlocks(Task):
         lifted = block[2] - self.block_size_m / 2 > 0.01
         return False, int(self.held(v) or lifted)
 
-    def expert(self, states: FloatArray) -> FloatArray:
-        """Scripted pick-and-place whose phase is read off each state (no memory)."""
-        return self._grasper.act(map(self.row, states), lambda v: expert_target(self, v))
-
-    def expert_command(self, states: FloatArray) -> FloatArray:
-        """The expert's twist and gripper command (``Task.expert_command``)."""
-        return self._grasper.commands(map(self.row, states), lambda v: expert_target(self, v))
-
-    def command_action(self, states: FloatArray, commands: FloatArray) -> FloatArray:
-        """The expert's own joint-space layer applied to ``commands``."""
-        return self._grasper.command_actions(map(self.row, states), commands)
-
-    def close(self) -> None:
-        """Release the expert's kinematics client, if one was opened."""
-        self._grasper.close()
+    def expert_target(self, v: Row) -> Target:
+        """Pick-and-place: the gripper's next target, its phase read off the state row."""
+        return expert_target(self, v)
