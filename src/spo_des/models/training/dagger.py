@@ -24,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from spo_des.models.protocols import Policy
-from spo_des.models.training.demonstrations import VECTOR_COLUMNS, CollectConfig
-from spo_des.robot import World, hold_action
+from spo_des.models.protocols import FloatArray, Policy
+from spo_des.models.training.demonstrations import CollectConfig
+from spo_des.models.training.recording import record
+from spo_des.robot import World
 
 #: Seed-stream offset of DAgger round ``i`` (round 0, the demonstrations, uses the seed).
 ROUND_STREAM = 1000
@@ -51,6 +52,20 @@ class DaggerConfig:
         return len(self.betas)
 
 
+class Mixture:
+    """DAgger's driver: each tick the expert with probability ``beta``, else the learner."""
+
+    def __init__(self, rng: np.random.Generator, policy: Policy, beta: float) -> None:
+        self.rng, self.policy, self.beta = rng, policy, beta
+        self.expert_turn = False
+
+    def draw(self) -> None:
+        self.expert_turn = self.rng.random() < self.beta
+
+    def action(self, state: FloatArray, label: FloatArray) -> FloatArray:
+        return label.copy() if self.expert_turn else self.policy.act(state[None, :])[0]
+
+
 def record_mixed_episode(
     world: World,
     policy: Policy,
@@ -60,36 +75,10 @@ def record_mixed_episode(
 ) -> dict[str, Any]:
     """One episode driven by the β-mixture of expert and learner, labelled by the expert.
 
-    Holds (``hold_action``) start at the same rate as in the demonstrations, so the world
-    model keeps seeing the arm brake from the learner's motion too.
+    It is the demonstrations' loop (``recording.record``), so holds start at the same
+    rate: the world model keeps seeing the arm brake from the learner's motion too.
     """
-    task = world.task
-    init_seq, mix_seq = child.spawn(2)
-    world.reset(np.random.Generator(np.random.PCG64(init_seq)))
-    rng = np.random.Generator(np.random.PCG64(mix_seq))
-    rows: dict[str, list[Any]] = {k: [] for k in ("tick", "hold", *VECTOR_COLUMNS)}
-    hold_left = 0
-    state = world.state()
-    for tick in range(config.max_ticks):
-        if task.evaluate(state)[0]:
-            break
-        label = task.expert(state[None, :])[0]
-        expert_turn = rng.random() < beta  # drawn every tick, so the stream never shifts
-        if hold_left == 0 and rng.random() < config.hold_probability:
-            hold_left = int(rng.integers(1, config.hold_ticks_max + 1))
-        holding = hold_left > 0
-        if holding:
-            hold_left -= 1
-            action = hold_action(task, state)
-        else:
-            action = label.copy() if expert_turn else policy.act(state[None, :])[0]
-        world.apply(action)
-        world.step()
-        next_state = world.state()
-        for key, value in zip(rows, (tick, holding, state, action, label, next_state), strict=True):
-            rows[key].append(value)
-        state = next_state
-    return rows
+    return record(world, child, config, lambda rng: Mixture(rng, policy, beta))
 
 
 def round_streams(seed: int, round_index: int, episodes: int) -> list[np.random.SeedSequence]:

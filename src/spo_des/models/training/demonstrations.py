@@ -12,7 +12,8 @@ Some ticks are SafeStop holds (``hold_action``): design.md §3.5 starts every ch
 requested on a hold with one SafeStop step taken by the cloud's world model, so that
 model must have seen an arm braking from motion. Holds start at random ticks and last a
 few ticks; their ``label`` is still the expert's action, which is what the policy
-should do once the hold ends.
+should do once the hold ends. The loop that records an episode is DAgger's too
+(``recording.py``); only the driver differs.
 
 Every draw comes from generators spawned per episode from one ``SeedSequence``, and
 episodes are gathered in id order, so the file's bytes do not depend on ``jobs``.
@@ -35,11 +36,11 @@ from numpy.typing import NDArray
 from spo_des.core.constants import CONTROL_DT_S, N_ARM_JOINTS, PHYSICS_SUBSTEPS
 from spo_des.core.storage import atomic_write_table, read_table
 from spo_des.models.protocols import BoolArray, FloatArray
-from spo_des.robot import World, hold_action, make_task
+from spo_des.models.training.recording import VECTOR_COLUMNS, record
+from spo_des.robot import World, make_task
 
 FILE_NAME = "demonstrations.parquet"
 METADATA_KEY = b"spo_des.demonstrations"
-VECTOR_COLUMNS = ("state", "action", "label", "next_state")
 
 IntArray = NDArray[np.int64]
 
@@ -102,42 +103,34 @@ def _episode_streams(seed: int, episodes: int) -> list[np.random.SeedSequence]:
     return list(np.random.SeedSequence(seed).spawn(episodes))
 
 
+class NoisyExpert:
+    """DART's driver: the expert's action plus AR(1) joint-velocity noise.
+
+    Its σ is drawn once per episode, uniformly in [0, ``noise_rad_s``], then the first
+    noise; each tick draws the next noise, ``noise ← ρ·noise + N(0, σ²(1 − ρ²))``.
+    """
+
+    def __init__(self, rng: np.random.Generator, config: CollectConfig) -> None:
+        self.rng = rng
+        self.rho = config.noise_correlation
+        sigma = config.noise_rad_s * float(rng.uniform())  # this episode's noise level
+        self.innovation = sigma * np.sqrt(1.0 - self.rho**2)
+        self.noise = rng.normal(0.0, sigma, N_ARM_JOINTS)
+
+    def draw(self) -> None:
+        self.noise = self.rho * self.noise + self.rng.normal(0.0, self.innovation, N_ARM_JOINTS)
+
+    def action(self, state: FloatArray, label: FloatArray) -> FloatArray:
+        action = label.copy()
+        action[:N_ARM_JOINTS] += self.noise
+        return action
+
+
 def record_episode(
     world: World, child: np.random.SeedSequence, config: CollectConfig
 ) -> dict[str, Any]:
     """One noisy expert episode until success or ``max_ticks``; columns as lists."""
-    task = world.task
-    init_seq, noise_seq = child.spawn(2)
-    world.reset(np.random.Generator(np.random.PCG64(init_seq)))
-    rng = np.random.Generator(np.random.PCG64(noise_seq))
-    rho = config.noise_correlation
-    sigma = config.noise_rad_s * float(rng.uniform())  # this episode's noise level
-    innovation = sigma * np.sqrt(1.0 - rho**2)
-    noise = rng.normal(0.0, sigma, N_ARM_JOINTS)
-    rows: dict[str, list[Any]] = {k: [] for k in ("tick", "hold", *VECTOR_COLUMNS)}
-    hold_left = 0
-    state = world.state()
-    for tick in range(config.max_ticks):
-        if task.evaluate(state)[0]:
-            break
-        label = task.expert(state[None, :])[0]
-        noise = rho * noise + rng.normal(0.0, innovation, N_ARM_JOINTS)
-        if hold_left == 0 and rng.random() < config.hold_probability:
-            hold_left = int(rng.integers(1, config.hold_ticks_max + 1))
-        holding = hold_left > 0
-        if holding:
-            hold_left -= 1
-            action = hold_action(task, state)
-        else:
-            action = label.copy()
-            action[:N_ARM_JOINTS] += noise
-        world.apply(action)
-        world.step()
-        next_state = world.state()
-        for key, value in zip(rows, (tick, holding, state, action, label, next_state), strict=True):
-            rows[key].append(value)
-        state = next_state
-    return rows
+    return record(world, child, config, lambda rng: NoisyExpert(rng, config))
 
 
 def _collect_batch(config: CollectConfig, indices: list[int]) -> list[dict[str, Any]]:
