@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 
 class AdaptiveHorizon:
@@ -31,3 +32,20 @@ class AdaptiveHorizon:
             rho = miss_error / self.epsilon_base
             self.k = max(self.k_min, math.floor(self.k / rho))
         return self.k
+
+
+class HorizonBounds(Protocol):
+    """A strategy's AHS parameters (``SPOParams``, ``PipelinedParams``)."""
+
+    @property
+    def k_min(self) -> int: ...
+    @property
+    def beta(self) -> int: ...
+
+
+def horizon_scaler(bounds: HorizonBounds, k_max: int, epsilon_base: float) -> AdaptiveHorizon:
+    """The scaler a strategy's ``k_min`` and ``beta`` with ``k_max`` give, a miss's error
+    measured in the tube's ``epsilon_base`` (``Verifier.epsilon_base``)."""
+    return AdaptiveHorizon(
+        k_min=bounds.k_min, k_max=k_max, beta=bounds.beta, epsilon_base=epsilon_base
+    )

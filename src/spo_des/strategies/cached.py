@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from spo_des.models.protocols import FloatArray
-from spo_des.strategies.ahs import AdaptiveHorizon
+from spo_des.strategies.ahs import horizon_scaler
 from spo_des.strategies.base import Decision, EdgeView, RequestSpec, Strategy
 from spo_des.strategies.params import MAX_K, ParamError, param
 
@@ -101,12 +101,7 @@ class SpeculativePolicyOrchestration(CachedStrategy):
 
     def __init__(self, params: SPOParams, view: EdgeView) -> None:
         super().__init__(params, view)
-        self.ahs = AdaptiveHorizon(
-            k_min=params.k_min,
-            k_max=params.k_max,
-            beta=params.beta,
-            epsilon_base=view.verifier.epsilon_base,
-        )
+        self.ahs = horizon_scaler(params, params.k_max, view.verifier.epsilon_base)
         self._miss_error: float | None = None
 
     def horizon(self) -> int:

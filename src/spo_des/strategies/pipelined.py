@@ -28,7 +28,7 @@ from spo_des.core.rtt import RoundTripEstimator
 from spo_des.core.units import ms_to_us
 from spo_des.models.protocols import FloatArray
 from spo_des.sim.cache import Entry
-from spo_des.strategies.ahs import AdaptiveHorizon
+from spo_des.strategies.ahs import horizon_scaler
 from spo_des.strategies.base import Decision, EdgeView, RequestSpec, Strategy
 from spo_des.strategies.params import MAX_K, ParamError, param
 
@@ -68,12 +68,8 @@ class PipelinedSPO(Strategy):
         super().__init__(params, view)
         self.auto_k_max = params.k_max == AUTO
         self.k_max_cap = params.k_max_cap
-        self.ahs = AdaptiveHorizon(
-            k_min=params.k_min,
-            k_max=params.k_min if self.auto_k_max else int(params.k_max),
-            beta=params.beta,
-            epsilon_base=view.verifier.epsilon_base,
-        )
+        k_max = params.k_min if self.auto_k_max else int(params.k_max)  # auto: sized per request
+        self.ahs = horizon_scaler(params, k_max, view.verifier.epsilon_base)
         self.rtt = RoundTripEstimator()
         self.var_gain = params.rttvar_gain
         self.margin_us = ms_to_us(params.margin_ms)
