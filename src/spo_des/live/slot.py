@@ -23,7 +23,7 @@ import zmq
 from spo_des.core.messages import Request
 from spo_des.live import protocol
 from spo_des.live.session import Hello
-from spo_des.models.protocols import FloatArray
+from spo_des.models.protocols import Episodic, FloatArray
 from spo_des.models.runtime.prediction_noise import PredictionNoise
 from spo_des.sim.assembly import robot_streams
 from spo_des.sim.cloud import rollout
@@ -142,11 +142,10 @@ class Slot(threading.Thread):
 
     def _rollout(self, session: Session, request: Request, models: dict[int, Any]) -> Any:
         policy, world_model, hold = models[session.hello.point]
-        begin = getattr(world_model, "begin_episode", None)
-        if begin is not None and self.index not in session.fresh_on:
+        if isinstance(world_model, Episodic) and self.index not in session.fresh_on:
             # a fresh replica before the first request of each episode it serves (design.md
             # §4.7); not again when it comes back to an episode after serving another's
-            begin()
+            world_model.begin_episode()
             session.fresh_on.add(self.index)
         budget = self.server.bounds[session.hello.point].most_steps(request)
         started_ns = time.monotonic_ns()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from spo_des.core.constants import CONTROL_RATE_HZ
@@ -13,24 +13,7 @@ from spo_des.core.messages import Chunk
 from spo_des.models.protocols import FloatArray
 from spo_des.sim.cache import EdgeCache, Entry
 from spo_des.sim.verifier import Verifier
-from spo_des.strategies.params import MAX_K, NoParams
-
-
-@dataclass
-class Counters:
-    """Per-episode tallies the metrics are computed from."""
-
-    hits: int = 0
-    misses: int = 0
-    empty_requests: int = 0
-    requests: int = 0
-    resends: int = 0
-    horizons: list[int] = field(default_factory=list)
-    flushed: int = 0
-    stale: int = 0
-    errors: list[float] = field(default_factory=list)
-    superseded: int = 0  # replaced by a spliced chunk, or planned for a tick already past
-    merged: int = 0  # blended into an executed action that another chunk's step carried
+from spo_des.strategies.params import MAX_K, NoParams, param_specs
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,10 +36,13 @@ class RequestSpec:
 class Decision:
     """What the strategy does at one tick: run ``entry`` (or hold), maybe send ``request``.
 
-    ``supersede`` and ``resend`` are orders to the edge about ``request``, not its
-    content: supersede abandons every request still outstanding (their replies become
-    stale); resend sends ``request`` as another copy of the outstanding one (the first
-    reply to any copy answers it), counted as a resend rather than a new request.
+    ``error``, ``miss`` and ``miss_component`` are the tick's check (NaN: nothing was
+    checked); the edge counts it as a hit or a miss (design.md §5.2). ``supersede``,
+    ``resend`` and ``empty`` are about ``request``, not its content: supersede abandons
+    every request still outstanding (their replies become stale); resend sends
+    ``request`` as another copy of the outstanding one (the first reply to any copy
+    answers it), counted as a resend rather than a new request; empty says it is sent
+    with nothing queued to run, counted as an empty request.
     """
 
     entry: Entry | None = None
@@ -66,6 +52,7 @@ class Decision:
     request: RequestSpec | None = None
     supersede: bool = False
     resend: bool = False
+    empty: bool = False
 
 
 def _tick_zero() -> int:
@@ -74,11 +61,10 @@ def _tick_zero() -> int:
 
 @dataclass
 class EdgeView:
-    """The parts of the edge a strategy may use."""
+    """The parts of the edge a strategy may use (it counts nothing itself: the edge does)."""
 
     verifier: Verifier
     cache: EdgeCache
-    counters: Counters
     request_timeout_us: int
     is_outstanding: Callable[[], bool]
     last_request_us: Callable[[], int]
@@ -91,14 +77,35 @@ class Strategy(ABC):
 
     A subclass names its ``kind`` (the scenario's name for it) and its ``Params``, a
     frozen dataclass of :func:`~spo_des.strategies.params.param` fields; it gets an
-    instance of that class, checked and with defaults filled, as ``self.params``.
+    instance of that class, checked and with defaults filled, as ``self.params``. Both
+    are checked when the class is defined (``__init_subclass__``). An instance lives
+    for one episode: ``__init__(params, view)`` is where each episode starts it.
     """
 
     kind: ClassVar[str]
     Params: ClassVar[type] = NoParams
     verifies: ClassVar[bool] = True
+    #: Whether a check counts as a hit or a miss (design.md §5.2). ``blocking`` runs the
+    #: action computed for the observation itself, nothing speculated: its error is still
+    #: measured (§3.9), but no check of it is a hit or a miss, so its hit rate is 0.
+    counts_checks: ClassVar[bool] = True
     #: Which state an entry is checked against: ``None`` uses ``edge.verify_alignment``.
     cache_alignment: ClassVar[str | None] = None
+
+    def __init_subclass__(cls, base: bool = False, **kwargs: Any) -> None:
+        """Refuse, where it is defined, a strategy class without a ``kind`` or whose
+        ``Params`` is no parameter class. An abstract class, or one declared
+        ``base=True`` (meant only to be subclassed, as ``FixedChunk``), needs no kind."""
+        super().__init_subclass__(**kwargs)
+        if base or _abstract(cls):
+            return
+        kind = getattr(cls, "kind", None)
+        if not (isinstance(kind, str) and kind):
+            raise TypeError(f"strategy class {cls.__qualname__} names no kind (kind = '...')")
+        try:
+            param_specs(cls.Params)
+        except TypeError as error:
+            raise TypeError(f"strategy class {cls.__qualname__}: its Params: {error}") from None
 
     def __init__(self, params: Any, view: EdgeView) -> None:
         if not isinstance(params, self.Params):
@@ -149,7 +156,6 @@ class Strategy(ABC):
         verifier = self.view.verifier
         position = entry.index if entry.chunk.after_hold else None  # design.md §3.10
         error = verifier.error(observation, entry.check_state, position)
-        self.view.counters.errors.append(error)
         if verifier.within(error):
             return error, False, ""
         return error, True, verifier.worst_component(observation, entry.check_state, position)
@@ -158,3 +164,10 @@ class Strategy(ABC):
         """An outstanding request has had no reply for longer than the timeout."""
         view = self.view
         return view.is_outstanding() and now_us - view.last_request_us() >= view.request_timeout_us
+
+
+def _abstract(cls: type) -> bool:
+    """Some method of ``cls`` is still abstract (computed as ``ABCMeta`` will, after this)."""
+    return any(
+        getattr(getattr(cls, name, None), "__isabstractmethod__", False) for name in dir(cls)
+    )

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from spo_des.models.protocols import FloatArray
-from spo_des.strategies.ahs import AdaptiveHorizon
+from spo_des.strategies.ahs import horizon_scaler
 from spo_des.strategies.base import Decision, EdgeView, RequestSpec, Strategy
 from spo_des.strategies.params import MAX_K, ParamError, param
 
@@ -15,27 +15,21 @@ class CachedStrategy(Strategy):
     """Runs cached entries while they pass the ε-tube; requests when empty or flushed."""
 
     def decide(self, observation: FloatArray, now_us: int) -> Decision:
-        view, counters = self.view, self.view.counters
+        view = self.view
         if len(view.cache) > 0:
             entry = view.cache.peek()
             error, outside, culprit = self.check(observation, entry)
             if outside and self.verifies:
-                counters.misses += 1
-                counters.flushed += view.cache.flush()
+                view.cache.flush()
                 self.on_miss(error)
                 return Decision(None, error, True, culprit, self._new_request())
-            view.cache.pop()
-            if outside:
-                counters.misses += 1  # an unverified strategy runs it anyway
-            else:
-                counters.hits += 1
+            view.cache.pop()  # an unverified strategy runs it even outside the tube
             return Decision(entry, error, outside, culprit)
         if view.is_outstanding():
             if self.resend_due(now_us):
                 return Decision(request=RequestSpec(self.horizon(), from_hold=True), resend=True)
             return Decision()
-        counters.empty_requests += 1
-        return Decision(request=self._new_request())
+        return Decision(request=self._new_request(), empty=True)
 
     def _new_request(self) -> RequestSpec:
         return RequestSpec(self.next_horizon(), from_hold=True)
@@ -57,8 +51,8 @@ class FixedParams:
     k: int = param(10, "chunk size: actions per request", min=1, max=MAX_K)
 
 
-class FixedChunk(CachedStrategy):
-    """A fixed horizon ``k``."""
+class FixedChunk(CachedStrategy, base=True):
+    """A fixed horizon ``k`` (a base: NFTC, open-loop chunking, your own)."""
 
     Params = FixedParams
     params: FixedParams
@@ -120,12 +114,7 @@ class SpeculativePolicyOrchestration(CachedStrategy):
 
     def __init__(self, params: SPOParams, view: EdgeView) -> None:
         super().__init__(params, view)
-        self.ahs = AdaptiveHorizon(
-            k_min=params.k_min,
-            k_max=params.k_max,
-            beta=params.beta,
-            epsilon_base=view.verifier.epsilon_base,
-        )
+        self.ahs = horizon_scaler(params, params.k_max, view.verifier.epsilon_base)
         self._miss_error: float | None = None
 
     def horizon(self) -> int:

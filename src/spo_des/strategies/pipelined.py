@@ -28,7 +28,7 @@ from spo_des.core.rtt import RoundTripEstimator
 from spo_des.core.units import ms_to_us
 from spo_des.models.protocols import FloatArray
 from spo_des.sim.cache import Entry
-from spo_des.strategies.ahs import AdaptiveHorizon
+from spo_des.strategies.ahs import horizon_scaler
 from spo_des.strategies.base import Decision, EdgeView, RequestSpec, Strategy
 from spo_des.strategies.params import MAX_K, ParamError, param
 
@@ -72,12 +72,8 @@ class PipelinedSPO(Strategy):
         super().__init__(params, view)
         self.auto_k_max = params.k_max == AUTO
         self.k_max_cap = params.k_max_cap
-        self.ahs = AdaptiveHorizon(
-            k_min=params.k_min,
-            k_max=params.k_min if self.auto_k_max else int(params.k_max),
-            beta=params.beta,
-            epsilon_base=view.verifier.epsilon_base,
-        )
+        k_max = params.k_min if self.auto_k_max else int(params.k_max)  # auto: sized per request
+        self.ahs = horizon_scaler(params, k_max, view.verifier.epsilon_base)
         self.rtt = RoundTripEstimator()
         self.var_gain = params.rttvar_gain
         self.margin_us = ms_to_us(params.margin_ms)
@@ -105,29 +101,26 @@ class PipelinedSPO(Strategy):
         first = chunk.start_tick
         if first < 0 or (chunk.after_hold and first < now_tick):
             first = now_tick  # at rest since: ŝ_1 still holds, so it runs from here
-        self.view.counters.superseded += self.view.cache.load_at(chunk, first, now_tick)
+        self.view.cache.load_at(chunk, first, now_tick)
 
     def decide(self, observation: FloatArray, now_us: int) -> Decision:
-        view, counters = self.view, self.view.counters
+        view = self.view
         tick = view.current_tick()
         if len(view.cache) > 0 and view.cache.peek().tick <= tick:
             entry = view.cache.peek()
             error, outside, culprit = self.check(observation, entry)
             if outside:
-                counters.misses += 1
-                counters.flushed += view.cache.flush()
+                view.cache.flush()
                 self._miss_error = error
                 # a prefetch in flight is now wrong: supersede it
                 return Decision(None, error, True, culprit, self._new_request(True), supersede=True)
             view.cache.pop()
-            counters.hits += 1
             return self._with_prefetch(Decision(entry, error), entry, tick)
         if len(view.cache) > 0 or view.is_outstanding():
             if self.resend_due(now_us) and len(view.cache) == 0:
                 return Decision(request=RequestSpec(self.ahs.k, from_hold=True), resend=True)
             return Decision()  # a planned hold before a hand-over, or waiting for a reply
-        counters.empty_requests += 1
-        return Decision(request=self._new_request(True))
+        return Decision(request=self._new_request(True), empty=True)
 
     def _with_prefetch(self, decision: Decision, entry: Entry, tick: int) -> Decision:
         """Add a prefetch to this tick's decision when the cache runs out within a round trip."""
