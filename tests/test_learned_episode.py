@@ -130,7 +130,7 @@ def test_a_learned_checkpoint_gets_a_residual_tube_of_its_own(trained: Any) -> N
     edge = dataclasses.replace(
         trained.edge,
         calibration=dataclasses.replace(trained.edge.calibration, kind="residual", episodes=2),
-        epsilon_auto=True,
+        epsilon_base="auto",
     )
     scenario = dataclasses.replace(trained, edge=edge)
     calibrator = Calibrator()

@@ -158,36 +158,44 @@ def _read_link(fields: Fields, name: str, base_dir: Path) -> dict[str, Any]:
     return _read_link_fields(Fields(raw, fields.child(name)), base_dir)
 
 
+def _written(settings: dict[str, Any], names: tuple[str, ...], kind: type) -> dict[str, Any]:
+    """The settings among ``names`` that some layer wrote; the rest keep their defaults."""
+    return {name: kind(settings[name]) for name in names if name in settings}
+
+
 def _build_link(settings: dict[str, Any], path: str) -> LinkConfig:
-    """Resolve the layered settings into a LinkConfig, applying netem's defaults."""
-    jitter = float(settings.get("jitter_ms", 0.0))
-    distribution = settings.get("distribution") or ("uniform" if jitter > 0 else "constant")
+    """Resolve the layered settings into a LinkConfig: what no layer wrote keeps the
+    dataclass's default, but for netem's own rule that jitter without a distribution
+    is uniform."""
+    jitter = float(settings.get("jitter_ms", DelayConfig.jitter_ms))
+    distribution = settings.get("distribution") or (
+        "uniform" if jitter > 0 else DelayConfig.distribution
+    )
+    mean = settings.get("mean_ms", DelayConfig.mean_ms)
     if distribution == "constant" and jitter > 0:
         raise FieldError(join_path(path, "delay"), "a constant delay cannot have jitter_ms > 0")
     if distribution == "empirical" and settings.get("samples_file") is None:
         raise FieldError(join_path(path, "delay.samples_file"), "empirical delay needs a file")
-    if distribution == "lognormal" and jitter > 0 and settings.get("mean_ms", 0.0) <= 0:
+    if distribution == "lognormal" and jitter > 0 and mean <= 0:
         raise FieldError(join_path(path, "delay.mean_ms"), "lognormal delay needs mean_ms > 0")
     delay = DelayConfig(
         distribution=check_string(distribution, join_path(path, "delay.distribution")),
-        mean_ms=float(settings.get("mean_ms", 0.0)),
         jitter_ms=jitter,
-        correlation=float(settings.get("correlation", 0.0)),
         samples_file=settings.get("samples_file"),
+        **_written(settings, ("mean_ms", "correlation"), float),
     )
     loss = LossConfig(
-        model=settings.get("loss_model", "none"),
-        **{key: float(settings.get(key, 0.0)) for key in _LOSS_KEYS},
+        **({"model": settings["loss_model"]} if "loss_model" in settings else {}),
+        **_written(settings, _LOSS_KEYS, float),
     )
     return LinkConfig(
         delay=delay,
         loss=loss,
-        transport=settings.get("transport", "reliable"),
-        rto_ms=float(settings.get("rto_ms", 200.0)),
-        ordering=settings.get("ordering", "fifo"),
         bandwidth_mbps=settings.get("bandwidth_mbps"),
         trace_file=settings.get("trace_file"),
-        header_bytes=int(settings.get("header_bytes", 40)),
+        **_written(settings, ("transport", "ordering"), str),
+        **_written(settings, ("rto_ms",), float),
+        **_written(settings, ("header_bytes",), int),
     )
 
 

@@ -14,6 +14,7 @@ from typing import Any
 from spo_des.network.files import read_outage_trace
 from spo_des.schema.fields import FieldError, Fields, check_number, describe, join
 from spo_des.schema.files import resolve_file
+from spo_des.schema.settings import read_field, setting
 
 OUTAGE_MODES = ("buffer", "drop")
 OUTAGE_KINDS = ("list", "periodic", "poisson", "markov", "trace")
@@ -41,7 +42,7 @@ class OutageSourceConfig:
     kind: str
     intervals: tuple[tuple[float, float], ...] = ()  # list: (start_s, duration_ms)
     period_s: float = 0.0  # periodic
-    offset_s: float = 0.0  # periodic
+    offset_s: float = setting(0.0, "periodic: when the first outage starts", min=0)
     duration_ms: float = 0.0  # periodic
     rate_hz: float = 0.0  # poisson
     duration: DurationConfig = DurationConfig()  # poisson
@@ -52,7 +53,11 @@ class OutageSourceConfig:
 
 @dataclass(frozen=True)
 class OutagesConfig:
-    mode: str = "buffer"
+    mode: str = setting(
+        "buffer",
+        "`buffer`: packets wait and go when it ends; `drop`: packets are lost",
+        choices=OUTAGE_MODES,
+    )
     sources: tuple[OutageSourceConfig, ...] = ()
 
 
@@ -99,7 +104,7 @@ def _parse_source(fields: Fields, base_dir: Path) -> OutageSourceConfig:
             kind,
             period_s=fields.number("period_s", min=1e-3),
             duration_ms=fields.number("duration_ms", min=0),
-            offset_s=fields.number("offset_s", 0.0, min=0),
+            offset_s=read_field(OutageSourceConfig, fields, "offset_s"),
         )
     elif kind == "poisson":
         rate = fields.number("rate_hz", min=0, max=1_000)
@@ -124,7 +129,7 @@ def _parse_source(fields: Fields, base_dir: Path) -> OutageSourceConfig:
 
 def parse_outages(fields: Fields, *, base_dir: Path) -> OutagesConfig:
     """Read the ``outages:`` section; an absent or empty one means no outages."""
-    mode = fields.string("mode", "buffer", choices=OUTAGE_MODES)
+    mode = read_field(OutagesConfig, fields, "mode")
     raw_sources: list[Any] = fields.sequence("sources")
     path = fields.child("sources")
     sources = tuple(

@@ -6,11 +6,12 @@ Split from ``sections.py`` so each module holds one section's fields and readers
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from spo_des.schema.fields import FieldError, Fields, check_number
 from spo_des.schema.files import special_problem
+from spo_des.schema.settings import internal, read_field, setting
 
 MODEL_KINDS = ("oracle", "learned", "python")
 #: How the degraded oracle's error grows along a chunk
@@ -27,50 +28,116 @@ class PredictionNoiseConfig:
     whose error then grows as ``size·√k`` after k steps.
     """
 
-    size: float = 0.0
-    growth: str = "random_walk"
+    size: float = setting(
+        doc="RMS of `e` the error alone adds per draw, in the tube's W units (ε's units); "
+        "≥ 0; 0 is the oracle itself",
+        min=0,
+    )
+    growth: str = setting(
+        "random_walk",
+        "`random_walk`: one draw per world-model step, RMS `size·√k` after k steps; "
+        "`constant`: each predicted state its own draw of RMS `size`",
+        choices=NOISE_GROWTHS,
+    )
+
+
+#: DAgger rounds a ``train.betas`` list may ask for (each round collects and retrains).
+MAX_DAGGER_ROUNDS = 100
+
+
+def _betas(section: Fields, name: str, default: tuple[float, ...]) -> tuple[float, ...]:
+    """DAgger's schedule: one expert share in [0, 1] per round."""
+    raw = section.sequence(name, default)
+    path = section.child(name)
+    if len(raw) > MAX_DAGGER_ROUNDS:
+        raise FieldError(path, f"expected at most {MAX_DAGGER_ROUNDS} rounds, got {len(raw)}")
+    return tuple(check_number(b, f"{path}[{i}]", min=0.0, max=1.0) for i, b in enumerate(raw))
+
+
+def _count(default: int, doc: str, *, min: int = 1) -> int:
+    """A count of episodes or epochs: at most 100 000."""
+    result: int = setting(default, doc, min=min, max=100_000)
+    return result
 
 
 @dataclass(frozen=True)
 class TrainSpec:
     """How ``prepare_models`` trains a learned checkpoint that does not exist yet."""
 
-    episodes: int = 60  # noisy expert demonstrations to collect
-    seed: int = 0  # collection, split, initialisation and minibatch order
-    max_epochs: int = 40  # early stopping usually ends sooner
-    #: DAgger: the expert's per-tick share in each learner-driven round (() = BC only).
-    betas: tuple[float, ...] = (0.5, 0.2, 0.0, 0.0)
-    round_episodes: int = 20  # learner-driven episodes per DAgger round
-    #: Rounds of the policy on the world model's predicted chunk states (0: none).
-    chunk_rounds: int = 2
-    unrolled: bool = True  # fine-tune the world model on the 10-step unrolled loss
-    policy_head: str = "cartesian"  # the policy network's output: joint | cartesian
-    policy_view: str = "egocentric"  # what the policy network reads: state | egocentric
-    evaluation_episodes: int = 20  # the model card's closed-loop scenes
+    episodes: int = _count(60, "noisy expert demonstrations to collect (DART)", min=2)
+    seed: int = setting(0, "collection, split, initialisation and minibatch order", min=0)
+    max_epochs: int = _count(40, "caps every fit, the unrolled one included")
+    betas: tuple[float, ...] = setting(
+        (0.5, 0.2, 0.0, 0.0),
+        "DAgger: the expert's per-tick share in each learner-driven round (`[]` = BC only)",
+        read=_betas,
+    )
+    round_episodes: int = _count(20, "learner-driven episodes per DAgger round")
+    chunk_rounds: int = setting(
+        2,
+        "rounds of the policy on the world model's predicted chunk states (0: none)",
+        min=0,
+        max=MAX_DAGGER_ROUNDS,
+    )
+    unrolled: bool = setting(
+        True, "fine-tune the world model on the 10-step unrolled loss (`false`: one-step)"
+    )
+    policy_head: str = setting(
+        "cartesian",
+        "the policy network's output: `joint`, or `cartesian` (the gripper's twist, mapped "
+        "to joints by the expert's DLS layer)",
+        choices=("joint", "cartesian"),
+    )
+    policy_view: str = setting(
+        "egocentric",
+        "what the policy network reads: `state`, or `egocentric` (offsets, heights, tilts, "
+        "fingers: no absolute x, y, yaw or joints)",
+        choices=("state", "egocentric"),
+    )
+    evaluation_episodes: int = _count(20, "the model card's closed-loop scenes")
 
 
 @dataclass(frozen=True)
 class ModelConfig:
     """Policy and world model on the cloud: the oracle, a learned checkpoint, or your own."""
 
-    kind: str = "oracle"
-    checkpoint: str | None = None  # absolute, resolved against the scenario's folder
-    train: TrainSpec | None = None  # learned only: train the checkpoint if it is missing
-    factory: str | None = None  # python only: 'package.module:make_models' or an entry point
-    #: oracle only: the degraded oracle (None: predictions as the replica computes them)
-    prediction_noise: PredictionNoiseConfig | None = None
+    kind: str = setting(
+        "oracle",
+        "`oracle`: the expert policy and a PyBullet replica as world model; `learned`: a "
+        "checkpoint (docs/learned_models.md); `python`: a factory of your own "
+        "(docs/extending.md)",
+        choices=MODEL_KINDS,
+    )
+    checkpoint: str | None = setting(
+        None,
+        "`learned` only (required there): the checkpoint, resolved against the scenario's "
+        "folder; it must exist unless `train` says how to make it",
+    )
+    train: TrainSpec | None = setting(
+        None,
+        "`learned` only: train the checkpoint if it is missing; `null` → it must exist",
+    )
+    factory: str | None = setting(
+        None,
+        "`python` only (required there): `package.module:make_models` or an entry point's name",
+    )
+    prediction_noise: PredictionNoiseConfig | None = setting(
+        None,
+        "`kind: oracle` only (any other kind is a field error): the degraded oracle "
+        "(design.md §4.8); `null` → no noise",
+    )
     #: Where ``factory`` was written (file, line), for errors found when it is called.
-    factory_at: tuple[str, int | None] | None = field(default=None, compare=False)
+    factory_at: tuple[str, int | None] | None = internal(None)
 
 
 def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
     """The checkpoint must exist only when it is used (``kind: learned``) and cannot be
     trained on demand (no ``train:`` section)."""
-    kind = fields.string("kind", "oracle", choices=MODEL_KINDS)
+    kind = read_field(ModelConfig, fields, "kind")
     written = (
         fields.string("checkpoint") if kind == "learned" else fields.optional_string("checkpoint")
     )
-    train = _parse_train(fields)
+    train = read_field(ModelConfig, fields, "train")
     if train is not None and kind != "learned":
         raise FieldError(fields.child("train"), "only a learned model can be trained")
     factory = fields.string("factory") if kind == "python" else fields.optional_string("factory")
@@ -107,44 +174,5 @@ def _parse_prediction_noise(fields: Fields, kind: str) -> PredictionNoiseConfig 
             fields.child("prediction_noise"),
             f"only the oracle can be degraded (its actions stay the expert's); got kind {kind!r}",
         )
-    section = fields.mapping("prediction_noise")
-    config = PredictionNoiseConfig(
-        size=section.number("size", min=0),
-        growth=section.string("growth", "random_walk", choices=NOISE_GROWTHS),
-    )
-    section.finish()
-    return config
-
-
-#: DAgger rounds a ``train.betas`` list may ask for (each round collects and retrains).
-MAX_DAGGER_ROUNDS = 100
-
-
-def _betas(section: Fields) -> tuple[float, ...]:
-    """DAgger's schedule: one expert share in [0, 1] per round."""
-    raw = section.sequence("betas", TrainSpec.betas)
-    path = section.child("betas")
-    if len(raw) > MAX_DAGGER_ROUNDS:
-        raise FieldError(path, f"expected at most {MAX_DAGGER_ROUNDS} rounds, got {len(raw)}")
-    return tuple(check_number(b, f"{path}[{i}]", min=0.0, max=1.0) for i, b in enumerate(raw))
-
-
-def _parse_train(fields: Fields) -> TrainSpec | None:
-    """An absent or null ``train:`` means the checkpoint must already exist."""
-    if fields.value("train", None) is None:
-        return None
-    section = fields.mapping("train")
-    spec = TrainSpec(
-        episodes=section.integer("episodes", 60, min=2, max=100_000),
-        seed=section.integer("seed", 0, min=0),
-        max_epochs=section.integer("max_epochs", 40, min=1, max=100_000),
-        betas=_betas(section),
-        round_episodes=section.integer("round_episodes", 20, min=1, max=100_000),
-        chunk_rounds=section.integer("chunk_rounds", 2, min=0, max=MAX_DAGGER_ROUNDS),
-        unrolled=section.boolean("unrolled", True),
-        policy_head=section.string("policy_head", "cartesian", choices=("joint", "cartesian")),
-        policy_view=section.string("policy_view", "egocentric", choices=("state", "egocentric")),
-        evaluation_episodes=section.integer("evaluation_episodes", 20, min=1, max=100_000),
-    )
-    section.finish()
-    return spec
+    noise: PredictionNoiseConfig = read_field(ModelConfig, fields, "prediction_noise")
+    return noise

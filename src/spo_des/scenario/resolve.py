@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from spo_des.network.config import NetworkConfig, OutagesConfig
     from spo_des.scenario.events import Event
     from spo_des.scenario.scenario import Scenario
-    from spo_des.scenario.sections import CloudConfig, EdgeConfig, ModelConfig
+    from spo_des.scenario.sections import CloudConfig, ModelConfig
 
 # An outage source or duration reads only its own kind's fields, so only those are written.
 _OUTAGE_SOURCE_FIELDS = {
@@ -167,14 +167,6 @@ def cloud_document(cloud: CloudConfig) -> dict[str, Any]:
     return document
 
 
-def edge_document(edge: EdgeConfig) -> dict[str, Any]:
-    """The edge section as written: ``epsilon_base: auto`` rather than the parsed flag."""
-    document = plain(edge)
-    if document.pop("epsilon_auto"):
-        document["epsilon_base"] = "auto"
-    return document
-
-
 def resolved_document(scenario: Scenario) -> dict[str, Any]:
     """Every field of the scenario, in the file's order and vocabulary."""
     resolved = {
@@ -187,7 +179,7 @@ def resolved_document(scenario: Scenario) -> dict[str, Any]:
         "events": events_document(scenario.events),
         "cloud": cloud_document(scenario.cloud),
         "model": model_document(scenario.model),
-        "edge": edge_document(scenario.edge),
+        "edge": plain(scenario.edge),
         "drift": plain(scenario.drift),
         "strategies": strategies_document(scenario.strategies),
         "seed": scenario.seed,

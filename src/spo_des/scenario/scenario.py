@@ -39,6 +39,7 @@ from spo_des.scenario.sections import (
 from spo_des.scenario.strategies import StrategySpec, parse_strategies
 from spo_des.scenario.sweep import Sweep, SweepPoint, blame, expand, parse_sweep
 from spo_des.schema.fields import FieldError, Fields, describe
+from spo_des.schema.settings import read_field, setting
 
 TOP_LEVEL_FIELDS = (
     "name", "description", "task", "control", "network", "outages", "events", "cloud",
@@ -47,6 +48,24 @@ TOP_LEVEL_FIELDS = (
 #: Most replicates of each strategy and point (each is a whole simulated episode).
 MAX_REPLICATES = 100_000
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")  # it names the results folder
+
+
+@dataclass(frozen=True, kw_only=True)
+class TopLevel:
+    """The fields a scenario has beside its sections, declared once (``schema.settings``);
+    they are read into :class:`Scenario`'s own fields."""
+
+    name: str | None = setting(
+        None,
+        "names the results folder `results/<name>/`; letters, digits, `_ - .`",
+        default_doc="the file's stem",
+    )
+    description: str = setting("", "free text for reports")
+    task: str = setting(doc="a key of `spo_des.robot.TASKS` (`stack_blocks`, …)")
+    seed: int = setting(0, "root of every random stream (`SeedSequence(seed)`), integer ≥ 0", min=0)
+    replicates: int = setting(
+        10, "episodes per strategy and sweep point, ≥ 1", min=1, max=MAX_REPLICATES
+    )
 
 
 @dataclass(frozen=True)
@@ -187,10 +206,11 @@ def _check_top_level(fields: Fields) -> None:
 
 
 def _header(fields: Fields, source: str) -> tuple[str, str]:
-    name = fields.string("name", Path(source).stem)
+    written = fields.optional_string("name")
+    name = Path(source).stem if written is None else written
     if fields.has("name") and not _NAME.match(name):
         raise FieldError("name", "expected letters, digits, '_', '-' or '.' (it names a folder)")
-    return name, fields.string("description", "")
+    return name, read_field(TopLevel, fields, "description")
 
 
 def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origins) -> Scenario:
@@ -210,8 +230,8 @@ def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origi
     edge = parse_edge(top.mapping("edge"))
     drift = parse_drift(top.mapping("drift"), push_targets)
     strategies = parse_strategies(top)
-    seed = top.integer("seed", 0, min=0)
-    replicates = top.integer("replicates", 10, min=1, max=MAX_REPLICATES)
+    seed = read_field(TopLevel, top, "seed")
+    replicates = read_field(TopLevel, top, "replicates")
     report = parse_report(top.mapping("report"), tuple(spec.label for spec in strategies))
     sweep = parse_sweep(top.mapping("sweep"), origins)
     top.finish()

@@ -76,9 +76,7 @@ class Calibrator:
             return scenario
         self(scenario)
         key = _calibration_key(scenario)
-        edge = dataclasses.replace(
-            scenario.edge, epsilon_base=self._epsilon[key], epsilon_auto=False
-        )
+        edge = dataclasses.replace(scenario.edge, epsilon_base=self._epsilon[key])
         if (
             edge.hold_watch
             and edge.hold_watch_epsilon is None
