@@ -11,6 +11,8 @@ import numpy as np
 import pyarrow as pa
 
 from spo_des.scenario import Scenario, parse_scenario
+from spo_des.sim.verifier import Tube
+from spo_des.study.calibrate import settle
 from spo_des.study.episode import EpisodeKey, EpisodeResult, run_episode
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -20,14 +22,25 @@ def scenario(document: dict[str, Any]) -> Scenario:
     return parse_scenario(copy.deepcopy(document), source="<test>", base_dir=ROOT)
 
 
-def run(scn: Scenario, label: str, *, replicate: int = 0, weights: Any = None) -> EpisodeResult:
-    """One episode of strategy ``label``; unit weights unless given."""
+def run(
+    scn: Scenario, label: str, *, replicate: int = 0, weights: Any = None, tube: Tube | None = None
+) -> EpisodeResult:
+    """One episode of strategy ``label`` in ``tube``; without one, in the scenario's ε
+    around ``weights`` (unit weights unless given)."""
     spec = scn.strategy(label)
-    if weights is None:
-        from spo_des.robot import make_task
+    if tube is None:
+        tube = unit_tube(scn) if weights is None else settle(scn, weights)
+    return run_episode(scn, EpisodeKey(0, "", label, spec.kind, replicate), tube)
 
-        weights = np.ones(make_task(scn.task).d_s)
-    return run_episode(scn, EpisodeKey(0, "", label, spec.kind, replicate), weights)
+
+def unit_tube(scn: Scenario) -> Tube:
+    """The scenario's ε around unit weights, without calibrating: ``epsilon_base: auto``
+    takes the task's default ε (for tests of episodes, not of the tube)."""
+    from spo_des.robot import make_task
+
+    task = make_task(scn.task)
+    default = (task.epsilon_default, task.epsilon_default)
+    return settle(scn, np.ones(task.d_s), default if scn.edge.epsilon_auto else None)
 
 
 def arrive(env: Any, cloud: Any, arrivals: list[tuple[int, int, int]]) -> None:

@@ -118,12 +118,12 @@ def _held_push(hold_watch: bool) -> dict:
 
 
 def test_the_hold_watch_catches_a_push_during_a_hold_and_asks_again_at_once():
-    from spo_des.study.run import Calibrator
+    from spo_des.study.calibrate import Calibrator
 
     rows, ticks = {}, {}
     for watch in (False, True):
         scn = scenario(_held_push(watch))
-        result = run(scn, "nftc", weights=Calibrator()(scn))
+        result = run(scn, "nftc", tube=Calibrator()(scn))
         rows[watch], ticks[watch] = result.row, result.ticks.to_pandas()
     push_tick = 25  # applied at the end of tick 25 (0.5 s), while the robot holds
     for watch in (False, True):
@@ -144,13 +144,13 @@ def test_a_second_push_while_the_first_ones_object_slides_is_detected_without_a_
     """After an alarm the watch follows the sliding ring (design.md §5.7); a second push
     two ticks after the first lands while it slides, and the watch's next check, which
     misses, detects it too: one alarm, both pushes detected at latency 1."""
-    from spo_des.study.run import Calibrator
+    from spo_des.study.calibrate import Calibrator
 
     document = _held_push(True)
     first = document["events"][0]
     document["events"] = [first, {**first, "at_s": 0.54, "impulse_ns": [0, 0.04, 0]}]
     scn = scenario(document)
-    result = run(scn, "nftc", weights=Calibrator()(scn))
+    result = run(scn, "nftc", tube=Calibrator()(scn))
     row = result.row
     assert row["pushes_applied"] == 2
     assert row["pushes_detected"] == 2 and row["detect_ticks_mean"] == 1.0
@@ -161,19 +161,19 @@ def test_a_second_push_while_the_first_ones_object_slides_is_detected_without_a_
 def test_a_push_on_the_tick_that_empties_the_cache_is_caught_within_the_window():
     """The watch takes its reference after one held tick (design.md §5.7), so a push
     landing as the robot runs its last cached action is checked by the third tick."""
-    from spo_des.study.run import Calibrator
+    from spo_des.study.calibrate import Calibrator
 
     document = _held_push(True)
     document["control"]["time_limit_s"] = 3.0
     document["events"] = []
     scn = scenario(document)
-    weights = Calibrator()(scn)
-    executed = run(scn, "nftc", weights=weights).ticks.to_pandas()["executed"].to_numpy()
+    tube = Calibrator()(scn)
+    executed = run(scn, "nftc", tube=tube).ticks.to_pandas()["executed"].to_numpy()
     last = int(np.flatnonzero(executed[:-1] & ~executed[1:])[0])  # the first chunk's end
     assert executed[last] and not executed[last + 1 : last + 4].any()
     push = {"at_s": last * 0.02, "kind": "push", "target": "ring", "impulse_ns": [0.04, 0, 0]}
     document["events"] = [push]
-    row = run(scenario(document), "nftc", weights=weights).row
+    row = run(scenario(document), "nftc", tube=tube).row
     assert row["pushes_applied"] == 1 and row["pushes_detected"] == 1
     assert row["detect_ticks_mean"] <= DETECTION_WINDOW_TICKS
 
@@ -181,16 +181,15 @@ def test_a_push_on_the_tick_that_empties_the_cache_is_caught_within_the_window()
 def test_the_hold_watch_reads_the_residual_tubes_nominal_w():
     """A residual tube has rows for chunks that start from a hold (design.md §3.10); the
     hold watch uses its nominal W, in the tube's own auto ε, and still catches the push."""
-    from spo_des.study.run import Calibrator
+    from spo_des.study.calibrate import Calibrator
 
     document = _held_push(True)
     document["edge"] = {
         "epsilon_base": "auto", "hold_watch": True,
         "calibration": {"kind": "residual", "episodes": 1, "horizon": 4},
     }  # fmt: skip
-    calibrate = Calibrator()
-    scn = calibrate.resolve(scenario(document))
-    row = run(scn, "nftc", weights=calibrate(scn)).row
+    scn = scenario(document)
+    row = run(scn, "nftc", tube=Calibrator()(scn)).row
     assert row["pushes_applied"] == 1 and row["pushes_detected"] == 1
     assert row["hold_alarms"] >= 1
 
@@ -198,7 +197,7 @@ def test_the_hold_watch_reads_the_residual_tubes_nominal_w():
 def test_a_held_world_that_nothing_pushes_raises_no_alarm():
     """Sensor noise and the servo's creep stay inside the tube around the last
     observation: the paper's drift, a 1.5 s hold, no push."""
-    from spo_des.study.run import Calibrator
+    from spo_des.study.calibrate import Calibrator
 
     document = _held_push(True)
     document["events"] = []
@@ -208,7 +207,7 @@ def test_a_held_world_that_nothing_pushes_raises_no_alarm():
                          "object_pos_m": 0.001},
     }  # fmt: skip
     scn = scenario(document)
-    row = run(scn, "nftc", weights=Calibrator()(scn)).row
+    row = run(scn, "nftc", tube=Calibrator()(scn)).row
     assert row["hold_alarms"] == 0
 
 

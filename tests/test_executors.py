@@ -9,6 +9,7 @@ import pyarrow.parquet as pq
 import pytest
 from helpers import scenario, table_rows
 
+from spo_des.study.calibrate import Calibrator
 from spo_des.study.dask_run import DaskCluster
 from spo_des.study.executors import (
     MAX_DEATHS_IN_A_ROW,
@@ -18,7 +19,6 @@ from spo_des.study.executors import (
 )
 from spo_des.study.faults import KILL_EPISODE_ENV
 from spo_des.study.launch import make_executor
-from spo_des.study.run import Calibrator
 from spo_des.study.run_folder import RunFolder
 from spo_des.study.runner import plan_jobs, run_jobs
 

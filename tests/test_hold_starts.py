@@ -10,7 +10,7 @@ from spo_des.robot import NO_MISMATCH, make_task
 from spo_des.scenario import ScenarioError, parse_scenario
 from spo_des.sim.safe_stop import SafeStop
 from spo_des.sim.verifier import TubeWeights, Verifier
-from spo_des.study.run import Calibrator
+from spo_des.study.calibrate import Calibrator
 
 TASK = "insert_onto_square_peg"
 DT_S = 0.02
@@ -129,9 +129,9 @@ def test_the_calibrator_returns_hold_rows_only_with_a_hold_share():
     )  # fmt: skip
     without = parse_scenario(_document({**calibration, "hold_share": 0}), source="<test>",
                              base_dir=ROOT)  # fmt: skip
-    tube = Calibrator()(with_holds)
+    tube = Calibrator()(with_holds).weights
     assert isinstance(tube, TubeWeights) and tube.after_hold.shape == (5, len(tube.nominal))
-    plain = Calibrator()(without)
+    plain = Calibrator()(without).weights
     assert isinstance(plain, np.ndarray)
 
 

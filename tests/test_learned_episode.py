@@ -17,8 +17,9 @@ from spo_des.scenario import ScenarioError, parse_scenario
 from spo_des.scenario.sections import TrainSpec
 from spo_des.schema.fields import FieldError
 from spo_des.sim.verifier import TubeWeights
+from spo_des.study.calibrate import Calibrator
 from spo_des.study.resources import EpisodeResources
-from spo_des.study.run import Calibrator, run_scenario
+from spo_des.study.run import run_scenario
 
 # Three demonstrations, one DAgger round of two episodes and two epochs: a poor model,
 # but every stage of the real pipeline.
@@ -89,7 +90,7 @@ def test_the_cloud_gets_the_learned_models(trained: Any) -> None:
 
 def test_verifier_weights_come_from_the_checkpoint(trained: Any) -> None:
     stored = json.loads((Path(trained.model.checkpoint) / "calibration.json").read_text())
-    assert np.array_equal(Calibrator()(trained), np.asarray(stored["weights"]))
+    assert np.array_equal(Calibrator()(trained).weights, np.asarray(stored["weights"]))
 
 
 def test_a_learned_run_is_byte_identical_twice(trained: Any, tmp_path: Path) -> None:
@@ -133,8 +134,8 @@ def test_a_learned_checkpoint_gets_a_residual_tube_of_its_own(trained: Any) -> N
         epsilon_base="auto",
     )
     scenario = dataclasses.replace(trained, edge=edge)
-    calibrator = Calibrator()
-    tube = calibrator(scenario)
+    settled = Calibrator()(scenario)
+    tube = settled.weights
     assert isinstance(tube, TubeWeights)  # half its chunks start from a hold (design.md §3.10)
     weights = tube.nominal
     stored = json.loads((Path(trained.model.checkpoint) / "calibration.json").read_text())
@@ -142,9 +143,9 @@ def test_a_learned_checkpoint_gets_a_residual_tube_of_its_own(trained: Any) -> N
     assert tube.after_hold is not None and tube.after_hold.shape == (10, 46)
     assert np.all(tube.after_hold <= weights) and np.all(tube.after_hold > 0)
     assert not np.array_equal(weights, np.asarray(stored["weights"]))
-    epsilon = calibrator.resolve(scenario).edge.epsilon_base
+    epsilon = settled.epsilon
     assert np.isfinite(epsilon) and epsilon > 1.0
-    again = Calibrator()(scenario)  # seeded: the same tube again
+    again = Calibrator()(scenario).weights  # seeded: the same tube again
     assert isinstance(again, TubeWeights) and again.after_hold is not None
     assert np.array_equal(again.nominal, weights)
     assert np.array_equal(again.after_hold, tube.after_hold)

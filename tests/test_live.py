@@ -8,6 +8,7 @@ episode) are checked, and lateness is reported by `make live-check`, not tested.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -24,9 +25,9 @@ from spo_des.live.edge import RemoteCloud, run_live_episode
 from spo_des.live.study import local_server, run_live
 from spo_des.live.transport import ServerLost
 from spo_des.scenario import load_scenario
+from spo_des.study.calibrate import Calibrator
 from spo_des.study.episode import EpisodeKey
 from spo_des.study.resources import EpisodeResources
-from spo_des.study.run import Calibrator
 
 SECONDS = 2.0  # of real time per live episode
 #: Episodes whose server is lost end when the loss is noticed (about 1 s after, for a
@@ -150,11 +151,11 @@ def _after_third_reply(monkeypatch: pytest.MonkeyPatch, action: Any) -> list[byt
 def test_a_server_that_dies_mid_episode_gives_a_clean_hold_and_a_clear_error(
     scenario_file: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    scenario, key, weights = _job(scenario_file, LOSS_TIME_LIMIT)
+    scenario, key, tube = _job(scenario_file, LOSS_TIME_LIMIT)
     with local_server(scenario_file, [], None) as server:
         replies = _after_third_reply(monkeypatch, server.process.kill)
         with EpisodeResources() as resources, pytest.raises(ServerLost) as lost:
-            run_live_episode(scenario, key, weights, resources, server.address)
+            run_live_episode(scenario, key, tube, resources, server.address)
     message = str(lost.value)
     assert "closed" in message and "the robot was held" in message
     assert len(replies) == 3
@@ -166,12 +167,12 @@ def test_a_server_that_hangs_mid_episode_is_noticed_by_its_heartbeats(
     """A stopped server keeps its TCP connection open: only the heartbeats can tell."""
     import signal
 
-    scenario, key, weights = _job(scenario_file, LOSS_TIME_LIMIT)
+    scenario, key, tube = _job(scenario_file, LOSS_TIME_LIMIT)
     with local_server(scenario_file, [], None) as server:
         _after_third_reply(monkeypatch, lambda: server.process.send_signal(signal.SIGSTOP))
         try:
             with EpisodeResources() as resources, pytest.raises(ServerLost) as lost:
-                run_live_episode(scenario, key, weights, resources, server.address)
+                run_live_episode(scenario, key, tube, resources, server.address)
         finally:
             server.process.send_signal(signal.SIGCONT)
     assert "closed" in str(lost.value) and "the robot was held" in str(lost.value)
@@ -184,30 +185,28 @@ def test_without_the_shaper_messages_skip_the_scenarios_links(scenario_file: Pat
     document = {**SCENARIO, "network": slow}
     path = scenario_file.parent / "slow.yaml"
     path.write_text(yaml.safe_dump(document), encoding="utf-8")
-    scenario, key, weights = _job(path)
+    scenario, key, tube = _job(path)
     rows = {}
     with local_server(path, [], None) as server, EpisodeResources() as resources:
         for shaper in ("scenario", "none"):
             rows[shaper] = run_live_episode(
-                scenario, key, weights, resources, server.address, shaper=shaper
+                scenario, key, tube, resources, server.address, shaper=shaper
             ).row
     assert rows["scenario"]["pred_generated"] == 0 and rows["scenario"]["exec_steps"] == 0
     assert rows["none"]["pred_generated"] > 0 and rows["none"]["exec_steps"] > 0
 
 
 def test_an_edge_with_no_server_fails_with_the_address_not_a_hang(scenario_file: Path) -> None:
-    scenario, key, weights = _job(scenario_file)
+    scenario, key, tube = _job(scenario_file)
     with EpisodeResources() as resources, pytest.raises(ServerLost, match="no cloud server"):
-        run_live_episode(
-            scenario, key, weights, resources, "tcp://127.0.0.1:9", connect_timeout_s=0.5
-        )
+        run_live_episode(scenario, key, tube, resources, "tcp://127.0.0.1:9", connect_timeout_s=0.5)
 
 
 def test_one_server_serves_two_edges_at_once(scenario_file: Path, tmp_path: Path) -> None:
     """Two live edges (threads, each with its own world) on one server, at the same time."""
     import threading
 
-    scenario, key, weights = _job(scenario_file)
+    scenario, key, tube = _job(scenario_file)
     rows: dict[int, dict[str, Any]] = {}
     errors: list[BaseException] = []
 
@@ -216,7 +215,7 @@ def test_one_server_serves_two_edges_at_once(scenario_file: Path, tmp_path: Path
             with EpisodeResources() as resources:
                 episode_key = EpisodeKey(0, "", key.strategy, key.kind, replicate)
                 rows[replicate] = run_live_episode(
-                    scenario, episode_key, weights, resources, address
+                    scenario, episode_key, tube, resources, address
                 ).row
         except BaseException as error:  # reported below, in the test's thread
             errors.append(error)
@@ -239,10 +238,10 @@ def test_one_server_serves_two_edges_at_once(scenario_file: Path, tmp_path: Path
     assert served <= rows[0]["requests"] + rows[1]["requests"]
 
 
-def _hello(scenario: Any, key: Any, weights: Any) -> bytes:
+def _hello(scenario: Any, key: Any, tube: Any) -> bytes:
     from spo_des.live.edge import hello
 
-    return protocol.encode_control(protocol.HELLO, hello(scenario, key, weights))
+    return protocol.encode_control(protocol.HELLO, hello(scenario, key, tube))
 
 
 def _answers(sockets: list[Any], count: int) -> list[tuple[int, bytes]]:
@@ -275,7 +274,7 @@ def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
     from spo_des.live.server import Server
 
     scenario = load_scenario(scenario_file, ["cloud.batch_window_ms=2000"])
-    point, key, weights = _job(scenario_file)
+    point, key, tube = _job(scenario_file)
     server = Server(scenario, "tcp://127.0.0.1:*")
     server.start()
     thread = threading.Thread(target=server.run)
@@ -285,7 +284,7 @@ def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
     try:
         for socket in edges:
             socket.connect(server.endpoint)
-            socket.send(_hello(point, key, weights))
+            socket.send(_hello(point, key, tube))
         ready = _answers(edges, 2)
         assert sorted(i for i, _ in ready) == [0, 1]
         assert all(protocol.message_type(f) == protocol.READY for _, f in ready)
@@ -332,8 +331,9 @@ def test_the_hello_carries_the_tubes_nominal_weights(scenario_file: Path) -> Non
     from spo_des.live.edge import hello
     from spo_des.sim.verifier import TubeWeights
 
-    scenario, key, weights = _job(scenario_file)
-    tube = TubeWeights(np.asarray(weights) * 2.0, np.ones((3, len(weights))))
-    document = hello(scenario, key, tube)
-    assert document["weights"] == [float(w) for w in tube.nominal]
+    scenario, key, settled = _job(scenario_file)
+    nominal = np.asarray(settled.weights)
+    weights = TubeWeights(nominal * 2.0, np.ones((3, len(nominal))))
+    document = hello(scenario, key, dataclasses.replace(settled, weights=weights))
+    assert document["weights"] == [float(w) for w in weights.nominal]
     assert document["predict_last"] is (scenario.edge.verify_alignment == "post")

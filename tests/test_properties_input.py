@@ -14,8 +14,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
+from helpers import unit_tube
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -102,9 +102,8 @@ def _run_short(scenario: Any, resources: EpisodeResources) -> None:
     )
     short = dataclasses.replace(point, control=control)
     spec = short.strategies[0]
-    task = resources.task(short.task)
     result = run_episode(
-        short, EpisodeKey(0, "", spec.label, spec.kind, 0), np.ones(task.d_s), resources
+        short, EpisodeKey(0, "", spec.label, spec.kind, 0), unit_tube(short), resources
     )
     assert result.row["exec_steps"] <= 5
     assert result.ticks.num_rows == result.row["ticks"]

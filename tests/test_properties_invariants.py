@@ -18,9 +18,9 @@ from hypothesis import strategies as st
 from spo_des.core.seeding import episode_streams
 from spo_des.core.units import s_to_us
 from spo_des.network import OutageSchedule, build_link
+from spo_des.study.calibrate import Calibrator, settle
 from spo_des.study.episode import EpisodeKey, run_episode
 from spo_des.study.resources import EpisodeResources
-from spo_des.study.run import Calibrator
 
 BASE_MS = 10.0  # cloud service time is base + per_step·K, no spread
 VERIFIED = ("t1sc", "nftc", "spo")
@@ -93,7 +93,7 @@ def resources():
 def weights():
     uplink = {"delay": {"mean_ms": 20}}
     base = _document(uplink, uplink, {"sources": []}, "spo", {}, 1.0)
-    return Calibrator()(scenario(base))
+    return Calibrator()(scenario(base)).weights  # each example's ε around them: ``settle``
 
 
 @settings(max_examples=60, deadline=None)
@@ -134,7 +134,8 @@ def test_episode_invariants_hold_on_random_networks(
 ):
     kind, params = strategy
     scn = scenario(_document(uplink, downlink, outage, kind, params, epsilon))
-    result = run_episode(scn, EpisodeKey(0, "", kind, kind, replicate), weights, resources)
+    tube = settle(scn, weights)
+    result = run_episode(scn, EpisodeKey(0, "", kind, kind, replicate), tube, resources)
     row, ticks = result.row, result.ticks.to_pandas()
     # every predicted step is accounted for; only verified or unverified cached ones run
     assert row["pred_generated"] == row["pred_executed"] + row["pred_discarded"]

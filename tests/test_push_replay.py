@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import run, scenario, table_rows
+from helpers import run, scenario, table_rows, unit_tube
 
 import spo_des.study.episode as episode
 from spo_des.robot import World, make_task
@@ -107,7 +107,7 @@ def test_the_replay_gives_what_the_push_really_moved_against_the_same_episode_un
         ]
         with EpisodeResources(edge_world_type=RecordingWorld) as resources:
             scn = scenario(document)
-            run_result = episode.run_episode(scn, _key(), np.ones(67), resources)
+            run_result = episode.run_episode(scn, _key(), unit_tube(scn), resources)
             kept[impulse] = np.array(resources.edge_world(scn).states)
         assert not run_result.ticks.column("executed").to_pylist()[25]  # held at the push
     push_tick = 25  # applied at the end of tick 25: states[26 … 28] follow steps 25 … 27

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as pb
 import pytest
+from helpers import unit_tube
 
 from spo_des.robot import World, hold_action, make_task, panda
 from spo_des.robot.task import Task
@@ -129,8 +130,9 @@ def _scenario(skip: bool) -> object:
 @pytest.mark.parametrize("skip", [False, True])
 def test_an_episode_counts_every_substep_stepped_or_skipped(skip: bool) -> None:
     scenario = _scenario(skip)
-    weights = np.ones(make_task("stack_blocks").d_s)
-    result = run_episode(scenario, EpisodeKey(0, "", "blocking", "blocking", 0), weights)
+    result = run_episode(
+        scenario, EpisodeKey(0, "", "blocking", "blocking", 0), unit_tube(scenario)
+    )
     ticks = int(result.row["ticks"])
     assert ticks == 150  # 3 s at 50 Hz: blocking never finishes stack_blocks that fast
     assert result.physics_steps + result.physics_skipped == SUBSTEPS * ticks

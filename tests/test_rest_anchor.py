@@ -7,8 +7,8 @@ import pytest
 from helpers import ROOT
 
 from spo_des.scenario import load_scenario
+from spo_des.study.calibrate import Calibrator
 from spo_des.study.episode import EpisodeKey, run_episode
-from spo_des.study.run import Calibrator
 
 #: paper_oracle's stack_blocks, no drift, the residual tube: replicate 0 carries the
 #: block to a state where the replica's first step from every observation spins the
@@ -27,8 +27,8 @@ STACK_NOMINAL = [
 def _episode(after: int, calibrator: Calibrator) -> dict:
     overrides = [*STACK_NOMINAL, f"edge.rest_anchor_after={after}"]
     point = load_scenario(ROOT / "scenarios" / "paper_oracle.yaml", overrides).points()[0]
-    scenario = calibrator.resolve(point.scenario)
-    result = run_episode(scenario, EpisodeKey(0, "", "spo", "spo", 0), calibrator(scenario))
+    tube = calibrator(point.scenario)
+    result = run_episode(point.scenario, EpisodeKey(0, "", "spo", "spo", 0), tube)
     return result.row
 
 

@@ -3,11 +3,9 @@ strategy, one replicate, a few control ticks — real PyBullet, real links, real
 
 from pathlib import Path
 
-import numpy as np
 import pytest
-from helpers import ROOT
+from helpers import ROOT, unit_tube
 
-from spo_des.robot import make_task
 from spo_des.scenario import load_scenario
 from spo_des.study.episode import EpisodeKey, run_episode
 from spo_des.study.resources import EpisodeResources
@@ -34,10 +32,10 @@ def test_scenario_runs_in_short_form(path: Path, tmp_path: Path) -> None:
     points = scenario.points()
     with EpisodeResources() as resources:
         for point in {points[0].index: points[0], points[-1].index: points[-1]}.values():
-            weights = np.ones(make_task(point.scenario.task).d_s)
+            tube = unit_tube(point.scenario)
             for spec in point.scenario.strategies:
                 key = EpisodeKey(point.index, point.label, spec.label, spec.kind, 0)
-                result = run_episode(point.scenario, key, weights, resources)
+                result = run_episode(point.scenario, key, tube, resources)
                 row = result.row
                 assert row["ticks"] == result.ticks.num_rows > 0
                 assert row["pred_generated"] == row["pred_executed"] + row["pred_discarded"]

@@ -17,7 +17,7 @@ from spo_des.models.calibration.residual import (
 from spo_des.robot import NO_MISMATCH, World, make_task
 from spo_des.scenario import ScenarioError, parse_scenario
 from spo_des.sim.deviation import BodyPositions, DeviationLog
-from spo_des.study.run import Calibrator
+from spo_des.study.calibrate import Calibrator
 
 TASK = "insert_onto_square_peg"
 DT_S = 0.02
@@ -94,30 +94,28 @@ def _document(**edge):
 
 
 def _auto_and_by_hand(**calibration):
-    """A residual ``auto`` scenario resolved by the Calibrator, and the same tube computed
-    directly: (the Calibrator's weights, the resolved scenario, the tube)."""
+    """A residual ``auto`` scenario's Tube from the Calibrator, and the same tube computed
+    directly: (the Calibrator's Tube, the scenario, the residual tube)."""
     calibration = {"kind": "residual", "episodes": 1, "horizon": 5, "alpha": 0.05,
                    "hold_share": 0, **calibration}  # fmt: skip
     scn = parse_scenario(_document(epsilon_base="auto", calibration=calibration),
                          source="<test>", base_dir=ROOT)  # fmt: skip
-    calibrator = Calibrator()
-    weights = calibrator(scn)
-    resolved = calibrator.resolve(scn)
+    settled = Calibrator()(scn)
     tube = calibrate_residual(
         TASK, control_dt_s=DT_S, physics_substeps=5,
-        drift=NominalDrift(NO_MISMATCH, 0.05, np.zeros(len(weights))), episodes=1,
+        drift=NominalDrift(NO_MISMATCH, 0.05, np.zeros(len(settled.weights))), episodes=1,
         seed=1234, horizon=5, variance_floor=None,
     )  # fmt: skip
-    return weights, resolved, tube
+    return settled, scn, tube
 
 
 def test_auto_epsilon_is_the_chi2_quantile_of_the_effective_dimension():
-    weights, resolved, tube = _auto_and_by_hand()  # chi2 is the default rule
-    assert resolved.edge.calibration.epsilon_rule == "chi2"
-    np.testing.assert_array_equal(weights, tube.weights)
+    settled, scn, tube = _auto_and_by_hand()  # chi2 is the default rule
+    assert scn.edge.calibration.epsilon_rule == "chi2" and scn.edge.epsilon_auto
+    np.testing.assert_array_equal(settled.weights, tube.weights)
     d = float(np.sum(tube.variance * tube.weights))
-    assert resolved.edge.epsilon_base == pytest.approx(math.sqrt(chi2.ppf(0.95, d)), rel=1e-12)
-    assert not resolved.edge.epsilon_auto
+    assert settled.epsilon == pytest.approx(math.sqrt(chi2.ppf(0.95, d)), rel=1e-12)
+    assert scn.edge.epsilon_base == "auto"  # the scenario is never rewritten
 
 
 def test_auto_epsilon_needs_the_residual_tube():
@@ -134,13 +132,13 @@ def test_the_conformal_epsilon_is_the_ranked_calibration_error():
 
 
 def test_auto_epsilon_by_the_conformal_rule_reads_the_calibration_chunks_errors():
-    weights, resolved, tube = _auto_and_by_hand(epsilon_rule="conformal")
-    np.testing.assert_array_equal(weights, tube.weights)
+    settled, _, tube = _auto_and_by_hand(epsilon_rule="conformal")
+    np.testing.assert_array_equal(settled.weights, tube.weights)
     errors = np.sort(tube.errors())
     rank = math.ceil((errors.size + 1) * 0.95)
-    assert resolved.edge.epsilon_base == errors[min(rank, errors.size) - 1]
+    assert settled.epsilon == errors[min(rank, errors.size) - 1]
     # About 95% of the calibration errors lie inside it, whatever their distribution.
-    assert np.mean(errors <= resolved.edge.epsilon_base) >= 0.95
+    assert np.mean(errors <= settled.epsilon) >= 0.95
 
 
 def test_the_hold_watch_keeps_the_chi2_radius_when_the_chunks_take_the_conformal_one():
@@ -150,16 +148,16 @@ def test_the_hold_watch_keeps_the_chi2_radius_when_the_chunks_take_the_conformal
                    "hold_share": 0}  # fmt: skip
     calibrator = Calibrator()
 
-    def resolved(rule: str, **edge: Any) -> Any:
+    def settled(rule: str, **edge: Any) -> Any:
         document = _document(epsilon_base="auto", hold_watch=True,
                              calibration={**calibration, "epsilon_rule": rule}, **edge)  # fmt: skip
-        return calibrator.resolve(parse_scenario(document, source="<test>", base_dir=ROOT)).edge
+        return calibrator(parse_scenario(document, source="<test>", base_dir=ROOT))
 
-    chi2_edge, conformal_edge = resolved("chi2"), resolved("conformal")
-    assert chi2_edge.hold_watch_epsilon is None  # the tube's own ε, which is the χ² one
-    assert conformal_edge.epsilon_base != chi2_edge.epsilon_base
-    assert conformal_edge.hold_watch_epsilon == chi2_edge.epsilon_base
-    assert resolved("conformal", hold_watch_epsilon=3.0).hold_watch_epsilon == 3.0
+    chi2_tube, conformal_tube = settled("chi2"), settled("conformal")
+    assert chi2_tube.watch_epsilon == chi2_tube.epsilon  # the tube's own ε, the χ² one
+    assert conformal_tube.epsilon != chi2_tube.epsilon
+    assert conformal_tube.watch_epsilon == chi2_tube.epsilon
+    assert settled("conformal", hold_watch_epsilon=3.0).watch_epsilon == 3.0
 
 
 def test_the_epsilon_rule_is_checked():

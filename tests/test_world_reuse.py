@@ -6,14 +6,12 @@ sensitive case: its resting compound shapes keep contact history that the clean
 snapshot alone did not remove (docs/design.md §4.7).
 """
 
-import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from helpers import scenario
+from helpers import scenario, unit_tube
 
 from spo_des.core.results import EPISODE_SCHEMA
-from spo_des.robot import make_task
 from spo_des.study.episode import EpisodeKey, run_episode
 from spo_des.study.resources import EpisodeResources
 
@@ -40,8 +38,7 @@ def _scenario(task):
 
 def _episode(task, label, replicate, resources=None):
     scn = _scenario(task)
-    weights = np.ones(make_task(task).d_s)
-    return run_episode(scn, EpisodeKey(0, "", label, label, replicate), weights, resources)
+    return run_episode(scn, EpisodeKey(0, "", label, label, replicate), unit_tube(scn), resources)
 
 
 @pytest.mark.parametrize("task", sorted(STEPS))

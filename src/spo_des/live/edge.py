@@ -19,7 +19,7 @@ from __future__ import annotations
 import gc
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -32,7 +32,10 @@ from spo_des.live.transport import Connection, ServerLost
 from spo_des.network.path import Element, Unwired
 from spo_des.sim.assembly import cache_alignment, robot_streams, simulate
 from spo_des.sim.safe_stop import make_safe_stop
-from spo_des.sim.verifier import nominal_weights
+from spo_des.sim.verifier import Tube, nominal_weights
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 SHAPERS = ("scenario", "none")
 #: After the server is lost, the episode ends once the robot has held this many ticks.
@@ -158,9 +161,9 @@ class LiveEpisode:
 
 
 def run_live_episode(
-    scenario: Any,
+    scenario: Scenario,
     key: Any,
-    weights: Any,
+    tube: Tube,
     resources: Any,
     address: str,
     *,
@@ -178,14 +181,14 @@ def run_live_episode(
     hold = make_safe_stop(task, scenario.edge, 1.0 / scenario.control.rate_hz)
     connection = Connection(address)
     try:
-        connection.request_reply(protocol.HELLO, hello(scenario, key, weights), connect_timeout_s)
+        connection.request_reply(protocol.HELLO, hello(scenario, key, tube), connect_timeout_s)
         runtime = LiveRuntime(connection, shaper=shaper, servers=scenario.cloud.servers)
         # A full collection can take tens of ms: none runs while the robot is paced.
         gc.collect()
         gc.disable()
         try:
             outcome = simulate(
-                scenario, key, weights, [streams], task, [world], (None, None), hold,
+                scenario, key, tube, [streams], task, [world], (None, None), hold,
                 runtime=runtime,
             )  # fmt: skip
         finally:
@@ -203,7 +206,7 @@ def run_live_episode(
     return LiveEpisode(outcome.rows[0], ticks, runtime.cloud.hops)
 
 
-def hello(scenario: Any, key: Any, weights: Any) -> dict[str, Any]:
+def hello(scenario: Scenario, key: Any, tube: Tube) -> dict[str, Any]:
     """What the server needs to serve the episode as the DES cloud would (a degraded
     oracle's noise is drawn in units of the tube's nominal W, design.md §4.8)."""
     return {
@@ -212,5 +215,5 @@ def hello(scenario: Any, key: Any, weights: Any) -> dict[str, Any]:
         "replicate": key.replicate,
         "strategy": key.strategy,
         "predict_last": cache_alignment(scenario, key.kind) == "post",
-        "weights": [float(w) for w in nominal_weights(weights)],
+        "weights": [float(w) for w in nominal_weights(tube.weights)],
     }

@@ -118,7 +118,7 @@ def run_live(
         for job in todo:
             try:
                 episode = run_live_episode(
-                    job.scenario, job.key, job.weights, resources, address, shaper=shaper
+                    job.scenario, job.key, job.tube, resources, address, shaper=shaper
                 )
             except ServerLost as error:
                 folder.record_failure(job.key, traceback.format_exc())

@@ -36,7 +36,7 @@ from spo_des.sim.cloud import BatchCost, CloudServer, InferenceCost
 from spo_des.sim.drift import Drift, Push, random_pushes, scenario_sensor_std
 from spo_des.sim.edge import EdgeLimits, EdgeNode, EdgeState, RequestDesk
 from spo_des.sim.metrics import Accounting, episode_row
-from spo_des.sim.verifier import TubeWeights, Verifier, nominal_weights
+from spo_des.sim.verifier import Tube, TubeWeights, Verifier, nominal_weights
 from spo_des.strategies import Counters, EdgeView, Strategy, make_strategy, resolve_strategy
 
 Streams = dict[str, np.random.Generator]
@@ -86,12 +86,12 @@ def make_cloud(
     streams: Streams,
     models: Any,
     hold: Any,
-    weights: FloatArray | TubeWeights,
+    tube: Tube,
 ) -> CloudServer:
     """The scenario's cloud; ``models`` is (policy, world model, predict_last).
 
     Its service times draw from robot 0's ``cloud`` stream; a degraded oracle's errors
-    (design.md §4.8) from its ``prediction_noise`` stream, in units of ``weights``.
+    (design.md §4.8) from its ``prediction_noise`` stream, in units of the tube's W.
     """
     cfg = scenario.cloud
     batching = None
@@ -110,7 +110,7 @@ def make_cloud(
         hold_action=hold,
         predict_last=predict_last,
         batching=batching,
-        prediction_noise=_prediction_noise(scenario, streams["prediction_noise"], weights),
+        prediction_noise=_prediction_noise(scenario, streams["prediction_noise"], tube.weights),
     )
 
 
@@ -139,7 +139,7 @@ def cache_alignment(scenario: Any, kind: str) -> str:
 def simulate(
     scenario: Any,
     key: Any,
-    weights: FloatArray | TubeWeights,
+    tube: Tube,
     streams: Sequence[Streams],
     task: Any,
     worlds: Sequence[Any],
@@ -150,6 +150,7 @@ def simulate(
 ) -> EpisodeOutcome:
     """Run every robot to its own end on one environment and cloud; one row per robot.
 
+    ``tube``: W, ε and the hold watch's radius, settled before planning (study.calibrate).
     ``runtime`` runs the episode live instead (``spo_des.live.edge.LiveRuntime``): it
     supplies the cloud (a remote one), paces the environment by the host clock, and says
     whether the scenario's links shape the messages. Everything else is this code.
@@ -159,7 +160,7 @@ def simulate(
     env = new_environment()
     alignment = cache_alignment(scenario, key.kind)
     if runtime is None:
-        cloud = make_cloud(env, scenario, streams[0], (*models, alignment == "post"), hold, weights)
+        cloud = make_cloud(env, scenario, streams[0], (*models, alignment == "post"), hold, tube)
     else:
         cloud = runtime.make_cloud(env)
     replies = Demux()
@@ -168,7 +169,7 @@ def simulate(
     for robot, (robot_stream, world) in enumerate(zip(streams, worlds, strict=True)):
         shared = runs[0].outages if runs and scenario.cloud.shared_outages else None
         run = _build_robot(
-            env, scenario, key, weights, robot_stream, task, world, hold, shared, robot, alignment
+            env, scenario, key, tube, robot_stream, task, world, hold, shared, robot, alignment
         )
         run.edge.push_replay = push_replay
         if runtime is not None:
@@ -220,7 +221,7 @@ def _row(
     )
 
 
-def _build_robot(env, scenario, key, weights, streams, task, world, hold, shared, robot, alignment):
+def _build_robot(env, scenario, key, tube, streams, task, world, hold, shared, robot, alignment):
     """Links, strategy, drift and edge node of one robot (wired to the cloud by ``_wire``)."""
     control, edge_cfg = scenario.control, scenario.edge
     horizon_us = s_to_us(control.time_limit_s)
@@ -236,10 +237,9 @@ def _build_robot(env, scenario, key, weights, streams, task, world, hold, shared
         )
         for direction in ("uplink", "downlink")
     }
-    epsilon = edge_cfg.epsilon_base if edge_cfg.epsilon_base is not None else task.epsilon_default
     cache = EdgeCache(alignment)
     counters, state, accounting = Counters(), EdgeState(), Accounting()
-    verifier = Verifier(weights, epsilon, task.components())
+    verifier = Verifier(tube.weights, tube.epsilon, task.components())
     desk = RequestDesk(counters, robot)
     strategy = _strategy(scenario, key, EdgeView(
         verifier=verifier,
@@ -268,15 +268,15 @@ def _build_robot(env, scenario, key, weights, streams, task, world, hold, shared
         state=state,
         robot=robot,
         rest=control.quiescence if control.quiescence.skip_holds else None,
-        hold_watch=_hold_watch(edge_cfg, weights, epsilon, task),
+        hold_watch=_hold_watch(edge_cfg, tube, task),
         rest_anchor_after=edge_cfg.anchor_after,
     )
     return RobotRun(
-        robot, edge, desk, state, cache, counters, accounting, trace, outages, links, epsilon
+        robot, edge, desk, state, cache, counters, accounting, trace, outages, links, tube.epsilon
     )
 
 
-def _hold_watch(edge_cfg: Any, weights: Any, epsilon: float, task: Any) -> Verifier | None:
+def _hold_watch(edge_cfg: Any, tube: Tube, task: Any) -> Verifier | None:
     """The tube a held world at rest is checked in (design.md §5.7), or None when off.
 
     Its W is the tube's nominal one (a hold is no chunk, §3.10), on the movable objects.
@@ -284,14 +284,13 @@ def _hold_watch(edge_cfg: Any, weights: Any, epsilon: float, task: Any) -> Verif
     if not edge_cfg.hold_watch:
         return None
     components = task.components()
-    nominal = nominal_weights(weights)
+    nominal = nominal_weights(tube.weights)
     objects = np.zeros_like(nominal)  # the movable objects' pose and velocity components
     for name, part in components.items():
         if name.endswith(".vel"):
             objects[part] = 1.0
             objects[components[f"{name[:-4]}.pose"]] = 1.0
-    radius = edge_cfg.hold_watch_epsilon or epsilon
-    return Verifier(nominal * objects, radius, components)
+    return Verifier(nominal * objects, tube.watch_epsilon, components)
 
 
 def _outages(scenario: Any, streams: Streams, horizon_us: int) -> OutageSchedule:

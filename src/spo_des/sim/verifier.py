@@ -24,6 +24,17 @@ class TubeWeights:
     after_hold: FloatArray | None = None
 
 
+@dataclass(frozen=True)
+class Tube:
+    """The ε-tube an episode checks in, as numbers settled before any episode is planned
+    (``spo_des.study.calibrate``, design.md §3.4): the weights W, the radius ε, and the
+    hold watch's radius (§5.7). The episode's assembly only reads them."""
+
+    weights: FloatArray | TubeWeights
+    epsilon: float
+    watch_epsilon: float
+
+
 def nominal_weights(weights: FloatArray | TubeWeights) -> FloatArray:
     """The ``W`` diagonal of checks that do not follow a hold."""
     return weights.nominal if isinstance(weights, TubeWeights) else weights

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
 
 from spo_des.models.protocols import FloatArray
 from spo_des.sim.assembly import robot_streams, simulate
 from spo_des.sim.safe_stop import make_safe_stop
-from spo_des.sim.verifier import TubeWeights
 from spo_des.study.resources import EpisodeResources
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
+    from spo_des.sim.verifier import Tube
 
 
 @dataclass(frozen=True)
@@ -43,12 +46,13 @@ class EpisodeResult:
 
 
 def run_episode(
-    scenario: Any,
+    scenario: Scenario,
     key: EpisodeKey,
-    weights: FloatArray | TubeWeights,
+    tube: Tube,
     resources: EpisodeResources | None = None,
 ) -> EpisodeResult:
-    """Run one episode of ``scenario`` (a sweep point's Scenario) to its end.
+    """Run one episode of ``scenario`` (a sweep point's Scenario) to its end, in the
+    point's ``tube`` (settled before the episode was planned: ``study.calibrate``).
 
     ``resources`` lends worlds and models reused across episodes; without it the
     episode builds its own and releases them at the end. With ``cloud.robots`` > 1 the
@@ -57,7 +61,7 @@ def run_episode(
     """
     if resources is None:
         with EpisodeResources() as own:
-            return run_episode(scenario, key, weights, own)
+            return run_episode(scenario, key, tube, own)
     task = resources.task(scenario.task)
     policy, world_model = resources.models(scenario)
     robots = scenario.cloud.robots
@@ -76,7 +80,7 @@ def run_episode(
             begin()
         hold = make_safe_stop(task, scenario.edge, 1.0 / scenario.control.rate_hz)
         outcome = simulate(
-            scenario, key, weights, streams, task, worlds, (policy, world_model), hold,
+            scenario, key, tube, streams, task, worlds, (policy, world_model), hold,
             push_replay=_push_replay(scenario, task, resources),
         )  # fmt: skip
         steps = sum(w.physics_steps for w in worlds) + _physics_steps(world_model) - steps_before

@@ -31,7 +31,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import pyarrow as pa
 
@@ -39,6 +39,10 @@ from spo_des.core.results import EPISODE_SCHEMA
 from spo_des.study.episode import EpisodeKey, run_episode
 from spo_des.study.faults import check_injected_fault
 from spo_des.study.resources import EpisodeResources
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
+    from spo_des.sim.verifier import Tube
 
 log = logging.getLogger(__name__)
 
@@ -53,9 +57,11 @@ _THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
 @dataclass(frozen=True)
 class EpisodeJob:
+    """One episode to run: its key, its sweep point's scenario and that point's Tube."""
+
     key: EpisodeKey
-    scenario: Any  # the sweep point's Scenario
-    weights: Any
+    scenario: Scenario
+    tube: Tube
 
 
 #: (key, episode row table, ticks table, traceback, physics substeps (stepped, skipped));
@@ -72,7 +78,7 @@ def execute(job: EpisodeJob, resources: EpisodeResources) -> Outcome:
     """Run one job; an exception becomes a failure record, not a crash."""
     try:
         check_injected_fault(job.key)
-        result = run_episode(job.scenario, job.key, job.weights, resources)
+        result = run_episode(job.scenario, job.key, job.tube, resources)
     except Exception:  # the sweep goes on; the error is recorded with its traceback
         return job.key, None, None, traceback.format_exc(), (0, 0)
     # One row and one tick table per robot (a lone robot is a fleet of one).

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import datetime
 import hashlib
 import os
@@ -12,12 +11,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from spo_des.core.service_profile import read_profile
 from spo_des.core.storage import atomic_write_json, atomic_write_text
 from spo_des.scenario.loader import dump_yaml
-from spo_des.sim.verifier import TubeWeights
+from spo_des.study.calibrate import Calibrator
 from spo_des.study.executors import Executor
 from spo_des.study.run_folder import RunFolder
 from spo_des.study.runner import EpisodeJob, Progress, RunSummary, plan_jobs, run_jobs
@@ -35,132 +32,6 @@ def default_run_dir(scenario: Any, root: Path = Path("results")) -> Path:
 def latest_run_dir(scenario: Any, root: Path = Path("results")) -> Path | None:
     runs = sorted(p for p in (root / scenario.name).glob("*") if p.is_dir())
     return runs[-1] if runs else None
-
-
-class Calibrator:
-    """ε-tube weights per distinct (task, control, calibration settings), computed once.
-
-    With ``calibration.kind: residual`` the tube is measured on the cloud models' own
-    prediction residuals (src/spo_des/models/calibration/residual.py), and ``epsilon_base: auto`` is
-    resolved here from it (``resolve``).
-    """
-
-    def __init__(self) -> None:
-        self._cache: dict[tuple[Any, ...], np.ndarray | TubeWeights] = {}
-        self._epsilon: dict[tuple[Any, ...], float] = {}
-        self._watch: dict[tuple[Any, ...], float] = {}  # the hold watch's radius (§5.7)
-
-    def __call__(self, scenario: Any) -> np.ndarray | TubeWeights:
-        key = _calibration_key(scenario)
-        if key not in self._cache and scenario.edge.calibration.kind == "residual":
-            self._cache[key], self._epsilon[key], self._watch[key] = _residual_tube(scenario)
-        if key not in self._cache and scenario.model.kind == "learned":
-            # A learned model's tube is calibrated on its own training data (design.md §3.4),
-            # stored in the checkpoint by `spo-des train`.
-            from spo_des.models.runtime.learned import load_calibration
-
-            cal = scenario.edge.calibration
-            self._cache[key] = load_calibration(scenario.model.checkpoint, cal.variance_floor)
-        if key not in self._cache:
-            self._cache[key] = _state_tube(scenario)
-        return self._cache[key]
-
-    def resolve(self, scenario: Any) -> Any:
-        """``scenario`` with ``epsilon_base: auto`` replaced by the calibrated number.
-
-        The hold watch's radius, when not set, is then the tube's χ² ε whatever rule the
-        chunks' ε follows (design.md §5.7): the watch compares two observations of a
-        world at rest, not a prediction with the world.
-        """
-        if not scenario.edge.epsilon_auto:
-            return scenario
-        self(scenario)
-        key = _calibration_key(scenario)
-        edge = dataclasses.replace(scenario.edge, epsilon_base=self._epsilon[key])
-        if (
-            edge.hold_watch
-            and edge.hold_watch_epsilon is None
-            and self._watch[key] != edge.epsilon_base
-        ):
-            edge = dataclasses.replace(edge, hold_watch_epsilon=self._watch[key])
-        return dataclasses.replace(scenario, edge=edge)
-
-
-def _calibration_key(scenario: Any) -> tuple[Any, ...]:
-    control, cal, drift = scenario.control, scenario.edge.calibration, scenario.drift
-    residual: tuple[Any, ...] = (cal.kind, cal.alpha, cal.horizon, cal.epsilon_rule)
-    if cal.kind == "residual":  # the nominal drift the residuals are measured under
-        residual += (drift.friction_scale, drift.mass_scale, drift.actuation_noise_rad_s,
-                     drift.sensor_noise)  # fmt: skip
-        # and the chunks that start from a hold, held with the scenario's SafeStop (§3.10)
-        residual += (cal.hold_share, cal.hold_ticks_min, cal.hold_ticks_max,
-                     scenario.edge.safe_stop, scenario.edge.safe_stop_limits)  # fmt: skip
-    return (
-        scenario.task,
-        control.rate_hz,
-        control.physics_substeps,
-        cal.episodes,
-        cal.seed,
-        cal.variance_floor,
-        scenario.model.kind,
-        _checkpoint(scenario),
-        *residual,
-    )
-
-
-def _state_tube(scenario: Any) -> np.ndarray:
-    from spo_des.models.calibration.state import calibrate
-
-    control, cal = scenario.control, scenario.edge.calibration
-    return calibrate(
-        scenario.task,
-        control_dt_s=1.0 / control.rate_hz,
-        physics_substeps=control.physics_substeps,
-        episodes=cal.episodes,
-        seed=cal.seed,
-        variance_floor=cal.variance_floor,
-    ).weights
-
-
-def _residual_tube(scenario: Any) -> tuple[np.ndarray | TubeWeights, float, float]:
-    """W of the cloud models' residuals (the oracle's, or a learned checkpoint's, on its
-    own policy's actions), the ε ``calibration.epsilon_rule`` reads from them and their
-    χ² ε (the hold watch's, §5.7); with ``calibration.hold_share`` > 0 also the rows of
-    chunks that start from a hold (§3.10)."""
-    from spo_des.models.calibration.hold_starts import HoldStarts
-    from spo_des.models.calibration.residual import calibrate_residual, nominal_drift
-    from spo_des.sim.safe_stop import make_safe_stop
-
-    control, cal = scenario.control, scenario.edge.calibration
-    checkpoint = scenario.model.checkpoint if scenario.model.kind == "learned" else None
-    dt_s = 1.0 / control.rate_hz
-    holds = None
-    if cal.hold_share > 0:
-        holds = HoldStarts(
-            cal.hold_share,
-            (cal.hold_ticks_min, cal.hold_ticks_max),
-            lambda task: make_safe_stop(task, scenario.edge, dt_s),
-        )
-    tube = calibrate_residual(
-        scenario.task,
-        control_dt_s=1.0 / control.rate_hz,
-        physics_substeps=control.physics_substeps,
-        drift=nominal_drift(scenario),
-        episodes=cal.episodes,
-        seed=cal.seed,
-        horizon=cal.horizon,
-        variance_floor=cal.variance_floor,
-        checkpoint=checkpoint,
-        holds=holds,
-    )
-    epsilon = tube.epsilon(cal.epsilon_rule, cal.alpha)
-    rows = tube.hold_rows(cal.epsilon_rule, cal.alpha)
-    weights = tube.weights if rows is None else TubeWeights(tube.weights, rows)
-    return weights, epsilon, tube.epsilon("chi2", cal.alpha)
-
-
-def _checkpoint(scenario: Any) -> str:
-    return str(getattr(scenario.model, "checkpoint", "") or "")
 
 
 def _versions() -> dict[str, str]:

@@ -10,10 +10,10 @@ the executor, the worker count or the finishing order.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Protocol
 
 import pyarrow as pa
 
@@ -23,6 +23,10 @@ from spo_des.study.episode import EpisodeKey
 from spo_des.study.executors import EpisodeJob, Executor, Outcome, execute
 from spo_des.study.launch import make_executor
 from spo_des.study.run_folder import RunFolder
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
+    from spo_des.sim.verifier import Tube
 
 __all__ = [
     "EpisodeJob",
@@ -54,22 +58,21 @@ class RunSummary:
     substeps_skipped: int = 0
 
 
-def plan_jobs(scenario: Any, calibrate: Callable[[Any], Any]) -> list[EpisodeJob]:
-    """Every episode of the scenario in key order (point, strategy order, replicate).
+def plan_jobs(scenario: Scenario, calibrate: Callable[[Scenario], Tube]) -> list[EpisodeJob]:
+    """Every episode of the scenario in key order (point, strategy order, replicate),
+    each with its point's Tube, settled here once (``study.calibrate.Calibrator``).
 
     The key (point index, strategy label, replicate) names the episode's part files
     and, without the strategy, its random streams (design.md §6.3), so it must not depend
     on anything but the scenario.
     """
     jobs = []
-    resolve = getattr(calibrate, "resolve", None)  # epsilon_base: auto (study.Calibrator)
     for point in scenario.points():
-        weights = calibrate(point.scenario)
-        scn = point.scenario if resolve is None else resolve(point.scenario)
-        for spec in scn.strategies:
-            for replicate in range(scn.replicates):
+        tube = calibrate(point.scenario)
+        for spec in point.scenario.strategies:
+            for replicate in range(point.scenario.replicates):
                 key = EpisodeKey(point.index, point.label, spec.label, spec.kind, replicate)
-                jobs.append(EpisodeJob(key, scn, weights))
+                jobs.append(EpisodeJob(key, point.scenario, tube))
     names = [job.key.name for job in jobs]
     if len(set(names)) != len(names):
         raise ValueError("two episodes of the scenario share a name")  # labels are unique
@@ -122,7 +125,14 @@ def _commit(folder: RunFolder, outcome: Outcome, summary: RunSummary) -> None:
         summary.substeps_skipped += skipped
 
 
-def join_parts(folder: RunFolder, jobs: list[EpisodeJob]) -> None:
+class Planned(Protocol):
+    """A planned episode, as the join sees it: its key (an ``EpisodeJob``, say)."""
+
+    @property
+    def key(self) -> EpisodeKey: ...
+
+
+def join_parts(folder: RunFolder, jobs: Sequence[Planned]) -> None:
     """Stream committed parts in key order into the run's result files (design.md §6.4).
 
     Parts are read one at a time and written in row groups as they come, so memory

@@ -29,6 +29,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +39,6 @@ import pyarrow.parquet as pq
 from spo_des.core.results import EPISODE_SCHEMA, TICK_SCHEMA
 from spo_des.core.storage import PARQUET_OPTIONS
 from spo_des.study.episode import EpisodeKey
-from spo_des.study.executors import EpisodeJob
 from spo_des.study.run_folder import RunFolder
 
 EPISODES = 500
@@ -49,11 +49,18 @@ TARGETS_MB = {"join": 1024.0, "report": 2048.0}
 COMPONENTS = ["", "ee_x", "ee_y", "ee_z", "obj_x", "q3"]
 
 
-def plan(episodes: int, points: int) -> list[EpisodeJob]:
+@dataclass(frozen=True)
+class Planned:
+    """A synthetic folder's episode: only its key (what the join reads)."""
+
+    key: EpisodeKey
+
+
+def plan(episodes: int, points: int) -> list[Planned]:
     """The folder's episodes in key order: points × strategies × replicates."""
     replicates = max(1, episodes // (points * len(STRATEGIES)))
     return [
-        EpisodeJob(EpisodeKey(p, f"rtt_ms={20 * (p + 1)}", s, s, r), None, None)
+        Planned(EpisodeKey(p, f"rtt_ms={20 * (p + 1)}", s, s, r))
         for p in range(points)
         for s in STRATEGIES
         for r in range(replicates)

@@ -101,7 +101,7 @@ def plan_run(run_dir: Path) -> dict[str, Any]:
     """The run's episodes by name, planned from its resolved ``scenario.yaml`` as the run
     planned them (calibration included)."""
     from spo_des.scenario import load_scenario
-    from spo_des.study.run import Calibrator
+    from spo_des.study.calibrate import Calibrator
     from spo_des.study.runner import plan_jobs
 
     scenario_file = run_dir / "scenario.yaml"
@@ -127,7 +127,7 @@ def replay_episode(run_dir: Path, episode: str, jobs: dict[str, Any] | None = No
     prepare_models(job.scenario)
     resources = EpisodeResources(edge_world_type=RecordingWorld)
     try:
-        result = run_episode(job.scenario, job.key, job.weights, resources)
+        result = run_episode(job.scenario, job.key, job.tube, resources)
         world = resources.edge_world(job.scenario)
         _check_against_run(run_dir, job.key, result)
     except BaseException:
