@@ -137,7 +137,7 @@ def test_a_strategy_by_import_path_reads_its_params_class(package: Path):
           mine: {strategy: "ext_pkg.strategies:Fixed", k: 7}
         """,
     )
-    assert load_scenario(path).strategy("mine").params == {"k": 7}
+    assert load_scenario(path).strategy("mine").values() == {"k": 7}
     bad = _scenario_file(package, path.read_text().replace("k: 7", "k: 700"))
     error = _error(bad)
     assert (error.line, error.path) == (3, "strategies.mine.k")
@@ -242,7 +242,7 @@ def test_frozen_prefix_s_defaults_to_min_5_k_in_the_class_and_the_reader(tmp_pat
     assert FrozenPrefixParams(k=3).s == 3
     path = tmp_path / "fp.yaml"
     path.write_text("task: stack_blocks\nstrategies:\n  frozen_prefix_blend: {k: 3}\n")
-    assert load_scenario(path).strategy("frozen_prefix_blend").params == {
+    assert load_scenario(path).strategy("frozen_prefix_blend").values() == {
         "k": 3,
         "s": 3,
         "d": "auto",

@@ -59,7 +59,7 @@ def test_an_empty_scenario_is_every_section_s_dataclass_defaults(tmp_path: Path)
         assert getattr(scenario, name) == default_of(TopLevel, name), name
     assert scenario.name == "empty"  # TopLevel.name's default: the file's stem
     assert [(s.label, s.params) for s in scenario.strategies] == [
-        (kind, dataclasses.asdict(resolve_strategy(kind).Params())) for kind in DEFAULT_STRATEGIES
+        (kind, resolve_strategy(kind).Params()) for kind in DEFAULT_STRATEGIES
     ]
 
 

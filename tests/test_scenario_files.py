@@ -101,12 +101,12 @@ def test_paper_oracle_holds_the_papers_numbers() -> None:
             15.0,
         )
     assert scenario.edge.epsilon_base == 20.0
-    assert [(s.label, s.params) for s in scenario.strategies] == [
+    assert [(s.label, s.values()) for s in scenario.strategies] == [
         ("blocking", {}),
         ("t1sc", {}),
         ("nftc", {"k": 10}),
         ("spo", {"k_min": 2, "k_max": 10, "beta": 1}),
-        ("spo_pipelined", {**scenario.strategy("spo_pipelined").params, "k_max": 10}),
+        ("spo_pipelined", {**scenario.strategy("spo_pipelined").values(), "k_max": 10}),
     ]
     assert scenario.outages.sources == ()
     assert scenario.replicates == 10

@@ -40,7 +40,7 @@ def test_overrides_change_the_fields(scenario_file: Path) -> None:
     )
     assert scenario.network.uplink.delay.mean_ms == 50.0
     assert scenario.network.downlink.delay.mean_ms == 50.0
-    assert scenario.strategy("spo").params == {"k_min": 2, "k_max": 20, "beta": 1}
+    assert scenario.strategy("spo").values() == {"k_min": 2, "k_max": 20, "beta": 1}
     assert scenario.replicates == 3
     assert scenario.events[0].duration_ms == 250.0
     assert scenario.control.rate_hz == 100.0
@@ -52,7 +52,7 @@ def test_override_values_are_yaml(scenario_file: Path) -> None:
         scenario_file,
         ["strategies={nftc: {k: 4}, spo_k5: {strategy: spo, k_max: 5}}", "name=renamed"],
     )
-    assert [(s.label, s.kind, s.params) for s in scenario.strategies] == [
+    assert [(s.label, s.kind, s.values()) for s in scenario.strategies] == [
         ("nftc", "nftc", {"k": 4}),
         ("spo_k5", "spo", {"k_min": 2, "k_max": 5, "beta": 1}),
     ]
@@ -62,7 +62,7 @@ def test_override_values_are_yaml(scenario_file: Path) -> None:
 def test_later_override_wins_and_null_restores_default(scenario_file: Path) -> None:
     scenario = load_scenario(scenario_file, ["seed=4", "seed=9", "strategies.spo.k_max=null"])
     assert scenario.seed == 9
-    assert scenario.strategy("spo").params["k_max"] == 10
+    assert scenario.strategy("spo").params.k_max == 10
 
 
 def test_appending_an_event(scenario_file: Path) -> None:

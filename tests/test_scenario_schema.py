@@ -57,7 +57,7 @@ def test_defaults_of_a_minimal_file(tmp_path: Path) -> None:
     assert scenario.outages.sources == ()
     assert scenario.events == ()
     assert (scenario.seed, scenario.replicates) == (0, 10)
-    assert [(s.label, s.kind, s.params) for s in scenario.strategies] == [
+    assert [(s.label, s.kind, s.values()) for s in scenario.strategies] == [
         ("blocking", "blocking", {}),
         ("t1sc", "t1sc", {}),
         ("nftc", "nftc", {"k": 10}),
@@ -79,7 +79,7 @@ def test_labelled_strategies_and_default_baselines() -> None:
     scenario = parse(
         strategies={"spo_k20": {"strategy": "spo", "k_max": 20}, "nftc": {"k": 5}, "t1sc": None}
     )
-    assert [(s.label, s.kind, s.params) for s in scenario.strategies] == [
+    assert [(s.label, s.kind, s.values()) for s in scenario.strategies] == [
         ("spo_k20", "spo", {"k_min": 2, "k_max": 20, "beta": 1}),
         ("nftc", "nftc", {"k": 5}),
         ("t1sc", "t1sc", {}),
@@ -162,3 +162,35 @@ def test_random_push_targets_are_the_arm_or_movable_objects() -> None:
         "drift.pushes.targets",
         "expected at least one target",
     )
+
+
+def test_each_strategy_entry_is_resolved_once_and_its_params_kept_as_its_class(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The kind is resolved when the entry is read, never again: not by the reader's own
+    steps, not when an episode builds the strategy (``StrategySpec.make``)."""
+    import spo_des.scenario.strategies as reader
+    import spo_des.strategies.registry as registry
+    from helpers import run
+
+    calls: list[str] = []
+    resolve = registry.resolve_strategy
+
+    def counting(name: str) -> type:
+        calls.append(name)
+        return resolve(name)
+
+    monkeypatch.setattr(registry, "resolve_strategy", counting)
+    monkeypatch.setattr(reader, "resolve_strategy", counting)
+    scenario = parse(
+        strategies={"nftc": {"k": 3}, "spo_k4": {"strategy": "spo", "k_max": 4}},
+        control={"max_steps": 5, "time_limit_s": 0.5},
+        replicates=1,
+    )
+    assert calls == ["nftc", "spo"]
+    spec = scenario.strategy("spo_k4")
+    assert spec.params == registry.STRATEGIES["spo"].Params(k_max=4)
+    assert spec.strategy is registry.STRATEGIES["spo"]
+    assert spec.values() == {"k_min": 2, "k_max": 4, "beta": 1}
+    assert run(scenario, "spo_k4").row["strategy_kind"] == "spo"
+    assert calls == ["nftc", "spo"]

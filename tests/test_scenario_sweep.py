@@ -41,7 +41,7 @@ def test_grid_is_the_product_in_written_order(tmp_path: Path) -> None:
     ]
     assert points[4].label == "network.rtt_ms=150, strategies.spo.k_max=10"
     assert [
-        (p.scenario.network.uplink.delay.mean_ms, p.scenario.strategy("spo").params["k_max"])
+        (p.scenario.network.uplink.delay.mean_ms, p.scenario.strategy("spo").params.k_max)
         for p in points
     ] == [(25.0, 5), (25.0, 10), (25.0, 20), (75.0, 5), (75.0, 10), (75.0, 20)]
     assert all(p.scenario.sweep.axes == () for p in points)

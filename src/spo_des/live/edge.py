@@ -214,6 +214,6 @@ def hello(scenario: Scenario, key: Any, tube: Tube) -> dict[str, Any]:
         "point": key.point,
         "replicate": key.replicate,
         "strategy": key.strategy,
-        "predict_last": cache_alignment(scenario, key.kind) == "post",
+        "predict_last": cache_alignment(scenario, key.strategy) == "post",
         "weights": [float(w) for w in nominal_weights(tube.weights)],
     }

@@ -15,11 +15,14 @@ from __future__ import annotations
 import dataclasses
 import re
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from spo_des.schema.fields import FieldError, Fields, check_integer, check_string
-from spo_des.strategies.params import MAX_K, ParamError, ParamSpec
+from spo_des.strategies.params import MAX_K, ParamError, ParamSpec, param_specs
 from spo_des.strategies.registry import STRATEGIES, NotAStrategy, resolve_strategy, strategy_params
+
+if TYPE_CHECKING:
+    from spo_des.strategies.base import EdgeView, Strategy
 
 #: Labels end up in file names, table columns and figure legends.
 _LABEL = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")
@@ -34,11 +37,23 @@ STRATEGY_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
 
 @dataclass(frozen=True)
 class StrategySpec:
-    """One strategy to run: its label, its kind and that kind's parameters (defaults filled)."""
+    """One strategy to run: its label, its kind, and that kind's ``Params`` instance
+    (checked, defaults filled). The kind is resolved to its class once, when the
+    scenario is read; ``make`` builds the strategy of an episode from both."""
 
     label: str
     kind: str
-    params: dict[str, Any] = field(default_factory=dict)
+    params: Any  # the kind's Params dataclass
+    strategy: type[Strategy] = field(compare=False, repr=False)
+
+    def values(self) -> dict[str, Any]:
+        """The parameters by name, as a scenario file writes them."""
+        values: dict[str, Any] = dataclasses.asdict(self.params)
+        return values
+
+    def make(self, view: EdgeView) -> Strategy:
+        """The episode's strategy, seeing the edge through ``view``."""
+        return self.strategy(self.params, view)
 
 
 def _bound(bound: Any, read: dict[str, Any]) -> Any:
@@ -64,11 +79,10 @@ def _read_param(fields: Fields, spec: ParamSpec, read: dict[str, Any]) -> Any:
         raise FieldError(error.path, f"expected an integer{floor} or 'auto'") from None
 
 
-def read_params(kind: str, fields: Fields) -> dict[str, Any]:
-    """The parameters of ``kind`` from ``fields``, checked by its ``Params`` class."""
-    cls = resolve_strategy(kind)
+def read_params(cls: type[Strategy], fields: Fields) -> Any:
+    """The parameters of the strategy ``cls`` from ``fields``, as its ``Params`` instance."""
     read: dict[str, Any] = {}
-    for spec in strategy_params(kind):
+    for spec in param_specs(cls.Params):
         if spec.default is None and not fields.has(spec.name):
             fields.value(spec.name, None)  # computed by the class from the others
             continue
@@ -78,7 +92,7 @@ def read_params(kind: str, fields: Fields) -> dict[str, Any]:
     except ParamError as error:
         blamed = next((n for n in error.names if fields.has(n)), error.names[0])
         raise FieldError(fields.child(blamed), error.message) from None
-    return dataclasses.asdict(params)
+    return params
 
 
 #: What a scenario without a ``strategies:`` section compares: the paper's kinds, defaults.
@@ -95,10 +109,6 @@ def parse_strategy(label: str, fields: Fields) -> StrategySpec:
     written = fields.optional_string("strategy")
     if written is not None:
         kind = check_string(written, fields.child("strategy"))
-        try:
-            resolve_strategy(kind)
-        except NotAStrategy as error:
-            raise FieldError(fields.child("strategy"), str(error)) from None
     elif label in STRATEGY_PARAMS:
         kind = label
     else:
@@ -106,19 +116,20 @@ def parse_strategy(label: str, fields: Fields) -> StrategySpec:
             fields.path,
             f"{label!r} is not a strategy kind ({known}); name the kind with `strategy:`",
         )
-    params = read_params(kind, fields)
+    try:
+        cls = resolve_strategy(kind)  # the one resolution of this entry
+    except NotAStrategy as error:
+        raise FieldError(fields.child("strategy"), str(error)) from None
+    params = read_params(cls, fields)
     fields.finish()
-    return StrategySpec(label, kind, params)
+    return StrategySpec(label, kind, params, cls)
 
 
 def parse_strategies(fields: Fields) -> tuple[StrategySpec, ...]:
     """The ``strategies:`` section; absent means every kind with its defaults."""
     if not fields.has("strategies") or fields.raw["strategies"] is None:
         fields.value("strategies", None)
-        return tuple(
-            StrategySpec(kind, kind, read_params(kind, Fields({}, "")))
-            for kind in DEFAULT_STRATEGIES
-        )
+        return tuple(_default_spec(kind) for kind in DEFAULT_STRATEGIES)
     section = fields.mapping("strategies")
     if not section.raw:
         raise FieldError(section.path, "expected at least one strategy")
@@ -127,6 +138,11 @@ def parse_strategies(fields: Fields) -> tuple[StrategySpec, ...]:
     return specs
 
 
+def _default_spec(kind: str) -> StrategySpec:
+    cls = resolve_strategy(kind)
+    return StrategySpec(kind, kind, read_params(cls, Fields({}, "")), cls)
+
+
 def strategy_document(spec: StrategySpec) -> dict[str, Any]:
     """The entry that reads back as ``spec`` (the kind always written out)."""
-    return {"strategy": spec.kind, **spec.params}
+    return {"strategy": spec.kind, **spec.values()}

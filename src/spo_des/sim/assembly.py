@@ -37,7 +37,7 @@ from spo_des.sim.drift import Drift, Push, random_pushes, scenario_sensor_std
 from spo_des.sim.edge import EdgeLimits, EdgeNode, EdgeState, RequestDesk
 from spo_des.sim.metrics import Accounting, episode_row
 from spo_des.sim.verifier import Tube, TubeWeights, Verifier, nominal_weights
-from spo_des.strategies import Counters, EdgeView, Strategy, make_strategy, resolve_strategy
+from spo_des.strategies import Counters, EdgeView, Strategy
 
 Streams = dict[str, np.random.Generator]
 
@@ -131,9 +131,9 @@ def _prediction_noise(
     return PredictionNoise(rng, nominal_weights(weights), size=cfg.size, growth=cfg.growth)
 
 
-def cache_alignment(scenario: Any, kind: str) -> str:
+def cache_alignment(scenario: Any, label: str) -> str:
     """Which state a strategy's entries are checked against: its own, or the scenario's."""
-    return resolve_strategy(kind).cache_alignment or scenario.edge.verify_alignment
+    return scenario.strategy(label).strategy.cache_alignment or scenario.edge.verify_alignment
 
 
 def simulate(
@@ -158,7 +158,7 @@ def simulate(
     (design.md §5.6); without it no push is counted as moved.
     """
     env = new_environment()
-    alignment = cache_alignment(scenario, key.kind)
+    alignment = cache_alignment(scenario, key.strategy)
     if runtime is None:
         cloud = make_cloud(env, scenario, streams[0], (*models, alignment == "post"), hold, tube)
     else:
@@ -331,10 +331,7 @@ def _drift(scenario: Any, task: Any, rng: np.random.Generator) -> Drift:
 
 def _strategy(scenario: Any, key: Any, view: EdgeView) -> Strategy:
     """The episode's strategy, with its parameters from the scenario."""
-    for spec in scenario.strategies:
-        if spec.label == key.strategy:
-            return make_strategy(spec.kind, dict(spec.params), view)
-    raise KeyError(f"strategy {key.strategy!r} is not in the scenario")
+    return scenario.strategy(key.strategy).make(view)
 
 
 def _pushes(scenario: Any, rng: np.random.Generator, events: list[Any]) -> list[Push]:

@@ -61,8 +61,7 @@ def manifest(scenario: Any, jobs: list[EpisodeJob], overrides: Sequence[str]) ->
         if points
         else [],
         "strategies": [
-            {"label": s.label, "kind": s.kind, "params": dict(s.params)}
-            for s in scenario.strategies
+            {"label": s.label, "kind": s.kind, "params": s.values()} for s in scenario.strategies
         ],
         "expected_episodes": [
             {"point": j.key.point, "strategy": j.key.strategy, "replicate": j.key.replicate}
