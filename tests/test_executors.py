@@ -10,15 +10,11 @@ import pytest
 from helpers import scenario, table_rows
 
 from spo_des.study.calibrate import Calibrator
-from spo_des.study.dask_run import DaskCluster
-from spo_des.study.executors import (
-    MAX_DEATHS_IN_A_ROW,
-    InProcess,
-    LocalProcesses,
-    WorkersKeepDying,
-)
+from spo_des.study.dask_cluster import DaskCluster
+from spo_des.study.executors import MAX_DEATHS_IN_A_ROW, WorkersKeepDying
 from spo_des.study.faults import KILL_EPISODE_ENV
 from spo_des.study.launch import make_executor
+from spo_des.study.local import InProcess, LocalProcesses
 from spo_des.study.run_folder import RunFolder
 from spo_des.study.runner import plan_jobs, run_jobs
 
@@ -133,7 +129,7 @@ def test_episodes_queued_on_a_killed_dask_worker_run_again(
     waits on it. Dask blames both; the run blames the one that was running and runs
     the other again, which gives the reference's bytes."""
     monkeypatch.setenv(KILL_EPISODE_ENV, "p000-blocking-r000")
-    with caplog.at_level(logging.INFO, logger="spo_des.study.dask_run"):
+    with caplog.at_level(logging.INFO, logger="spo_des.study.dask_cluster"):
         _killed_on_dask(tmp_path, jobs, reference, workers=1, culprit="p000-blocking-r000")
     again = [r.getMessage() for r in caplog.records if "running it again" in r.getMessage()]
     assert again == ["episode p000-spo-r000 was waiting on a worker that died: running it again"]
@@ -185,11 +181,11 @@ def test_a_dask_run_left_without_workers_stops_instead_of_waiting(jobs, monkeypa
     grace period has passed with no worker, the run stops with a clear error."""
     from distributed import Client, LocalCluster
 
-    from spo_des.study import dask_run
+    from spo_des.study import dask_cluster
 
-    monkeypatch.setattr(dask_run, "NO_WORKER_GRACE_S", 0.0)
-    monkeypatch.setattr(dask_run, "POLL_S", 0.2)
+    monkeypatch.setattr(dask_cluster, "NO_WORKER_GRACE_S", 0.0)
+    monkeypatch.setattr(dask_cluster, "POLL_S", 0.2)
     cluster = LocalCluster(n_workers=0, processes=False, dashboard_address=None)
     stop = pytest.raises(WorkersKeepDying, match="no Dask worker has been alive")
     with cluster, Client(cluster) as client, stop:
-        list(dask_run.run_on_dask(client, jobs))
+        list(dask_cluster.run_on_dask(client, jobs))

@@ -169,9 +169,10 @@ def test_each_strategy_entry_is_resolved_once_and_its_params_kept_as_its_class(
 ) -> None:
     """The kind is resolved when the entry is read, never again: not by the reader's own
     steps, not when an episode builds the strategy (``StrategySpec.make``)."""
+    from helpers import run
+
     import spo_des.scenario.strategies as reader
     import spo_des.strategies.registry as registry
-    from helpers import run
 
     calls: list[str] = []
     resolve = registry.resolve_strategy

@@ -21,7 +21,7 @@ from spo_des.core.results import EPISODE_SCHEMA, FAILURE_SCHEMA, TICK_SCHEMA
 from spo_des.core.storage import atomic_write_table, atomic_write_tables, read_table
 from spo_des.study.episode import EpisodeKey
 from spo_des.study.executors import EpisodeJob, Executor, Outcome, execute
-from spo_des.study.launch import make_executor
+from spo_des.study.local import local_executor
 from spo_des.study.run_folder import RunFolder
 
 if TYPE_CHECKING:
@@ -92,7 +92,7 @@ def run_jobs(
     ``executor`` decides where episodes run; without one, ``workers`` local processes
     (the core count by default; one means this process).
     """
-    executor = executor or make_executor("local", workers)
+    executor = executor or local_executor(workers)
     stale = folder.remove_temporaries()
     if stale:
         log.info("removed %d temporary file(s) left by an interrupted run", stale)

@@ -21,7 +21,8 @@ from typing import Any
 
 from spo_des.scenario import load_scenario
 from spo_des.study.calibrate import Calibrator
-from spo_des.study.executors import EpisodeJob, LocalProcesses, Outcome, execute, single_threaded
+from spo_des.study.executors import EpisodeJob, Outcome, execute, single_threaded
+from spo_des.study.local import LocalProcesses
 from spo_des.study.resources import EpisodeResources
 from spo_des.study.run_folder import RunFolder
 from spo_des.study.runner import plan_jobs, run_jobs

@@ -20,7 +20,7 @@ from spo_des.core.constants import CONTROL_DT_S, PHYSICS_SUBSTEPS
 from spo_des.core.seeding import generator
 from spo_des.scenario import load_scenario
 from spo_des.study.calibrate import Calibrator
-from spo_des.study.executors import LocalProcesses
+from spo_des.study.local import LocalProcesses
 from spo_des.study.runner import plan_jobs
 from spo_des.tools.bench_slice import timed_run
 

@@ -1,5 +1,10 @@
-"""The run's side of a Dask run: one task per episode, and a dead worker's blame laid
-where it belongs.
+"""Episodes on a Dask cluster: one task per episode, the worlds each worker keeps,
+and a dead worker's blame laid where it belongs (``spo_des.study.executors`` says what
+an executor is; imported only for a Dask run, so a local one does not pay for
+``distributed``).
+
+A worker keeps one set of worlds per thread in a worker plugin registered for the
+run (``EpisodeResourcesPlugin``), released when the run unregisters it.
 
 Dask's scheduler does not know which of the tasks it sent to a worker the worker was
 executing: when a worker dies, it counts the death against every task *assigned* to
@@ -8,8 +13,8 @@ it (``processing``), queued ones included, and after
 ``KilledWorker``. An episode that kills its worker thus takes down the innocent
 episodes that were waiting on that worker with it. So the run keeps its own account:
 every task tells the scheduler which worker it starts on, and waits for the
-acknowledgement, before the episode runs (``spo_des.study.dask_worker.run_job``). When a
-task comes back as ``KilledWorker``, the run reads what its last worker had started:
+acknowledgement, before the episode runs (``run_job``). When a task comes back as
+``KilledWorker``, the run reads what its last worker had started:
 
 - the task had started there: the worker died running it; the episode is recorded
   as a failure (``WorkerDied: …``), as a local worker's death is;
@@ -26,20 +31,77 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import threading
 import time
 import traceback
 import uuid
 from collections.abc import Iterator, Sequence
+from typing import Any
 
 import dask
 from dask.typing import Key
-from distributed import Client, Future, LocalCluster, wait
+from distributed import Client, Future, LocalCluster, WorkerPlugin, get_client, get_worker, wait
 from distributed.scheduler import KilledWorker
 
-from spo_des.study.dask_worker import EpisodeResourcesPlugin, run_job, started_topic
-from spo_des.study.executors import MAX_DEATHS_IN_A_ROW, EpisodeJob, Outcome, WorkersKeepDying
+from spo_des.study.executors import (
+    MAX_DEATHS_IN_A_ROW,
+    EpisodeJob,
+    Outcome,
+    WorkersKeepDying,
+    execute,
+    single_threaded,
+)
+from spo_des.study.resources import EpisodeResources
 
 log = logging.getLogger(__name__)
+
+
+class EpisodeResourcesPlugin(WorkerPlugin):
+    """One ``EpisodeResources`` per worker thread, kept while the plugin is registered.
+
+    A Dask worker may run tasks on several threads at once, and PyBullet worlds must
+    not be shared between episodes in flight, hence one set per thread. The run
+    registers the plugin under a name of its own and unregisters it at the end,
+    which releases every world on every worker (``teardown``).
+    """
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def setup(self, worker: Any) -> None:
+        single_threaded()
+        self._lock = threading.Lock()
+        self._by_thread: dict[int, EpisodeResources] = {}
+
+    def resources(self) -> EpisodeResources:
+        with self._lock:
+            return self._by_thread.setdefault(threading.get_ident(), EpisodeResources())
+
+    def teardown(self, worker: Any) -> None:
+        with self._lock:
+            for resources in self._by_thread.values():
+                resources.close()
+            self._by_thread.clear()
+
+
+def started_topic(plugin_name: str, worker_address: str) -> str:
+    """The scheduler's event topic listing the tasks one worker of a run has started."""
+    return f"{plugin_name}-started-{worker_address}"
+
+
+def run_job(job: EpisodeJob, plugin_name: str) -> Outcome:
+    """A Dask task: one episode, with the worlds this worker thread already has.
+
+    Before the episode runs, the task's key is logged on the scheduler under this
+    worker's topic, and the scheduler has acknowledged it: should the episode kill
+    the worker, the run then knows that this task, and not one queued behind it, was
+    running (this module's docstring)."""
+    worker = get_worker()
+    plugin = worker.plugins[plugin_name]
+    assert isinstance(plugin, EpisodeResourcesPlugin)
+    topic = started_topic(plugin_name, worker.address)
+    get_client().log_event(topic, {"task": worker.get_current_task()})  # waits for the reply
+    return execute(job, plugin.resources())
 
 
 @contextlib.contextmanager
@@ -203,7 +265,7 @@ class DaskCluster:
     ``workers`` single-threaded worker processes started for this run.
 
     A worker that dies costs only the episode it was running; the episodes that were
-    queued on it run again elsewhere (``spo_des.study.dask_run``)."""
+    queued on it run again elsewhere (this module's docstring)."""
 
     def __init__(self, workers: int, scheduler: str | None = None) -> None:
         self._workers = max(1, workers)
