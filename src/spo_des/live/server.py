@@ -25,7 +25,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -39,6 +39,9 @@ from spo_des.models.runtime.prediction_noise import PredictionNoise
 from spo_des.sim.cloud import rollout
 from spo_des.sim.safe_stop import make_safe_stop
 from spo_des.study.resources import EpisodeResources
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +69,7 @@ class Job:
 class Server:
     """Serves ``scenario`` (its sweep points) on ``bind``; ``run`` until ``stop``."""
 
-    def __init__(self, scenario: Any, bind: str, profile: Path | None = None) -> None:
+    def __init__(self, scenario: Scenario, bind: str, profile: Path | None = None) -> None:
         self.scenario = scenario
         self.points = {point.index: point.scenario for point in scenario.points()}
         self.profile_path = profile
@@ -292,7 +295,7 @@ class Slot(threading.Thread):
             })  # fmt: skip
 
 
-def serve(scenario: Any, bind: str, profile: Path | None = None) -> None:
+def serve(scenario: Scenario, bind: str, profile: Path | None = None) -> None:
     """Serve until SIGINT or SIGTERM; prints ``serving on ENDPOINT`` once ready."""
     server = Server(scenario, bind, profile)
 

@@ -18,7 +18,7 @@ import traceback
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -33,6 +33,9 @@ from spo_des.study.resources import EpisodeResources
 from spo_des.study.run import open_run
 from spo_des.study.run_folder import RunFolder
 from spo_des.study.runner import join_parts
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 PROFILE_FILE = "service_profile.parquet"  # the server's: the rollouts' compute
 EDGE_PROFILE_FILE = "edge_profile.parquet"  # the edge's: real send to the reply's arrival
@@ -96,7 +99,7 @@ def _wait_for_address(child: subprocess.Popen[str]) -> str:
 
 
 def run_live(
-    scenario: Any,
+    scenario: Scenario,
     out_dir: Path,
     *,
     address: str,

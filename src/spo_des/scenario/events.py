@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 from spo_des.core.units import s_to_us
 from spo_des.schema.fields import FieldError, Fields, check_number, join
@@ -31,7 +32,7 @@ class OutageEvent(_Timed):
     """Both links go down for ``duration_ms`` (held or dropped per ``outages.mode``)."""
 
     duration_ms: float
-    kind: str = field(default="outage", init=False)
+    kind: Literal["outage"] = field(default="outage", init=False)
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,7 @@ class LinkDelayEvent(_Timed):
     link: str
     delay_ms: float
     jitter_ms: float | None = None
-    kind: str = field(default="link_delay", init=False)
+    kind: Literal["link_delay"] = field(default="link_delay", init=False)
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,7 @@ class LinkBandwidthEvent(_Timed):
 
     link: str
     bandwidth_mbps: float
-    kind: str = field(default="link_bandwidth", init=False)
+    kind: Literal["link_bandwidth"] = field(default="link_bandwidth", init=False)
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,7 @@ class CloudSpeedEvent(_Timed):
     """From ``at_s`` on, every cloud service time is multiplied by ``factor``."""
 
     factor: float
-    kind: str = field(default="cloud_speed", init=False)
+    kind: Literal["cloud_speed"] = field(default="cloud_speed", init=False)
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,7 @@ class PushEvent(_Timed):
 
     target: str
     impulse_ns: tuple[float, float, float]
-    kind: str = field(default="push", init=False)
+    kind: Literal["push"] = field(default="push", init=False)
 
 
 Event = OutageEvent | LinkDelayEvent | LinkBandwidthEvent | CloudSpeedEvent | PushEvent

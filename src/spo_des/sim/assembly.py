@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -38,6 +38,9 @@ from spo_des.sim.edge import EdgeLimits, EdgeNode, EdgeState, RequestDesk
 from spo_des.sim.metrics import Accounting, episode_row
 from spo_des.sim.verifier import Tube, TubeWeights, Verifier, nominal_weights
 from spo_des.strategies import Counters, EdgeView, Strategy
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 Streams = dict[str, np.random.Generator]
 
@@ -82,7 +85,7 @@ class EpisodeOutcome:
 
 def make_cloud(
     env: simpy.Environment,
-    scenario: Any,
+    scenario: Scenario,
     streams: Streams,
     models: Any,
     hold: Any,
@@ -122,7 +125,7 @@ def _service_cost(cfg: Any) -> InferenceCost | ServiceProfile:
 
 
 def _prediction_noise(
-    scenario: Any, rng: np.random.Generator, weights: FloatArray | TubeWeights
+    scenario: Scenario, rng: np.random.Generator, weights: FloatArray | TubeWeights
 ) -> PredictionNoise | None:
     """The degraded oracle's error, or None (no noise, or a size of 0: the oracle itself)."""
     cfg = scenario.model.prediction_noise
@@ -131,13 +134,13 @@ def _prediction_noise(
     return PredictionNoise(rng, nominal_weights(weights), size=cfg.size, growth=cfg.growth)
 
 
-def cache_alignment(scenario: Any, label: str) -> str:
+def cache_alignment(scenario: Scenario, label: str) -> str:
     """Which state a strategy's entries are checked against: its own, or the scenario's."""
     return scenario.strategy(label).strategy.cache_alignment or scenario.edge.verify_alignment
 
 
 def simulate(
-    scenario: Any,
+    scenario: Scenario,
     key: Any,
     tube: Tube,
     streams: Sequence[Streams],
@@ -199,7 +202,7 @@ def simulate(
 
 
 def _row(
-    run: RobotRun, scenario: Any, key: Any, task: Any, cloud: Any, span_us: int
+    run: RobotRun, scenario: Scenario, key: Any, task: Any, cloud: Any, span_us: int
 ) -> dict[str, Any]:
     """One robot's episode row, once the whole fleet has ended."""
     run.accounting.close(run.cache, run.counters)
@@ -293,7 +296,7 @@ def _hold_watch(edge_cfg: Any, tube: Tube, task: Any) -> Verifier | None:
     return Verifier(nominal * objects, tube.watch_epsilon, components)
 
 
-def _outages(scenario: Any, streams: Streams, horizon_us: int) -> OutageSchedule:
+def _outages(scenario: Scenario, streams: Streams, horizon_us: int) -> OutageSchedule:
     events = scenario.events
     extra = [(s_to_us(e.at_s), ms_to_us(e.duration_ms)) for e in events if e.kind == "outage"]
     return OutageSchedule.generate(scenario.outages, streams["outages"], horizon_us, extra)
@@ -323,18 +326,18 @@ def _wire(
     downlink.out = run.edge
 
 
-def _drift(scenario: Any, task: Any, rng: np.random.Generator) -> Drift:
+def _drift(scenario: Scenario, task: Any, rng: np.random.Generator) -> Drift:
     sensor_std = scenario_sensor_std(scenario.drift, task)
     actuation = scenario.drift.actuation_noise_rad_s
     return Drift(rng, actuation_noise_rad_s=actuation, sensor_std=sensor_std)
 
 
-def _strategy(scenario: Any, key: Any, view: EdgeView) -> Strategy:
+def _strategy(scenario: Scenario, key: Any, view: EdgeView) -> Strategy:
     """The episode's strategy, with its parameters from the scenario."""
     return scenario.strategy(key.strategy).make(view)
 
 
-def _pushes(scenario: Any, rng: np.random.Generator, events: list[Any]) -> list[Push]:
+def _pushes(scenario: Scenario, rng: np.random.Generator, events: list[Any]) -> list[Push]:
     pushes = [
         Push(s_to_us(e.at_s), e.target, tuple(float(v) for v in e.impulse_ns))  # type: ignore[arg-type]
         for e in events

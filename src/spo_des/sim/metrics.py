@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -12,6 +12,9 @@ from spo_des.core.messages import Chunk
 from spo_des.network.path import Element, Unwired
 from spo_des.sim.cache import EdgeCache
 from spo_des.strategies.base import Counters
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 
 @dataclass
@@ -90,7 +93,7 @@ def peak_accel_jerk(joint_vel: Any, dt_s: float, ticks: Any = None) -> tuple[flo
 
 def episode_row(
     *,
-    scenario: Any,
+    scenario: Scenario,
     key: Any,
     task: Any,
     edge: Any,
@@ -106,50 +109,11 @@ def episode_row(
 ) -> dict[str, Any]:
     """One row of ``episodes.parquet`` (column order and types: results.EPISODE_SCHEMA)."""
     dt_s = 1.0 / rate_hz
-    ticks = edge.ticks
-    checked = counters.hits + counters.misses + counters.empty_requests
-    discarded = (
-        counters.flushed
-        + counters.stale
-        + counters.superseded
-        + counters.merged
-        + accounting.lost
-        + accounting.left_at_end
-    )
-    staleness = edge.staleness_ms
     peak_accel, peak_jerk = peak_accel_jerk(edge.joint_vel, dt_s)
     hold_accel, hold_jerk = peak_accel_jerk(edge.joint_vel, dt_s, edge.held)
     return {
-        "scenario": scenario.name,
-        "point": key.point,
-        "point_label": key.point_label,
-        "strategy": key.strategy,
-        "strategy_kind": key.kind,
-        "replicate": key.replicate,
-        "task": task.name,
-        "success": bool(edge.success),
-        "subgoals_done": int(edge.subgoals_done),
-        "subgoals_total": int(task.n_subgoals),
-        "end_reason": edge.end_reason,
-        "ticks": ticks,
-        "sim_time_s": ticks * dt_s,
-        "exec_steps": edge.exec_steps,
-        "idle_s": (ticks - edge.exec_steps) * dt_s,
-        "hits": counters.hits,
-        "misses": counters.misses,
-        "empty_requests": counters.empty_requests,
-        "hit_rate": counters.hits / checked if checked else math.nan,
-        "requests": counters.requests,
-        "mean_K": float(np.mean(counters.horizons)) if counters.horizons else math.nan,
-        "pred_generated": accounting.generated,
-        "pred_executed": accounting.executed,
-        "pred_discarded": discarded,
-        "e_max": max(counters.errors) if counters.errors else math.nan,
-        "e_p95": _percentile(counters.errors, 95),
-        "staleness_p50_ms": _percentile(staleness, 50),
-        "staleness_p99_ms": _percentile(staleness, 99),
-        "bytes_up": bytes_up,
-        "bytes_down": accounting.bytes_down,
+        **_outcome_columns(scenario, key, task, edge, dt_s),
+        **_prediction_columns(counters, accounting, edge, bytes_up),
         "cloud_busy_s": cloud.busy_us / 1e6,
         "outage_s": outage_us / 1e6,
         "epsilon_base": float(epsilon),
@@ -169,6 +133,63 @@ def episode_row(
         **edge.deviation.columns(),
         "robot": robot,
         **edge.detection.columns(),
+    }
+
+
+def _outcome_columns(
+    scenario: Scenario, key: Any, task: Any, edge: Any, dt_s: float
+) -> dict[str, Any]:
+    """Which episode it was, and how it ended."""
+    ticks = edge.ticks
+    return {
+        "scenario": scenario.name,
+        "point": key.point,
+        "point_label": key.point_label,
+        "strategy": key.strategy,
+        "strategy_kind": key.kind,
+        "replicate": key.replicate,
+        "task": task.name,
+        "success": bool(edge.success),
+        "subgoals_done": int(edge.subgoals_done),
+        "subgoals_total": int(task.n_subgoals),
+        "end_reason": edge.end_reason,
+        "ticks": ticks,
+        "sim_time_s": ticks * dt_s,
+        "exec_steps": edge.exec_steps,
+        "idle_s": (ticks - edge.exec_steps) * dt_s,
+    }
+
+
+def _prediction_columns(
+    counters: Counters, accounting: Accounting, edge: Any, bytes_up: int
+) -> dict[str, Any]:
+    """The checks, the requests, and where the predicted steps went."""
+    checked = counters.hits + counters.misses + counters.empty_requests
+    discarded = (
+        counters.flushed
+        + counters.stale
+        + counters.superseded
+        + counters.merged
+        + accounting.lost
+        + accounting.left_at_end
+    )
+    staleness = edge.staleness_ms
+    return {
+        "hits": counters.hits,
+        "misses": counters.misses,
+        "empty_requests": counters.empty_requests,
+        "hit_rate": counters.hits / checked if checked else math.nan,
+        "requests": counters.requests,
+        "mean_K": float(np.mean(counters.horizons)) if counters.horizons else math.nan,
+        "pred_generated": accounting.generated,
+        "pred_executed": accounting.executed,
+        "pred_discarded": discarded,
+        "e_max": max(counters.errors) if counters.errors else math.nan,
+        "e_p95": _percentile(counters.errors, 95),
+        "staleness_p50_ms": _percentile(staleness, 50),
+        "staleness_p99_ms": _percentile(staleness, 99),
+        "bytes_up": bytes_up,
+        "bytes_down": accounting.bytes_down,
     }
 
 

@@ -100,7 +100,7 @@ def run_episode(
     )
 
 
-def _own_world(scenario: Any, task: Any) -> Any:
+def _own_world(scenario: Scenario, task: Any) -> Any:
     """A fleet robot's own edge world beyond robot 0's (built and closed per episode)."""
     from spo_des.robot import Dynamics, World
 
@@ -113,7 +113,7 @@ def _own_world(scenario: Any, task: Any) -> Any:
     )
 
 
-def _push_replay(scenario: Any, task: Any, resources: EpisodeResources) -> Any:
+def _push_replay(scenario: Scenario, task: Any, resources: EpisodeResources) -> Any:
     """What each push moved is replayed in a world of the edge's kind (design.md §5.6)."""
     if not (scenario.drift.pushes.rate_hz > 0 or any(e.kind == "push" for e in scenario.events)):
         return None

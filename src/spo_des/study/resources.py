@@ -9,9 +9,12 @@ ran before it in the worker (docs/design.md §4.7).
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from spo_des.models.protocols import Policy, WorldModel
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 
 class EpisodeResources:
@@ -31,15 +34,15 @@ class EpisodeResources:
             self._tasks[name] = make_task(name)
         return self._tasks[name]
 
-    def edge_world(self, scenario: Any) -> Any:
+    def edge_world(self, scenario: Scenario) -> Any:
         """The edge's world for the scenario's task, control and dynamics mismatch."""
         return self._world(scenario, "edge", self._edge_world_type)
 
-    def replay_world(self, scenario: Any) -> Any:
+    def replay_world(self, scenario: Scenario) -> Any:
         """A second world like the edge's, where pushes are replayed (design.md §5.6)."""
         return self._world(scenario, "replay", None)
 
-    def _world(self, scenario: Any, role: str, world_type: Any) -> Any:
+    def _world(self, scenario: Scenario, role: str, world_type: Any) -> Any:
         from spo_des.robot import Dynamics, World
 
         control, drift = scenario.control, scenario.drift
@@ -54,7 +57,7 @@ class EpisodeResources:
             )
         return self._worlds[key]
 
-    def models(self, scenario: Any) -> tuple[Policy, WorldModel]:
+    def models(self, scenario: Scenario) -> tuple[Policy, WorldModel]:
         """The cloud's policy and world model for the scenario's ``model:`` section."""
         from spo_des.models.runtime.factory import make_models
 

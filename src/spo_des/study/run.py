@@ -9,7 +9,7 @@ import platform
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from spo_des.core.service_profile import read_profile
 from spo_des.core.storage import atomic_write_json, atomic_write_text
@@ -19,8 +19,11 @@ from spo_des.study.executors import Executor
 from spo_des.study.run_folder import RunFolder
 from spo_des.study.runner import EpisodeJob, Progress, RunSummary, plan_jobs, run_jobs
 
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
-def default_run_dir(scenario: Any, root: Path = Path("results")) -> Path:
+
+def default_run_dir(scenario: Scenario, root: Path = Path("results")) -> Path:
     """``results/<scenario>/<run-id>``; the run id is the host's start time.
 
     The host clock names the folder only; nothing inside the simulation reads it.
@@ -29,7 +32,7 @@ def default_run_dir(scenario: Any, root: Path = Path("results")) -> Path:
     return root / scenario.name / stamp
 
 
-def latest_run_dir(scenario: Any, root: Path = Path("results")) -> Path | None:
+def latest_run_dir(scenario: Scenario, root: Path = Path("results")) -> Path | None:
     runs = sorted(p for p in (root / scenario.name).glob("*") if p.is_dir())
     return runs[-1] if runs else None
 
@@ -46,7 +49,9 @@ def _versions() -> dict[str, str]:
     return versions
 
 
-def manifest(scenario: Any, jobs: list[EpisodeJob], overrides: Sequence[str]) -> dict[str, Any]:
+def manifest(
+    scenario: Scenario, jobs: list[EpisodeJob], overrides: Sequence[str]
+) -> dict[str, Any]:
     points = {job.key.point: job.key.point_label for job in jobs}
     return {
         "scenario": scenario.name,
@@ -72,7 +77,7 @@ def manifest(scenario: Any, jobs: list[EpisodeJob], overrides: Sequence[str]) ->
     }
 
 
-def _service_source(point: int, scenario: Any) -> dict[str, Any]:
+def _service_source(point: int, scenario: Scenario) -> dict[str, Any]:
     """Where a point's cloud service times come from (design.md §2.8): the cost model, or a
     recorded profile, named with its content hash so that a changed file is noticed."""
     path = scenario.cloud.service.samples_file
@@ -87,7 +92,7 @@ def _service_source(point: int, scenario: Any) -> dict[str, Any]:
     }
 
 
-def prepare_scenario_models(scenario: Any) -> None:
+def prepare_scenario_models(scenario: Scenario) -> None:
     """``prepare_models``; a python factory's fault names where the factory was written."""
     from spo_des.models.runtime.factory import ModelFactoryError, prepare_models
     from spo_des.scenario.errors import ScenarioError
@@ -100,7 +105,7 @@ def prepare_scenario_models(scenario: Any) -> None:
 
 
 def open_run(
-    scenario: Any, out_dir: Path, overrides: Sequence[str], **extra: Any
+    scenario: Scenario, out_dir: Path, overrides: Sequence[str], **extra: Any
 ) -> tuple[RunFolder, list[EpisodeJob], dict[str, Any]]:
     """A run folder ready for episodes (design.md §6.4): the resolved scenario, the
     overrides, the models prepared, the episodes planned, the manifest (with ``extra``)
@@ -122,7 +127,7 @@ def open_run(
 
 
 def run_scenario(
-    scenario: Any,
+    scenario: Scenario,
     out_dir: Path,
     *,
     overrides: Sequence[str] = (),

@@ -36,7 +36,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pybullet as pb
 
@@ -52,13 +52,15 @@ from spo_des.tools.bench_quiescence import print_fidelity
 from spo_des.tools.bench_results import EPISODES as RESULTS_EPISODES
 from spo_des.tools.bench_results import print_results_memory
 from spo_des.tools.bench_slice import print_slice
-from spo_des.tools.bench_sweep import (  # noqa: F401  SWEEP, SWEEP_OVERRIDES: the bench's API
-    SWEEP,
+from spo_des.tools.bench_sweep import (  # noqa: F401  SWEEP, SWEEP_OVERRIDES: the bench's API    SWEEP,
     SWEEP_OVERRIDES,
     SWEEP_TARGETS,
     print_sweep,
     shipped_scenario,
 )
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 #: overhead and kernel: (a, b)'s targets; the sweep's are ``bench_sweep.SWEEP_TARGETS``.
 TARGETS = {"overhead": 0.15, "kernel": 0.10, **SWEEP_TARGETS}
@@ -107,7 +109,7 @@ class TimedResources(EpisodeResources):
         self.expert = Stopwatch()
         self._timed: dict[int, tuple[Any, Any]] = {}
 
-    def models(self, scenario: Any) -> tuple[Any, Any]:
+    def models(self, scenario: Scenario) -> tuple[Any, Any]:
         policy, world_model = super().models(scenario)
         if id(policy) not in self._timed:
             self._timed[id(policy)] = (_TimedPolicy(policy, self.expert), world_model)
@@ -151,7 +153,7 @@ ROBOT_METHODS = (
 REPEATS = 2
 
 
-def bench_strategy(scenario: Any, tube: Tube, label: str, kind: str) -> dict[str, float]:
+def bench_strategy(scenario: Scenario, tube: Tube, label: str, kind: str) -> dict[str, float]:
     key = EpisodeKey(0, "", label, kind, 0)
     with TimedResources() as resources:
         # A sweep's worker has its worlds built and has run episodes before.
@@ -186,7 +188,7 @@ def bench_strategy(scenario: Any, tube: Tube, label: str, kind: str) -> dict[str
     }
 
 
-def _print_strategies(scenario: Any, tube: Tube) -> list[float]:
+def _print_strategies(scenario: Scenario, tube: Tube) -> list[float]:
     print(
         f"(a, b) scenario {scenario.name}: task {scenario.task}, {scenario.control.rate_hz:g} Hz,"
         f" {scenario.control.physics_substeps} substeps/tick, one episode per strategy, one core"
@@ -218,7 +220,7 @@ def _print_strategies(scenario: Any, tube: Tube) -> list[float]:
     return kernels
 
 
-def _profile(scenario: Any, tube: Tube, label: str) -> None:
+def _profile(scenario: Scenario, tube: Tube, label: str) -> None:
     kind = next(s.kind for s in scenario.strategies if s.label == label)
     profiler = cProfile.Profile()
     with EpisodeResources() as resources:

@@ -24,7 +24,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -38,6 +38,9 @@ from spo_des.robot import World
 from spo_des.robot.camera import Camera, colour_objects, render_world
 from spo_des.study.episode import EpisodeResult, run_episode
 from spo_des.study.resources import EpisodeResources
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 LOG = logging.getLogger(__name__)
 Image = NDArray[np.uint8]
@@ -87,7 +90,7 @@ class Replay:
     """An episode run again: its result, the states after each tick, and its world."""
 
     key: Any
-    scenario: Any
+    scenario: Scenario
     result: EpisodeResult
     states: list[FloatArray]  # [0]: before tick 0; [i + 1]: after tick i
     world: RecordingWorld

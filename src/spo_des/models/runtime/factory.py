@@ -10,10 +10,13 @@ world_model)`` satisfying :class:`~spo_des.models.protocols.Policy` and
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from spo_des.core.plugins import PluginError, describe_object, find
 from spo_des.models.protocols import Policy, WorldModel
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 MODEL_GROUP = "spo_des.models"
 
@@ -33,9 +36,10 @@ def resolve_factory(name: str) -> Callable[..., Any]:
     return found
 
 
-def call_factory(scenario: Any, task: Any) -> tuple[Policy, WorldModel]:
+def call_factory(scenario: Scenario, task: Any) -> tuple[Policy, WorldModel]:
     """``factory(task, scenario)``, checked: a Policy and a WorldModel."""
     name = scenario.model.factory
+    assert name is not None  # kind python: the scenario reader requires it
     made = resolve_factory(name)(task, scenario)
     if not (isinstance(made, tuple) and len(made) == 2):
         raise ModelFactoryError(
@@ -51,7 +55,7 @@ def call_factory(scenario: Any, task: Any) -> tuple[Policy, WorldModel]:
     return policy, world_model
 
 
-def make_models(scenario: Any, task: Any) -> tuple[Policy, WorldModel]:
+def make_models(scenario: Scenario, task: Any) -> tuple[Policy, WorldModel]:
     """``oracle``: the task's expert and a cloud-side PyBullet replica with nominal dynamics."""
     kind = scenario.model.kind
     if kind == "oracle":
@@ -66,13 +70,14 @@ def make_models(scenario: Any, task: Any) -> tuple[Policy, WorldModel]:
     if kind == "learned":
         from spo_des.models.runtime.learned import load_learned
 
+        assert scenario.model.checkpoint is not None  # the scenario reader requires it
         return load_learned(scenario.model.checkpoint, task, 1.0 / scenario.control.rate_hz)
     if kind == "python":
         return call_factory(scenario, task)
     raise ValueError(f"unknown model kind {kind!r}")
 
 
-def prepare_models(scenario: Any) -> None:
+def prepare_models(scenario: Scenario) -> None:
     """Work a run needs done once before its episodes start (in the parent process).
 
     The oracle needs nothing. A ``python`` factory is called once here, so that one

@@ -12,7 +12,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from spo_des.models.runtime.learned import is_complete
 from spo_des.models.training.chunk_dagger import ChunkDaggerConfig
@@ -27,6 +27,9 @@ from spo_des.models.training.pipeline import (
     build_checkpoint,
     task_sizes,
 )
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
@@ -118,9 +121,10 @@ def _dagger(args: argparse.Namespace, sizes: TaskSizes) -> DaggerConfig:
     return config
 
 
-def ensure_checkpoint(scenario: Any) -> None:
+def ensure_checkpoint(scenario: Scenario) -> None:
     """Train the scenario's learned checkpoint if it is missing and the scenario says how."""
     model = scenario.model
+    assert model.checkpoint is not None  # a learned model's: the scenario reader requires it
     if is_complete(model.checkpoint):
         return
     spec = model.train
