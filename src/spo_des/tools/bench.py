@@ -52,7 +52,8 @@ from spo_des.tools.bench_quiescence import print_fidelity
 from spo_des.tools.bench_results import EPISODES as RESULTS_EPISODES
 from spo_des.tools.bench_results import print_results_memory
 from spo_des.tools.bench_slice import print_slice
-from spo_des.tools.bench_sweep import (  # noqa: F401  SWEEP, SWEEP_OVERRIDES: the bench's API    SWEEP,
+from spo_des.tools.bench_sweep import (  # noqa: F401  SWEEP, SWEEP_OVERRIDES: the bench's API
+    SWEEP,
     SWEEP_OVERRIDES,
     SWEEP_TARGETS,
     print_sweep,
