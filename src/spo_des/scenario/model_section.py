@@ -64,12 +64,17 @@ def _count(default: int, doc: str, *, min: int = 1) -> int:
 class TrainSpec:
     """How ``prepare_models`` trains a learned checkpoint that does not exist yet."""
 
-    episodes: int = _count(60, "noisy expert demonstrations to collect (DART)", min=2)
-    seed: int = setting(0, "collection, split, initialisation and minibatch order", min=0)
-    max_epochs: int = _count(40, "caps every fit, the unrolled one included")
+    episodes: int = _count(60, "noisy expert demonstrations collected (2 – 100 000)", min=2)
+    seed: int = setting(
+        0, "collection, DAgger scenes, validation split, initial weights, batch order", min=0
+    )
+    max_epochs: int = _count(
+        40, "the most epochs of every fit (early stopping usually ends sooner)"
+    )
     betas: tuple[float, ...] = setting(
         (0.5, 0.2, 0.0, 0.0),
-        "DAgger: the expert's per-tick share in each learner-driven round (`[]` = BC only)",
+        "DAgger: the expert's per-tick share in each learner-driven round; `[]` is "
+        "behaviour cloning only (at most 100 rounds)",
         read=_betas,
     )
     round_episodes: int = _count(20, "learner-driven episodes per DAgger round")
@@ -79,22 +84,18 @@ class TrainSpec:
         min=0,
         max=MAX_DAGGER_ROUNDS,
     )
-    unrolled: bool = setting(
-        True, "fine-tune the world model on the 10-step unrolled loss (`false`: one-step)"
-    )
+    unrolled: bool = setting(True, "fine-tune the world model on the 10-step unrolled tube loss")
     policy_head: str = setting(
         "cartesian",
-        "the policy network's output: `joint`, or `cartesian` (the gripper's twist, mapped "
-        "to joints by the expert's DLS layer)",
+        "what the policy outputs: `joint` actions, or the gripper's `cartesian` twist",
         choices=("joint", "cartesian"),
     )
     policy_view: str = setting(
         "egocentric",
-        "what the policy network reads: `state`, or `egocentric` (offsets, heights, tilts, "
-        "fingers: no absolute x, y, yaw or joints)",
+        "what the policy reads: the whole `state`, or the `egocentric` features",
         choices=("state", "egocentric"),
     )
-    evaluation_episodes: int = _count(20, "the model card's closed-loop scenes")
+    evaluation_episodes: int = _count(20, "closed-loop scenes of the model card's evaluation")
 
 
 @dataclass(frozen=True)
@@ -115,7 +116,8 @@ class ModelConfig:
     )
     train: TrainSpec | None = setting(
         None,
-        "`learned` only: train the checkpoint if it is missing; `null` → it must exist",
+        "`kind: learned` only: train the checkpoint if it is missing (below); `null`: the "
+        "checkpoint must exist",
     )
     factory: str | None = setting(
         None,

@@ -14,10 +14,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pybullet as pb
 
 from spo_des.core.constants import CONTROL_DT_S, PHYSICS_SUBSTEPS
 from spo_des.core.seeding import generator
+from spo_des.robot.bullet import pb
 from spo_des.scenario import load_scenario
 from spo_des.study.calibrate import Calibrator
 from spo_des.study.local import LocalProcesses
