@@ -1,7 +1,8 @@
 """Every scenario default is written once: in its section's dataclass (``schema.settings``).
 
 An empty scenario parses to every section's dataclass defaults; no parser call passes a
-default of its own; the docs' field tables are written from the same declarations.
+default of its own; the docs' field tables and ``spo-des list`` are written from the same
+declarations.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import spo_des
 from spo_des.network.config import NetworkConfig
 from spo_des.network.outage_config import OutagesConfig, OutageSourceConfig
 from spo_des.scenario import parse_scenario
-from spo_des.scenario.fields_doc import FIELD_TABLES, field_tables
+from spo_des.scenario.fields_doc import FIELD_TABLES, field_tables, fields_listing
 from spo_des.scenario.scenario import TopLevel
 from spo_des.scenario.sections import (
     CloudConfig,
@@ -227,3 +228,16 @@ def test_the_docs_field_tables_are_written_from_the_declarations() -> None:
         start, end = f"<!-- fields:{name}:start -->\n", f"\n<!-- fields:{name}:end -->"
         assert start in text, name
         assert text[text.index(start) + len(start) : text.index(end)] == table, name
+
+
+def test_spo_des_list_shows_every_section_s_fields_with_their_defaults() -> None:
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-m", "spo_des.cli", "list"], capture_output=True, text=True, check=True
+    ).stdout
+    assert fields_listing() in out
+    listed = " ".join(out.split())  # the paragraphs are wrapped
+    for item in ("max_steps=600", "calibration.epsilon_rule=chi2", "task=(required)"):
+        assert item in listed

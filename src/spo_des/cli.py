@@ -10,12 +10,15 @@ import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from spo_des.core.progress import EpisodeBar
 from spo_des.scenario.errors import ScenarioError
 from spo_des.study.resume import ResumeMismatch
 from spo_des.tools.arguments import EXIT_BAD_INPUT, parser
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 EXIT_FAILURES = 1
 EXIT_INTERRUPTED = 130  # the shell's code for a process ended by Ctrl-C
@@ -263,7 +266,7 @@ def _live(args: argparse.Namespace) -> int:
     return EXIT_FAILURES if summary.failures else 0
 
 
-def _check_live(scenario: Any) -> None:
+def _check_live(scenario: Scenario) -> None:
     """What live mode cannot run, refused before any episode starts."""
     from spo_des.scenario.errors import ScenarioError
 
@@ -286,7 +289,7 @@ def _terminated(signum: int, frame: object) -> None:
     raise Terminated
 
 
-def _training_notes(scenario: Any) -> list[str]:
+def _training_notes(scenario: Scenario) -> list[str]:
     """What the scenario will train first (none for most: torch is then not imported)."""
     if not any(p.scenario.model.train is not None for p in scenario.points()):
         return []
@@ -295,7 +298,7 @@ def _training_notes(scenario: Any) -> list[str]:
     return training_notes(scenario)
 
 
-def _announce_training(scenario: Any) -> None:
+def _announce_training(scenario: Scenario) -> None:
     """Say first that a missing checkpoint will be trained, and roughly how long it takes."""
     for note in _training_notes(scenario):
         print(f"spo-des: {note}", file=sys.stderr)
@@ -319,12 +322,15 @@ def _validate(args: argparse.Namespace) -> int:
 
 def _list() -> int:
     from spo_des.robot import TASKS
+    from spo_des.scenario.fields_doc import fields_listing
     from spo_des.strategies import STRATEGIES
     from spo_des.strategies.registry import listing
 
     print("tasks:      " + ", ".join(sorted(TASKS)))
     print("strategies: " + ", ".join(STRATEGIES))
     print(listing())
+    print("fields:     each section's fields and defaults (docs/scenarios.md)")
+    print(fields_listing())
     files = sorted(SCENARIO_DIR.glob("*.yaml"))
     print(
         "scenarios:  "

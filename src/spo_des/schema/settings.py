@@ -3,7 +3,8 @@
 A scenario section is a frozen dataclass. Each field is declared with :func:`setting`
 (or is itself a section dataclass, read from the nested mapping of its name), and that
 declaration is the field's only default: :func:`read_section` reads a mapping by it,
-:func:`field_table` writes the docs' table from it (docs/scenarios.md, design.md §6.1).
+:func:`field_table` writes the docs' table from it (docs/scenarios.md, design.md §6.1)
+and :func:`field_listing` the lines ``spo-des list`` prints.
 A parser call never passes a default of its own; ``tests/test_scenario_defaults.py``
 checks that.
 
@@ -209,6 +210,17 @@ def _rows(cls: type, prefix: str) -> Iterator[tuple[str, str, str]]:
         yield name, shown, spec.doc
         if section is not None and spec.read is None:
             yield from _rows(section, name + ".")
+
+
+def field_listing(cls: type) -> list[str]:
+    """``name=default`` of every field, as ``spo-des list`` prints them (a default
+    described in words, or a required field, in parentheses)."""
+    items = []
+    for name, shown, _ in _rows(cls, ""):
+        plain = shown.replace("`", "").replace("**", "")
+        simple = shown.startswith("`") and shown.endswith("`") and shown.count("`") == 2
+        items.append(f"{name}={plain}" if simple else f"{name}=({plain})")
+    return items
 
 
 def field_table(cls: type, prefix: str = "") -> str:

@@ -11,9 +11,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from spo_des.scenario.loader import dump_yaml
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 
 class ResumeMismatch(ValueError):
@@ -42,7 +45,7 @@ def resume_overrides(out_dir: Path, given: Sequence[str]) -> list[str]:
     )
 
 
-def check_resume(scenario: Any, out_dir: Path) -> None:
+def check_resume(scenario: Scenario, out_dir: Path) -> None:
     """Refuse to resume ``out_dir`` under a scenario other than its run's: the resolved
     scenario must be the folder's ``scenario.yaml`` (an edited file is a new experiment)."""
     written = out_dir / "scenario.yaml"
