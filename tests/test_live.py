@@ -11,6 +11,7 @@ reported by `make live-check`, not tested.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import threading
 from pathlib import Path
@@ -28,9 +29,9 @@ from spo_des.live.edge import RemoteCloud, run_live_episode
 from spo_des.live.study import local_server, run_live
 from spo_des.live.transport import Connection, ServerLost
 from spo_des.scenario import load_scenario
+from spo_des.study.calibrate import Calibrator
 from spo_des.study.episode import EpisodeKey
 from spo_des.study.resources import EpisodeResources
-from spo_des.study.run import Calibrator
 
 SECONDS = 2.0  # of real time, for an episode that runs to its time limit
 #: An episode that must be served ends once the edge has executed this many actions of
@@ -170,11 +171,11 @@ def _after_third_reply(monkeypatch: pytest.MonkeyPatch, action: Any) -> list[byt
 def test_a_server_that_dies_mid_episode_gives_a_clean_hold_and_a_clear_error(
     scenario_file: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    scenario, key, weights = _job(scenario_file, LOSS_TIME_LIMIT)
+    scenario, key, tube = _job(scenario_file, LOSS_TIME_LIMIT)
     with local_server(scenario_file, [], None) as server:
         replies = _after_third_reply(monkeypatch, server.process.kill)
         with EpisodeResources() as resources, pytest.raises(ServerLost) as lost:
-            run_live_episode(scenario, key, weights, resources, server.address)
+            run_live_episode(scenario, key, tube, resources, server.address)
     message = str(lost.value)
     assert "closed" in message and "the robot was held" in message
     assert len(replies) >= 3  # it died mid-episode, after serving three
@@ -186,12 +187,12 @@ def test_a_server_that_hangs_mid_episode_is_noticed_by_its_heartbeats(
     """A stopped server keeps its TCP connection open: only the heartbeats can tell."""
     import signal
 
-    scenario, key, weights = _job(scenario_file, LOSS_TIME_LIMIT)
+    scenario, key, tube = _job(scenario_file, LOSS_TIME_LIMIT)
     with local_server(scenario_file, [], None) as server:
         _after_third_reply(monkeypatch, lambda: server.process.send_signal(signal.SIGSTOP))
         try:
             with EpisodeResources() as resources, pytest.raises(ServerLost) as lost:
-                run_live_episode(scenario, key, weights, resources, server.address)
+                run_live_episode(scenario, key, tube, resources, server.address)
         finally:
             server.process.send_signal(signal.SIGCONT)
     assert "closed" in str(lost.value) and "the robot was held" in str(lost.value)
@@ -205,12 +206,12 @@ def test_without_the_shaper_messages_skip_the_scenarios_links(scenario_file: Pat
     document = {**SCENARIO, "network": slow}
     path = scenario_file.parent / "slow.yaml"
     path.write_text(yaml.safe_dump(document), encoding="utf-8")
-    shaped, key, weights = _job(path)
+    shaped, key, tube = _job(path)
     unshaped = _point(path, UNTIL_SERVED)
     with local_server(path, [], None) as server, EpisodeResources() as resources:
         rows = {
             shaper: run_live_episode(
-                scenario, key, weights, resources, server.address, shaper=shaper
+                scenario, key, tube, resources, server.address, shaper=shaper
             ).row
             for shaper, scenario in (("scenario", shaped), ("none", unshaped))
         }
@@ -222,13 +223,11 @@ def test_without_the_shaper_messages_skip_the_scenarios_links(scenario_file: Pat
 
 
 def test_an_edge_with_no_server_fails_with_the_address_not_a_hang(scenario_file: Path) -> None:
-    scenario, key, weights = _job(scenario_file)
+    scenario, key, tube = _job(scenario_file)
     # Nothing listens on port 9: the connection is refused, and said so at once.
     refused = r"the cloud server at tcp://127\.0\.0\.1:9 refused the connection"
     with EpisodeResources() as resources, pytest.raises(ServerLost, match=refused):
-        run_live_episode(
-            scenario, key, weights, resources, "tcp://127.0.0.1:9", connect_timeout_s=30
-        )
+        run_live_episode(scenario, key, tube, resources, "tcp://127.0.0.1:9", connect_timeout_s=30)
 
 
 def test_one_server_serves_two_edges_at_once(
@@ -241,7 +240,7 @@ def test_one_server_serves_two_edges_at_once(
     that served one session at a time would never get past the second wait). Each then
     runs on until it has executed ``SERVED_STEPS`` of the server's actions.
     """
-    scenario, key, weights = _job(scenario_file, UNTIL_SERVED)
+    scenario, key, tube = _job(scenario_file, UNTIL_SERVED)
     opened, answered = threading.Barrier(2, timeout=CAP_S), threading.Barrier(2, timeout=CAP_S)
     request_reply, receive = Connection.request_reply, RemoteCloud.receive
 
@@ -266,7 +265,7 @@ def test_one_server_serves_two_edges_at_once(
             with EpisodeResources() as resources:
                 episode_key = EpisodeKey(0, "", key.strategy, key.kind, replicate)
                 episodes[replicate] = run_live_episode(
-                    scenario, episode_key, weights, resources, address
+                    scenario, episode_key, tube, resources, address
                 )
         except BaseException as error:  # reported below, in the test's thread
             errors.append(error)
@@ -305,8 +304,9 @@ def test_the_hello_carries_the_tubes_nominal_weights(scenario_file: Path) -> Non
     from spo_des.live.edge import hello
     from spo_des.sim.verifier import TubeWeights
 
-    scenario, key, weights = _job(scenario_file)
-    tube = TubeWeights(np.asarray(weights) * 2.0, np.ones((3, len(weights))))
-    document = hello(scenario, key, tube)
-    assert document["weights"] == [float(w) for w in tube.nominal]
+    scenario, key, settled = _job(scenario_file)
+    nominal = np.asarray(settled.weights)
+    weights = TubeWeights(nominal * 2.0, np.ones((3, len(nominal))))
+    document = hello(scenario, key, dataclasses.replace(settled, weights=weights))
+    assert document["weights"] == [float(w) for w in weights.nominal]
     assert document["predict_last"] is (scenario.edge.verify_alignment == "post")

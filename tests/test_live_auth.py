@@ -197,23 +197,23 @@ def test_across_two_processes_a_listed_edge_runs_its_episode_and_an_unlisted_one
     """`spo-des serve --keys` as its own process; the live edge here, over loopback."""
     from spo_des.live.edge import run_live_episode
     from spo_des.live.study import local_server
+    from spo_des.study.calibrate import Calibrator
     from spo_des.study.episode import EpisodeKey
     from spo_des.study.resources import EpisodeResources
-    from spo_des.study.run import Calibrator
 
     scenario = load_scenario(scenario_file, list(SERVED)).points()[0].scenario
-    key, weights = EpisodeKey(0, "", "spo", "spo", 0), Calibrator()(scenario)
+    key, tube = EpisodeKey(0, "", "spo", "spo", 0), Calibrator()(scenario)
     log = tmp_path / "serve.err"
     with log.open("w") as err, EpisodeResources() as resources:
         server_keys = keys / "ours" / "server"
         with local_server(scenario_file, [], None, keys=server_keys, stderr=err) as server:
             row = run_live_episode(
-                scenario, key, weights, resources, server.address,
+                scenario, key, tube, resources, server.address,
                 keys=load_edge_keys(keys / "ours" / "robot2"),
             ).row  # fmt: skip
             with pytest.raises(ServerLost, match="refused this edge's key"):
                 run_live_episode(
-                    scenario, key, weights, resources, server.address,
+                    scenario, key, tube, resources, server.address,
                     keys=_stranger(keys),
                 )  # fmt: skip
             server.process.terminate()

@@ -24,9 +24,9 @@ from spo_des.live.auth import load_edge_keys, make_keys
 from spo_des.live.edge import run_live_episode
 from spo_des.live.study import local_server
 from spo_des.scenario import load_scenario
+from spo_des.study.calibrate import Calibrator
 from spo_des.study.episode import EpisodeKey
 from spo_des.study.resources import EpisodeResources
-from spo_des.study.run import Calibrator
 
 FRAMES = 1500  # the fuzzer's, of the kinds its weights draw
 WAIT_S = 600.0  # a cap on the fuzzer's run on a loaded machine, never a measure

@@ -18,9 +18,9 @@ from spo_des.core.messages import Request
 from spo_des.live import protocol
 from spo_des.live.transport import ServerLost
 from spo_des.scenario import load_scenario
+from spo_des.study.calibrate import Calibrator
 from spo_des.study.episode import EpisodeKey
 from spo_des.study.resources import EpisodeResources
-from spo_des.study.run import Calibrator
 
 CAP_S = 300  # the longest a child process may take to answer here, never a measure
 SCENARIO = {
@@ -49,10 +49,10 @@ def _job(path: Path) -> tuple[Any, Any, Any]:
     return point, EpisodeKey(0, "", spec.label, spec.kind, 0), Calibrator()(point)
 
 
-def _hello(scenario: Any, key: Any, weights: Any) -> bytes:
+def _hello(scenario: Any, key: Any, tube: Any) -> bytes:
     from spo_des.live.edge import hello
 
-    return protocol.encode_control(protocol.HELLO, hello(scenario, key, weights))
+    return protocol.encode_control(protocol.HELLO, hello(scenario, key, tube))
 
 
 def _answers(sockets: list[Any], count: int) -> list[tuple[int, bytes]]:
@@ -83,7 +83,7 @@ def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
     from spo_des.live.server import Server
 
     scenario = load_scenario(scenario_file, ["cloud.batch_window_ms=2000"])
-    point, key, weights = _job(scenario_file)
+    point, key, tube = _job(scenario_file)
     server = Server(scenario, "tcp://127.0.0.1:*")
     server.start()
     thread = threading.Thread(target=server.run)
@@ -93,7 +93,7 @@ def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
     try:
         for socket in edges:
             socket.connect(server.endpoint)
-            socket.send(_hello(point, key, weights))
+            socket.send(_hello(point, key, tube))
         ready = _answers(edges, 2)
         assert sorted(i for i, _ in ready) == [0, 1]
         assert all(protocol.message_type(f) == protocol.READY for _, f in ready)
@@ -139,7 +139,7 @@ def test_a_slot_warms_up_before_it_is_ready_and_rebuilds_its_replica_once_per_ep
 
     from spo_des.live.server import Server
 
-    point, key, weights = _job(scenario_file)
+    point, key, tube = _job(scenario_file)
     server = Server(load_scenario(scenario_file), "tcp://127.0.0.1:*")
     server.start()
     replica = server.slots[0].models[0][1].world
@@ -152,7 +152,7 @@ def test_a_slot_warms_up_before_it_is_ready_and_rebuilds_its_replica_once_per_ep
     try:
         for socket in edges:
             socket.connect(server.endpoint)
-            socket.send(_hello(point, key, weights))
+            socket.send(_hello(point, key, tube))
         assert sorted(i for i, _ in _answers(edges, 3)) == [0, 1, 2]
         observation = server.first_states[point.task]
         for request_id, asking in enumerate([0, 1, 0, 1, 0, 2]):

@@ -20,7 +20,7 @@ import gc
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -35,7 +35,10 @@ from spo_des.live.transport import Connection, ServerLost
 from spo_des.network.path import Element, Unwired
 from spo_des.sim.assembly import cache_alignment, robot_streams, simulate
 from spo_des.sim.safe_stop import make_safe_stop
-from spo_des.sim.verifier import nominal_weights
+from spo_des.sim.verifier import Tube, nominal_weights
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
@@ -191,9 +194,9 @@ class LiveEpisode:
 
 
 def run_live_episode(
-    scenario: Any,
+    scenario: Scenario,
     key: Any,
-    weights: Any,
+    tube: Tube,
     resources: Any,
     address: str,
     *,
@@ -213,7 +216,7 @@ def run_live_episode(
     shape = task.d_a, strategy_bounds(scenario.strategy(key.strategy))
     connection = Connection(address, keys=keys)
     try:
-        connection.request_reply(protocol.HELLO, hello(scenario, key, weights), connect_timeout_s)
+        connection.request_reply(protocol.HELLO, hello(scenario, key, tube), connect_timeout_s)
         runtime = LiveRuntime(
             connection, shaper=shaper, servers=scenario.cloud.servers, shape=shape
         )
@@ -222,7 +225,7 @@ def run_live_episode(
         gc.disable()
         try:
             outcome = simulate(
-                scenario, key, weights, [streams], task, [world], (None, None), hold,
+                scenario, key, tube, [streams], task, [world], (None, None), hold,
                 runtime=runtime,
             )  # fmt: skip
         finally:
@@ -240,7 +243,7 @@ def run_live_episode(
     return LiveEpisode(outcome.rows[0], ticks, runtime.cloud.hops, runtime.cloud.sent)
 
 
-def hello(scenario: Any, key: Any, weights: Any) -> dict[str, Any]:
+def hello(scenario: Scenario, key: Any, tube: Tube) -> dict[str, Any]:
     """What the server needs to serve the episode as the DES cloud would (a degraded
     oracle's noise is drawn in units of the tube's nominal W, design.md §4.8)."""
     return {
@@ -248,6 +251,6 @@ def hello(scenario: Any, key: Any, weights: Any) -> dict[str, Any]:
         "point": key.point,
         "replicate": key.replicate,
         "strategy": key.strategy,
-        "predict_last": cache_alignment(scenario, key.kind) == "post",
-        "weights": [float(w) for w in nominal_weights(weights)],
+        "predict_last": cache_alignment(scenario, key.strategy) == "post",
+        "weights": [float(w) for w in nominal_weights(tube.weights)],
     }

@@ -31,7 +31,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pyarrow.parquet as pq
 import zmq
@@ -60,6 +60,9 @@ from spo_des.live.slot import REPLIES, Job, Session, Slot, first_states
 from spo_des.live.transport import HEARTBEAT_IVL_MS, HEARTBEAT_TIMEOUT_MS
 from spo_des.models.protocols import FloatArray
 from spo_des.models.runtime.prediction_noise import PredictionNoise
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
@@ -90,7 +93,7 @@ class Server:
 
     def __init__(
         self,
-        scenario: Any,
+        scenario: Scenario,
         bind: str,
         profile: Path | None = None,
         keys: ServerKeys | None = None,
@@ -313,7 +316,7 @@ def _pending(socket: zmq.Socket[Any], most: int) -> Iterator[list[bytes]]:
 
 
 def serve(
-    scenario: Any,
+    scenario: Scenario,
     bind: str,
     profile: Path | None = None,
     keys: ServerKeys | None = None,

@@ -17,7 +17,7 @@ import logging
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +25,10 @@ from spo_des.core.constants import N_ARM_JOINTS
 from spo_des.core.messages import Request
 from spo_des.live import protocol
 from spo_des.models.protocols import FloatArray
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
+    from spo_des.scenario.strategies import StrategySpec
 
 log = logging.getLogger(__name__)
 
@@ -72,16 +76,14 @@ class PointBounds:
         )
 
 
-def strategy_bounds(spec: Any) -> StrategyBounds:
-    """What a strategy's requests ask for at most (``Strategy.max_horizon``, ``max_queued``)."""
-    from spo_des.strategies.registry import resolve_strategy
-
-    cls = resolve_strategy(spec.kind)
-    params = cls.Params(**spec.params)
+def strategy_bounds(spec: StrategySpec) -> StrategyBounds:
+    """What a strategy's requests ask for at most (``Strategy.max_horizon``, ``max_queued``),
+    from the entry's class and ``Params``, resolved once when the scenario was read."""
+    cls, params = spec.strategy, spec.params
     return StrategyBounds(int(cls.max_horizon(params)), int(cls.max_queued(params)))
 
 
-def scenario_bounds(scenario: Any) -> dict[int, PointBounds]:
+def scenario_bounds(scenario: Scenario) -> dict[int, PointBounds]:
     """Every sweep point's bounds, from its task and its strategies' parameters."""
     from spo_des.robot import make_task
     from spo_des.sim.safe_stop import make_safe_stop

@@ -41,11 +41,12 @@ from spo_des.sim.holds import HoldWatch, RestAnchor
 from spo_des.sim.metrics import Accounting, episode_row
 from spo_des.sim.pushes import PushReplayer, PushSchedule
 from spo_des.sim.requests import RequestDesk
-from spo_des.sim.verifier import TubeWeights, Verifier, nominal_weights
-from spo_des.strategies import EdgeView, Strategy, make_strategy, resolve_strategy
+from spo_des.sim.verifier import Tube, TubeWeights, Verifier, nominal_weights
+from spo_des.strategies import EdgeView, Strategy
 
 if TYPE_CHECKING:
     from spo_des.robot.task import Task
+    from spo_des.scenario.scenario import Scenario
 
 Streams = dict[str, np.random.Generator]
 
@@ -87,9 +88,9 @@ class EpisodeParts:
     """
 
     env: simpy.Environment
-    scenario: Any
+    scenario: Scenario
     key: Any
-    weights: FloatArray | TubeWeights
+    tube: Tube
     task: Task
     hold: Callable[[FloatArray], FloatArray]
     alignment: str
@@ -110,16 +111,16 @@ class EpisodeOutcome:
 
 def make_cloud(
     env: simpy.Environment,
-    scenario: Any,
+    scenario: Scenario,
     streams: Streams,
     models: Any,
     hold: Any,
-    weights: FloatArray | TubeWeights,
+    tube: Tube,
 ) -> CloudServer:
     """The scenario's cloud; ``models`` is (policy, world model, predict_last).
 
     Its service times draw from robot 0's ``cloud`` stream; a degraded oracle's errors
-    (design.md §4.8) from its ``prediction_noise`` stream, in units of ``weights``.
+    (design.md §4.8) from its ``prediction_noise`` stream, in units of the tube's W.
     """
     cfg = scenario.cloud
     batching = None
@@ -138,7 +139,7 @@ def make_cloud(
         hold_action=hold,
         predict_last=predict_last,
         batching=batching,
-        prediction_noise=_prediction_noise(scenario, streams["prediction_noise"], weights),
+        prediction_noise=_prediction_noise(scenario, streams["prediction_noise"], tube.weights),
     )
 
 
@@ -150,7 +151,7 @@ def _service_cost(cfg: Any) -> InferenceCost | ServiceProfile:
 
 
 def _prediction_noise(
-    scenario: Any, rng: np.random.Generator, weights: FloatArray | TubeWeights
+    scenario: Scenario, rng: np.random.Generator, weights: FloatArray | TubeWeights
 ) -> PredictionNoise | None:
     """The degraded oracle's error, or None (no noise, or a size of 0: the oracle itself)."""
     cfg = scenario.model.prediction_noise
@@ -159,15 +160,15 @@ def _prediction_noise(
     return PredictionNoise(rng, nominal_weights(weights), size=cfg.size, growth=cfg.growth)
 
 
-def cache_alignment(scenario: Any, kind: str) -> str:
+def cache_alignment(scenario: Scenario, label: str) -> str:
     """Which state a strategy's entries are checked against: its own, or the scenario's."""
-    return resolve_strategy(kind).cache_alignment or scenario.edge.verify_alignment
+    return scenario.strategy(label).strategy.cache_alignment or scenario.edge.verify_alignment
 
 
 def simulate(
-    scenario: Any,
+    scenario: Scenario,
     key: Any,
-    weights: FloatArray | TubeWeights,
+    tube: Tube,
     streams: Sequence[Streams],
     task: Any,
     worlds: Sequence[Any],
@@ -178,6 +179,7 @@ def simulate(
 ) -> EpisodeOutcome:
     """Run every robot to its own end on one environment and cloud; one row per robot.
 
+    ``tube``: W, ε and the hold watch's radius, settled before planning (study.calibrate).
     ``runtime`` runs the episode live instead (``spo_des.live.edge.LiveRuntime``): it
     supplies the cloud (a remote one), paces the environment by the host clock, and says
     whether the scenario's links shape the messages. Everything else is this code.
@@ -185,16 +187,16 @@ def simulate(
     (design.md §5.6); without it no push is counted as moved.
     """
     env = new_environment()
-    alignment = cache_alignment(scenario, key.kind)
+    alignment = cache_alignment(scenario, key.strategy)
     if runtime is None:
-        cloud = make_cloud(env, scenario, streams[0], (*models, alignment == "post"), hold, weights)
+        cloud = make_cloud(env, scenario, streams[0], (*models, alignment == "post"), hold, tube)
     else:
         cloud = runtime.make_cloud(env)
     replies = Demux()
     cloud.out = replies
     runs: list[RobotRun] = []
     clock = None if runtime is None else runtime.clock.now_us
-    parts = EpisodeParts(env, scenario, key, weights, task, hold, alignment, push_replay, clock)
+    parts = EpisodeParts(env, scenario, key, tube, task, hold, alignment, push_replay, clock)
     for robot, (robot_stream, world) in enumerate(zip(streams, worlds, strict=True)):
         shared = runs[0].outages if runs and scenario.cloud.shared_outages else None
         run = _build_robot(parts, robot, robot_stream, world, shared)
@@ -256,17 +258,16 @@ def _build_robot(
     ``shared``: the fleet's one outage schedule (``cloud.shared_outages``), or None for
     the robot's own.
     """
-    scenario, task = parts.scenario, parts.task
+    scenario, task, tube = parts.scenario, parts.task, parts.tube
     control, edge_cfg = scenario.control, scenario.edge
     horizon_us = s_to_us(control.time_limit_s)
     outages = shared if shared is not None else _outages(scenario, streams, horizon_us)
     links = _links(scenario, streams, outages)
-    epsilon = edge_cfg.epsilon_base if edge_cfg.epsilon_base is not None else task.epsilon_default
     counters, state, accounting = Counters(), EdgeState(), Accounting()
     cache = EdgeCache(parts.alignment, counters)
     desk = RequestDesk(counters, robot)
     strategy = _strategy(scenario, parts.key, EdgeView(
-        verifier=Verifier(parts.weights, epsilon, task.components()),
+        verifier=Verifier(tube.weights, tube.epsilon, task.components()),
         cache=cache,
         request_timeout_us=ms_to_us(edge_cfg.request_timeout_ms),
         is_outstanding=desk.is_outstanding,
@@ -290,16 +291,16 @@ def _build_robot(
         state=state,
         robot=robot,
         rest=control.quiescence if control.quiescence.skip_holds else None,
-        watch=_hold_watch(edge_cfg, parts.weights, epsilon, task),
+        watch=_hold_watch(edge_cfg, tube, task),
         anchor=RestAnchor(edge_cfg.anchor_after, cache) if edge_cfg.anchor_after > 0 else None,
         clock=parts.clock,
     )
     return RobotRun(
-        robot, edge, desk, state, cache, counters, accounting, trace, outages, links, epsilon
+        robot, edge, desk, state, cache, counters, accounting, trace, outages, links, tube.epsilon
     )
 
 
-def _links(scenario: Any, streams: Streams, outages: OutageSchedule) -> dict[str, Link]:
+def _links(scenario: Scenario, streams: Streams, outages: OutageSchedule) -> dict[str, Link]:
     """The robot's uplink and downlink, each drawing from its own stream, gated by ``outages``."""
     return {
         direction: build_link(
@@ -313,15 +314,17 @@ def _links(scenario: Any, streams: Streams, outages: OutageSchedule) -> dict[str
     }
 
 
-def _hold_watch(edge_cfg: Any, weights: Any, epsilon: float, task: Any) -> HoldWatch | None:
-    """The hold watch (design.md §5.7) in the tube's W, or None when off."""
+def _hold_watch(edge_cfg: Any, tube: Tube, task: Task) -> HoldWatch | None:
+    """The hold watch (design.md §5.7) in the tube's nominal W, of the watch's radius, or
+    None when off."""
     if not edge_cfg.hold_watch:
         return None
-    radius = edge_cfg.hold_watch_epsilon or epsilon
-    return HoldWatch.on_objects(nominal_weights(weights), radius, task.components())
+    return HoldWatch.on_objects(
+        nominal_weights(tube.weights), tube.watch_epsilon, task.components()
+    )
 
 
-def _outages(scenario: Any, streams: Streams, horizon_us: int) -> OutageSchedule:
+def _outages(scenario: Scenario, streams: Streams, horizon_us: int) -> OutageSchedule:
     events = scenario.events
     extra = [(s_to_us(e.at_s), ms_to_us(e.duration_ms)) for e in events if e.kind == "outage"]
     return OutageSchedule.generate(scenario.outages, streams["outages"], horizon_us, extra)
@@ -351,21 +354,18 @@ def _wire(
     downlink.out = run.edge
 
 
-def _drift(scenario: Any, task: Any, rng: np.random.Generator) -> Drift:
+def _drift(scenario: Scenario, task: Any, rng: np.random.Generator) -> Drift:
     sensor_std = scenario_sensor_std(scenario.drift, task)
     actuation = scenario.drift.actuation_noise_rad_s
     return Drift(rng, actuation_noise_rad_s=actuation, sensor_std=sensor_std)
 
 
-def _strategy(scenario: Any, key: Any, view: EdgeView) -> Strategy:
+def _strategy(scenario: Scenario, key: Any, view: EdgeView) -> Strategy:
     """The episode's strategy, with its parameters from the scenario."""
-    for spec in scenario.strategies:
-        if spec.label == key.strategy:
-            return make_strategy(spec.kind, dict(spec.params), view)
-    raise KeyError(f"strategy {key.strategy!r} is not in the scenario")
+    return scenario.strategy(key.strategy).make(view)
 
 
-def _pushes(scenario: Any, rng: np.random.Generator, events: list[Any]) -> list[Push]:
+def _pushes(scenario: Scenario, rng: np.random.Generator, events: list[Any]) -> list[Push]:
     pushes = [
         Push(s_to_us(e.at_s), e.target, tuple(float(v) for v in e.impulse_ns))  # type: ignore[arg-type]
         for e in events

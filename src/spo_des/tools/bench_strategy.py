@@ -13,12 +13,16 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from spo_des.core.seeding import generator
 from spo_des.models.protocols import Replicated
 from spo_des.study.episode import EpisodeKey, run_episode
 from spo_des.study.resources import EpisodeResources
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
+    from spo_des.sim.verifier import Tube
 
 
 class Stopwatch:
@@ -63,7 +67,7 @@ class TimedResources(EpisodeResources):
         self.expert = Stopwatch()
         self._timed: dict[int, tuple[Any, Any]] = {}
 
-    def models(self, scenario: Any) -> tuple[Any, Any]:
+    def models(self, scenario: Scenario) -> tuple[Any, Any]:
         policy, world_model = super().models(scenario)
         if id(policy) not in self._timed:
             self._timed[id(policy)] = (_TimedPolicy(policy, self.expert), world_model)
@@ -107,14 +111,14 @@ ROBOT_METHODS = (
 REPEATS = 2
 
 
-def bench_strategy(scenario: Any, weights: Any, label: str, kind: str) -> dict[str, float]:
+def bench_strategy(scenario: Scenario, tube: Tube, label: str, kind: str) -> dict[str, float]:
     key = EpisodeKey(0, "", label, kind, 0)
     with TimedResources() as resources:
         # A sweep's worker has its worlds built and has run episodes before.
         world, (policy, world_model) = resources.edge_world(scenario), resources.models(scenario)
         world.reset(generator(0, 0))
         policy.act(world.state()[None, :])
-        run_episode(scenario, key, weights, resources)
+        run_episode(scenario, key, tube, resources)
         # ``World.step`` is the only caller of stepSimulation: timing it per tick
         # (a loop of ``physics_substeps`` calls) costs the timers less than timing
         # every call, and leaves a few µs of loop per tick on the physics side.
@@ -125,7 +129,7 @@ def bench_strategy(scenario: Any, weights: Any, label: str, kind: str) -> dict[s
             resources.expert.seconds = 0.0
             with _timed(worlds, ("step",)) as physics, _timed(worlds, ROBOT_METHODS) as robot:
                 start = time.perf_counter()
-                result = run_episode(scenario, key, weights, resources)
+                result = run_episode(scenario, key, tube, resources)
                 wall = time.perf_counter() - start
             runs.append((wall, physics.seconds, resources.expert.seconds, robot.seconds))
     wall, physics_s, expert, robot_s = min(runs)

@@ -26,7 +26,7 @@ import sys
 import time
 from collections import Counter
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import zmq
@@ -36,6 +36,9 @@ from spo_des.live import protocol
 from spo_des.live.auth import EdgeKeys, curve_client, load_edge_keys
 from spo_des.live.session import largest_frame, scenario_bounds
 from spo_des.tools.fuzz_frames import FrameMaker
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 #: How long an answer (or a socket event) may take before it counts as missing.
 ANSWER_TIMEOUT_S = 30.0
@@ -59,7 +62,7 @@ class Fuzzer:
 
     def __init__(
         self,
-        scenario: Any,
+        scenario: Scenario,
         address: str,
         seed: int,
         keys: EdgeKeys | None = None,

@@ -24,7 +24,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -38,6 +38,9 @@ from spo_des.robot import World
 from spo_des.robot.camera import Camera, colour_objects, render_world
 from spo_des.study.episode import EpisodeResult, run_episode
 from spo_des.study.resources import EpisodeResources
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 LOG = logging.getLogger(__name__)
 Image = NDArray[np.uint8]
@@ -87,7 +90,7 @@ class Replay:
     """An episode run again: its result, the states after each tick, and its world."""
 
     key: Any
-    scenario: Any
+    scenario: Scenario
     result: EpisodeResult
     states: list[FloatArray]  # [0]: before tick 0; [i + 1]: after tick i
     world: RecordingWorld
@@ -101,7 +104,7 @@ def plan_run(run_dir: Path) -> dict[str, Any]:
     """The run's episodes by name, planned from its resolved ``scenario.yaml`` as the run
     planned them (calibration included)."""
     from spo_des.scenario import load_scenario
-    from spo_des.study.run import Calibrator
+    from spo_des.study.calibrate import Calibrator
     from spo_des.study.runner import plan_jobs
 
     scenario_file = run_dir / "scenario.yaml"
@@ -127,7 +130,7 @@ def replay_episode(run_dir: Path, episode: str, jobs: dict[str, Any] | None = No
     prepare_models(job.scenario)
     resources = EpisodeResources(edge_world_type=RecordingWorld)
     try:
-        result = run_episode(job.scenario, job.key, job.weights, resources)
+        result = run_episode(job.scenario, job.key, job.tube, resources)
         world = resources.edge_world(job.scenario)
         _check_against_run(run_dir, job.key, result)
     except BaseException:

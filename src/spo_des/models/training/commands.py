@@ -12,7 +12,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from spo_des.core.progress import make_bar
 from spo_des.models.runtime.learned import is_complete
@@ -28,6 +28,9 @@ from spo_des.models.training.pipeline import (
     build_checkpoint,
     task_sizes,
 )
+
+if TYPE_CHECKING:
+    from spo_des.scenario.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
@@ -146,29 +149,30 @@ def training_minutes(request: TrainRequest) -> float:
     return RECIPE_MINUTES * share
 
 
-def training_notes(scenario: Any) -> list[str]:
+def training_notes(scenario: Scenario) -> list[str]:
     """One line per checkpoint the scenario will train before its episodes run (a learned
     model with ``train:`` whose checkpoint does not exist yet), with a rough duration."""
     notes: dict[str, str] = {}
     for point in scenario.points():
-        model = point.scenario.model
-        if model.kind != "learned" or model.train is None or model.checkpoint in notes:
+        model, checkpoint = point.scenario.model, point.scenario.model.checkpoint
+        if model.kind != "learned" or model.train is None or checkpoint is None:
             continue
-        if is_complete(model.checkpoint):
+        if checkpoint in notes or is_complete(checkpoint):
             continue
         minutes = training_minutes(_request(point.scenario))
         took = "under a minute" if minutes < 1 else f"roughly {minutes:.0f} minutes"
-        notes[model.checkpoint] = (
-            f"the checkpoint {os.path.normpath(model.checkpoint)} does not exist yet: it will"
+        notes[checkpoint] = (
+            f"the checkpoint {os.path.normpath(checkpoint)} does not exist yet: it will"
             f" be trained first, as model.train says ({took} on 2 cores, 2-3 times that on"
             " a busy machine)"
         )
     return list(notes.values())
 
 
-def ensure_checkpoint(scenario: Any) -> None:
+def ensure_checkpoint(scenario: Scenario) -> None:
     """Train the scenario's learned checkpoint if it is missing and the scenario says how."""
     model = scenario.model
+    assert model.checkpoint is not None  # a learned model's: the scenario reader requires it
     if is_complete(model.checkpoint):
         return
     if model.train is None:
@@ -177,9 +181,10 @@ def ensure_checkpoint(scenario: Any) -> None:
     build_checkpoint(_request(scenario), _bar)
 
 
-def _request(scenario: Any) -> TrainRequest:
+def _request(scenario: Scenario) -> TrainRequest:
     """The training a scenario's ``model.train`` section asks for."""
     model, spec, control = scenario.model, scenario.model.train, scenario.control
+    assert spec is not None and model.checkpoint is not None  # callers check both
     request = TrainRequest(
         task=scenario.task,
         out=Path(model.checkpoint),
