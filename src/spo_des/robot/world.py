@@ -229,8 +229,7 @@ class World:
         reused world would start an episode differently from a fresh one.
         Re-registering each task body with the broadphase (what
         setCollisionFilterGroupMask does; PyBullet's default filters) drops its pairs.
-        ``set_state`` keeps them: a replica queried along the edge's own trajectory
-        then carries the same contact history as the edge and predicts it exactly.
+        ``set_state`` drops them too (design.md §4.3).
         """
         cid = self.client
         self._restore_snapshot()
@@ -289,13 +288,18 @@ class World:
         """Set every body from ``state``; the end-effector pose follows from the joints.
 
         The motor command becomes the hold action of ``state``, so a ``step`` without
-        an ``apply`` is also a pure function of the state.
+        an ``apply`` is also a pure function of the state. So are the contacts: every
+        pair of a task body starts with no contact history (``_restore_clean``). A world
+        set this way keeps none of what it simulated before, whatever it was asked last:
+        a replica whose compound shapes kept the contact points of an earlier query
+        pressed a held block with forces of a grasp long gone, and spun it at 0.18 rad/s
+        in one tick (design.md §4.3).
         """
         c = self._comp
         cid = self.client
         # PyBullet reads a list of floats several times faster than a numpy array.
         values = state.tolist()
-        self._restore_snapshot()
+        self._restore_clean()
         q = values[c["joint_pos"]] + values[c["fingers"]]
         dq = values[c["joint_vel"]] + values[c["finger_vel"]]
         self._reset_joints(q, dq)
