@@ -311,6 +311,15 @@ class World:
                 pb.resetBaseVelocity(body, vel[:3], vel[3:], physicsClientId=cid)
         self._command([0.0] * N_ARM_JOINTS, values[c["gripper_cmd"].start])  # hold_action
 
+    def continues_from(self, state: FloatArray) -> bool:
+        """Whether the world is exactly at ``state`` as its own last ``step`` left it.
+
+        Then a model may step on from here instead of setting ``state`` again: the
+        contacts, the solver's warm start and the motors are the simulation's own, as
+        they would be in the real world one tick on (design.md §4.3).
+        """
+        return self._settled and self._state is not None and np.array_equal(self._state, state)
+
     def _reset_joints(self, q: Sequence[float], dq: Sequence[float]) -> None:
         """Every joint of ``panda.ALL_JOINTS`` to its position and velocity.
 

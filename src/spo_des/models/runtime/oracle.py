@@ -1,9 +1,12 @@
 """The oracle models: the task's expert as the policy, a PyBullet replica as the world model.
 
 The replica is a second ``World`` with its own DIRECT client, living on the cloud side.
-It is only as right as its ``Dynamics``: with the edge's own friction and mass it
-reproduces the edge's next state (up to the solver's warm start), with other values
-it predicts a slightly different world, which is how edge drift reaches the tube.
+It is only as right as its ``Dynamics`` and its start: set from a state vector it has
+none of the edge's contact history (the points and impulses Bullet carries from step
+to step), so its first step from a held grasp differs from the edge's by about 1e-3 in
+the block's and fingers' speeds; within a rollout it steps on from its own simulation.
+With other friction and mass it predicts a slightly different world, which is how
+edge drift reaches the tube.
 """
 
 from __future__ import annotations
@@ -48,12 +51,18 @@ class OracleWorldModel:
         )
 
     def step(self, states: FloatArray, actions: FloatArray) -> FloatArray:
-        """``states[N, d_s]``, ``actions[N, d_a]`` → ``next_states[N, d_s]``; rows independent."""
+        """``states[N, d_s]``, ``actions[N, d_a]`` → ``next_states[N, d_s]``.
+
+        A row that is exactly the state the replica's last step returned is stepped on
+        from the replica's own simulation, as a rollout's next step; any other row is
+        set from its vector first, with no contact history (design.md §4.3).
+        """
         states = np.atleast_2d(states)
         actions = np.atleast_2d(actions)
         out = np.empty_like(states)
         for i in range(states.shape[0]):
-            self.world.set_state(states[i])
+            if not self.world.continues_from(states[i]):
+                self.world.set_state(states[i])
             self.world.apply(actions[i])
             self.world.step()
             out[i] = self.world.state()
