@@ -59,15 +59,27 @@ def test_a_resting_hold_is_skipped_and_leaves_the_state_bit_identical(world: Wor
     assert world.state().tolist() == before.tolist()
 
 
-def test_the_held_arm_creeps_when_stepped(world: World) -> None:
-    """Why skipping is not exact: the velocity motors let the arm sag against gravity."""
+def test_a_stepped_resting_hold_and_a_skipped_one_differ_by_less_than_the_bound(
+    world: World,
+) -> None:
+    """Sleeping a rested world under the position hold (design.md §3.7, §4.9) against
+    stepping it for 100 ticks: the joints apart by under 1e-8 rad (measured 6e-11), the
+    open fingers by under 1e-7 m (measured 1.8e-8); the resting block by under 1e-4, the yaw it creeps when stepped (Bullet's friction on a
+    box at rest turns it by about 4.5e-7 a tick, measured 4.5e-5 in its quaternion)."""
     _hold_ticks(world, 20)
-    q0 = world.state()[:7]
-    _hold_ticks(world, 10)
-    creep = np.abs(world.state()[:7] - q0).max()
-    assert 1e-6 < creep < 10 * 0.02 * REST.joint_vel_rad_s
-    still = QuiescenceConfig(skip_holds=True, joint_vel_rad_s=1e-9)
-    assert not world.hold_at_rest(hold_action(world.task, world.state()), still)
+    twin = World(world.task, control_dt_s=0.02, physics_substeps=SUBSTEPS)
+    twin.reset(np.random.default_rng(3))
+    _hold_ticks(twin, 20)
+    assert twin.state().tolist() == world.state().tolist()
+    hold = hold_action(world.task, world.state())
+    assert all(world.hold_at_rest(hold, REST) for _ in range(100))  # asleep: unchanged
+    _hold_ticks(twin, 100)  # awake: stepped
+    difference = np.abs(twin.state() - world.state())
+    components = world.task.components()
+    assert 0.0 < difference[components["joint_pos"]].max() < 1e-8
+    assert difference[components["fingers"]].max() < 1e-7
+    assert 0.0 < difference[components["block.pose"]].max() < 1e-4
+    twin.close()
 
 
 def test_a_non_hold_action_is_stepped(world: World) -> None:
@@ -99,9 +111,10 @@ def test_the_first_hold_after_motion_is_stepped(world: World) -> None:
     world.step()
     hold = hold_action(world.task, world.state())
     assert not world.hold_at_rest(hold, REST)  # the command changes
-    world.apply(hold)
-    world.step()
-    assert world.hold_at_rest(hold, REST)  # the velocity motors stop the arm within a tick
+    for _ in range(2):  # the position hold stops 0.3 rad/s within two ticks
+        world.apply(hold)
+        world.step()
+    assert world.hold_at_rest(hold, REST)
 
 
 def test_a_falling_object_keeps_the_world_awake(world: World) -> None:

@@ -25,6 +25,15 @@ EE_DOWN_QUAT = (1.0, 0.0, 0.0, 0.0)
 EE_LINK = 11
 
 ARM_FORCE_LIMIT = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+#: The hold's position servo (design.md §3.7): a tick whose arm command is all zeros
+#: holds the joints at the pose where the hold began with PyBullet's position motor, at
+#: the arm's force limits. Its position gain is the share of the position error one
+#: substep corrects (force permitting), its velocity gain that of the speed: with both 1
+#: a hold entered at 0.47 rad/s is below 1e-3 rad/s within 2 ticks and moves less than
+#: 1e-9 rad a tick from the 7th on, where the velocity motors let the arm creep at 5e-4
+#: rad/s for as long as the hold lasts (docs/performance.md, "The hold").
+HOLD_POSITION_GAIN = 1.0
+HOLD_VELOCITY_GAIN = 1.0
 ARM_VEL_LIMIT = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
 HOME_Q = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, np.pi / 4)
 

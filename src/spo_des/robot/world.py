@@ -126,6 +126,7 @@ class World:
         self.gripper_cmd = panda.GRIPPER_OPEN
         self._finger_target: float | None = None  # what the finger motors were last given
         self._commanded: tuple[list[float], float] | None = None  # the arm and gripper command
+        self._anchor: list[float] | None = None  # where a position hold holds the arm
         self._settled = False  # the last change to the world was a ``step``
         self._state: FloatArray | None = None
         task = self.task
@@ -219,6 +220,7 @@ class World:
         pb.restoreState(self._clean, physicsClientId=self.client)
         self._finger_target = None
         self._commanded = None
+        self._anchor = None
 
     def _restore_clean(self) -> None:
         """Back to the clean snapshot, with no contact manifold of a task object left.
@@ -337,16 +339,24 @@ class World:
         self._command(*_servo_command(action))
 
     def _command(self, velocities: list[float], gripper: float) -> None:
-        """Arm joint velocities (already within the limits) and the gripper's sign."""
+        """Arm joint velocities (already within the limits) and the gripper's sign.
+
+        All-zero velocities are a hold: the arm is held by position at the pose where
+        the hold began (``_hold``); any other command ends the hold.
+        """
         cid = self.client
-        pb.setJointMotorControlArray(
-            self.robot,
-            panda.ARM_JOINTS,
-            pb.VELOCITY_CONTROL,
-            targetVelocities=velocities,
-            forces=panda.ARM_FORCE_LIMIT,
-            physicsClientId=cid,
-        )
+        if any(velocities):
+            self._anchor = None
+            pb.setJointMotorControlArray(
+                self.robot,
+                panda.ARM_JOINTS,
+                pb.VELOCITY_CONTROL,
+                targetVelocities=velocities,
+                forces=panda.ARM_FORCE_LIMIT,
+                physicsClientId=cid,
+            )
+        else:
+            self._hold()
         self.gripper_cmd = panda.GRIPPER_OPEN if gripper > 0 else panda.GRIPPER_CLOSED
         self._commanded = (velocities, self.gripper_cmd)
         target = panda.FINGER_OPEN_M if self.gripper_cmd > 0 else panda.FINGER_CLOSED_M
@@ -363,6 +373,30 @@ class World:
                 maxVelocity=panda.FINGER_VEL_LIMIT,
                 physicsClientId=cid,
             )
+
+    def _hold(self) -> None:
+        """Hold the arm joints at the pose where the hold began (design.md §3.7).
+
+        A real arm told to hold keeps its pose against gravity; PyBullet's velocity
+        motors, solved as soft constraints, let it creep without end. The first held
+        command takes the joints' positions as the target; later ones keep it, so the
+        arm comes back to it after an overshoot or a push.
+        """
+        cid = self.client
+        if self._anchor is None:
+            joints = pb.getJointStates(self.robot, panda.ARM_JOINTS, physicsClientId=cid)
+            self._anchor = [joint[0] for joint in joints]
+        pb.setJointMotorControlArray(
+            self.robot,
+            panda.ARM_JOINTS,
+            pb.POSITION_CONTROL,
+            targetPositions=self._anchor,
+            targetVelocities=[0.0] * N_ARM_JOINTS,
+            forces=panda.ARM_FORCE_LIMIT,
+            positionGains=[panda.HOLD_POSITION_GAIN] * N_ARM_JOINTS,
+            velocityGains=[panda.HOLD_VELOCITY_GAIN] * N_ARM_JOINTS,
+            physicsClientId=cid,
+        )
 
     def _set_robot(self, q: FloatArray, dq: FloatArray, gripper_cmd: float) -> None:
         """Arm at ``q``/``dq``, fingers at the gripper command's target, servo holding."""
