@@ -175,7 +175,9 @@ def run_live_episode(
     world = resources.edge_world(scenario)
     world.make_fresh()
     world.reset(streams["task_init"])
-    hold = make_safe_stop(task, scenario.edge, 1.0 / scenario.control.rate_hz)
+    hold = make_safe_stop(
+        task, scenario.edge, 1.0 / scenario.control.rate_hz, scenario.control.quiescence
+    )
     connection = Connection(address)
     try:
         connection.request_reply(protocol.HELLO, hello(scenario, key, weights), connect_timeout_s)

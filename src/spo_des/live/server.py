@@ -240,7 +240,9 @@ class Slot(threading.Thread):
             models = {}
             for index, point in server.points.items():
                 task = resources.task(point.task)
-                hold = make_safe_stop(task, point.edge, 1.0 / point.control.rate_hz)
+                hold = make_safe_stop(
+                    task, point.edge, 1.0 / point.control.rate_hz, point.control.quiescence
+                )
                 models[index] = (*resources.models(point), hold)
             self.ready.set()
             while (job := server.jobs.get()) is not None:

@@ -11,8 +11,10 @@ that wants the creep simulated leaves ``control.quiescence.skip_holds`` off
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Protocol
+
+import numpy as np
 
 
 class RestThresholds(Protocol):
@@ -57,3 +59,20 @@ def at_rest(
         if not (_below(velocity[:3], rest.linear_m_s) and _below(velocity[3:], rest.angular_rad_s)):
             return False
     return True
+
+
+class Stillness:
+    """Whether a state vector of a task is at rest: ``at_rest`` on its own slices.
+
+    ``components`` is the task's layout (``Task.components``); its movable objects are
+    those with a ``NAME.vel`` component.
+    """
+
+    def __init__(self, components: Mapping[str, slice], rest: RestThresholds) -> None:
+        self.joint_vel = components["joint_vel"]
+        self.finger_vel = components["finger_vel"]
+        self.body_vels = tuple(part for name, part in components.items() if name.endswith(".vel"))
+        self.rest = rest
+
+    def __call__(self, state: np.ndarray) -> bool:
+        return at_rest(state.tolist(), self.joint_vel, self.finger_vel, self.body_vels, self.rest)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Generator
+from collections.abc import Generator
 from dataclasses import dataclass
 from typing import Any
 
@@ -15,9 +15,7 @@ from spo_des.core.units import ms_to_us
 from spo_des.models.protocols import FloatArray, Policy, WorldModel
 from spo_des.models.runtime.prediction_noise import PredictionNoise
 from spo_des.network.path import Element, Unwired
-from spo_des.sim.safe_stop import hold_until_rest
-
-HoldAction = Callable[[FloatArray], FloatArray]
+from spo_des.sim.safe_stop import HoldAction, hold_until_rest
 
 
 @dataclass(frozen=True)

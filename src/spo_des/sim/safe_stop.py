@@ -28,12 +28,13 @@ episode's safety metrics.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from spo_des.core.constants import N_ARM_JOINTS
 from spo_des.models.protocols import FloatArray
+from spo_des.robot.rest import RestThresholds, Stillness
 
 if TYPE_CHECKING:
     from spo_des.robot.task import Task
@@ -42,6 +43,9 @@ if TYPE_CHECKING:
 SAFE_STOP_MODES = ("zero_velocity", "jerk_limited")
 #: A hold that has not reached rest after this many ticks is a modelling error.
 MAX_STOP_TICKS = 10_000
+#: Held ticks the cloud predicts at most after the hold commands rest, while the world
+#: settles (design.md §3.5): the position hold stops 0.5 rad/s in about two.
+MAX_SETTLE_TICKS = 10
 
 
 def next_velocity(
@@ -75,7 +79,12 @@ def next_velocity(
 
 
 class SafeStop:
-    """The hold action of a state: arm joint velocities to command, gripper unchanged."""
+    """The hold action of a state: arm joint velocities to command, gripper unchanged.
+
+    ``settled`` tells whether a held state is at rest (every speed below the scenario's
+    ``control.quiescence`` thresholds), so that the cloud predicts a hold until the
+    world is as still as the edge will find it (design.md §3.5).
+    """
 
     def __init__(
         self,
@@ -86,6 +95,7 @@ class SafeStop:
         dt_s: float,
         accel_rad_s2: Sequence[float],
         jerk_rad_s3: Sequence[float],
+        stillness: Stillness | None = None,
     ) -> None:
         if mode not in SAFE_STOP_MODES:
             raise ValueError(f"safe_stop {mode!r}: expected one of {', '.join(SAFE_STOP_MODES)}")
@@ -95,6 +105,11 @@ class SafeStop:
         self.dt_s = dt_s
         self.accel_rad_s2 = np.asarray(accel_rad_s2, dtype=np.float64)
         self.jerk_rad_s3 = np.asarray(jerk_rad_s3, dtype=np.float64)
+        self.stillness = stillness
+
+    def settled(self, state: FloatArray) -> bool:
+        """Whether ``state`` is at rest; without thresholds every held state is."""
+        return self.stillness is None or self.stillness(state)
 
     def __call__(self, state: FloatArray) -> FloatArray:
         gripper = state[self.gripper_cmd]
@@ -114,8 +129,11 @@ class SafeStop:
         raise RuntimeError(f"SafeStop did not reach rest within {MAX_STOP_TICKS} ticks")
 
 
-def make_safe_stop(task: Task, edge_config: EdgeConfig, dt_s: float) -> SafeStop:
-    """The scenario's SafeStop for ``task`` from its ``edge`` section."""
+def make_safe_stop(
+    task: Task, edge_config: EdgeConfig, dt_s: float, rest: RestThresholds
+) -> SafeStop:
+    """The scenario's SafeStop for ``task`` from its ``edge`` section; ``rest``: the
+    speeds of a world at rest (``control.quiescence``)."""
     components = task.components()
     limits = edge_config.safe_stop_limits
     return SafeStop(
@@ -125,22 +143,41 @@ def make_safe_stop(task: Task, edge_config: EdgeConfig, dt_s: float) -> SafeStop
         dt_s=dt_s,
         accel_rad_s2=limits.accel_rad_s2,
         jerk_rad_s3=limits.jerk_rad_s3,
+        stillness=Stillness(components, rest),
     )
+
+
+class HoldAction(Protocol):
+    """A hold: the action of a state, and whether a held state has come to rest."""
+
+    def __call__(self, state: FloatArray) -> FloatArray: ...
+
+    def settled(self, state: FloatArray) -> bool: ...
 
 
 def hold_until_rest(
     step: Callable[[FloatArray, FloatArray], FloatArray],
-    hold: Callable[[FloatArray], FloatArray],
+    hold: HoldAction,
     state: FloatArray,
 ) -> FloatArray:
-    """Apply the hold through ``step`` until it commands the arm at rest (that tick included).
+    """Apply the hold through ``step`` until the world it holds is at rest.
 
-    One tick for ``zero_velocity``; several for ``jerk_limited``. The cloud starts a
-    chunk requested as the robot begins to hold from this state (design.md §3.5).
+    First until the hold commands the arm at rest (that tick included: one tick for
+    ``zero_velocity``, several for ``jerk_limited``), then on while the held state is
+    not ``settled``, at most ``MAX_SETTLE_TICKS`` more: the position hold brings an arm
+    stopped in motion back to where the hold began within a few ticks, and the fingers
+    and a grasped object settle with it. The cloud starts a chunk requested as the robot
+    begins to hold from this state (design.md §3.5), the state the edge then rests in.
     """
     for _ in range(MAX_STOP_TICKS):
         action = hold(state)
         state = step(state, action)
         if not np.any(action[:N_ARM_JOINTS]):
-            return state
-    raise RuntimeError(f"SafeStop did not reach rest within {MAX_STOP_TICKS} ticks")
+            break
+    else:
+        raise RuntimeError(f"SafeStop did not reach rest within {MAX_STOP_TICKS} ticks")
+    for _ in range(MAX_SETTLE_TICKS):
+        if hold.settled(state):
+            break
+        state = step(state, hold(state))
+    return state

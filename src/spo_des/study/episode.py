@@ -74,7 +74,9 @@ def run_episode(
         begin = getattr(world_model, "begin_episode", None)
         if begin is not None:
             begin()
-        hold = make_safe_stop(task, scenario.edge, 1.0 / scenario.control.rate_hz)
+        hold = make_safe_stop(
+            task, scenario.edge, 1.0 / scenario.control.rate_hz, scenario.control.quiescence
+        )
         outcome = simulate(
             scenario, key, weights, streams, task, worlds, (policy, world_model), hold,
             push_replay=_push_replay(scenario, task, resources),

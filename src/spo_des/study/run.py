@@ -141,7 +141,7 @@ def _residual_tube(scenario: Any) -> tuple[np.ndarray | TubeWeights, float, floa
         holds = HoldStarts(
             cal.hold_share,
             (cal.hold_ticks_min, cal.hold_ticks_max),
-            lambda task: make_safe_stop(task, scenario.edge, dt_s),
+            lambda task: make_safe_stop(task, scenario.edge, dt_s, scenario.control.quiescence),
         )
     tube = calibrate_residual(
         scenario.task,
