@@ -64,8 +64,9 @@ def test_a_stepped_resting_hold_and_a_skipped_one_differ_by_less_than_the_bound(
 ) -> None:
     """Sleeping a rested world under the position hold (design.md §3.7, §4.9) against
     stepping it for 100 ticks: the joints apart by under 1e-8 rad (measured 6e-11), the
-    open fingers by under 1e-7 m (measured 1.8e-8); the resting block by under 1e-4, the yaw it creeps when stepped (Bullet's friction on a
-    box at rest turns it by about 4.5e-7 a tick, measured 4.5e-5 in its quaternion)."""
+    open fingers by under 1e-7 m (measured 1.8e-8), the resting block by under 1e-4:
+    stepped, Bullet's friction turns a box at rest by about 4.5e-7 a tick (measured
+    4.5e-5 in its quaternion over the 100)."""
     _hold_ticks(world, 20)
     twin = World(world.task, control_dt_s=0.02, physics_substeps=SUBSTEPS)
     twin.reset(np.random.default_rng(3))
