@@ -292,6 +292,7 @@ def _serve(args: argparse.Namespace) -> int:
     from spo_des.study.run import prepare_scenario_models
 
     scenario = load_scenario(args.scenario, args.overrides)
+    _check_sync(scenario)
     for point in scenario.points():
         prepare_scenario_models(point.scenario)
     serve(scenario, args.bind, args.profile)
@@ -371,6 +372,23 @@ def _check_live(scenario: Any) -> None:
         if event.kind == "cloud_speed":
             raise ScenarioError(
                 scenario.source, "events", None, "a cloud_speed event cannot slow a live server"
+            )
+    _check_sync(scenario)
+
+
+def _check_sync(scenario: Any) -> None:
+    """Exact sync is the simulator's privileged channel (design.md §4.10): a real edge
+    sends its observation, never its simulator, so live mode refuses it."""
+    from spo_des.scenario.errors import ScenarioError
+
+    for point in scenario.points():
+        if point.scenario.model.sync == "exact":
+            raise ScenarioError(
+                scenario.source,
+                "model.sync",
+                None,
+                "exact sync starts the replica from the edge's simulator state, which only "
+                "the DES can hand over; live mode needs --set model.sync=observation",
             )
 
 

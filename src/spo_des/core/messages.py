@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from spo_des.models.protocols import FloatArray
+from spo_des.models.protocols import FloatArray, SimSnapshot
 
 #: Application header: request id, horizon, timestamps, flags.
 MESSAGE_HEADER_BYTES = 32
@@ -41,6 +41,10 @@ class Request:
     #: The robot rests in a hold whose predicted rest just missed (design.md §3.11): the
     #: chunk starts at the observation itself, with no SafeStop rolled out before it.
     from_rest: bool = False
+    #: ``model.sync: exact``: the edge world's complete simulator state at the tick of
+    #: the observation, which the replica starts from (design.md §4.10). The simulator's
+    #: privileged channel: not on the wire, so not in ``size_bytes``.
+    sync: SimSnapshot | None = None
 
     def size_bytes(self) -> int:
         queued = 0 if self.queued_actions is None else int(self.queued_actions.size)

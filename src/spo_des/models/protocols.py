@@ -31,3 +31,22 @@ class WorldModel(Protocol):
     def step(self, states: FloatArray, actions: FloatArray) -> FloatArray:
         """``states[N, d_s]``, ``actions[N, d_a]`` → ``next_states[N, d_s]``."""
         ...
+
+
+class SimSnapshot(Protocol):
+    """A world's complete simulator state at one tick (``World.snapshot``): the simulator's
+    privileged channel for ``model.sync: exact`` (design.md §4.10), never on the wire."""
+
+    @property
+    def state(self) -> FloatArray:
+        """The true state vector at that tick."""
+        ...
+
+
+@runtime_checkable
+class SyncedWorldModel(WorldModel, Protocol):
+    """A world model that can start a rollout from the edge's own simulator state."""
+
+    def sync(self, snapshot: SimSnapshot) -> FloatArray:
+        """Become the world of ``snapshot``; its true state vector is returned."""
+        ...

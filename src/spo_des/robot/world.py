@@ -9,6 +9,9 @@ motors) is a PyBullet motor, so it is solved in every substep of every step.
 from __future__ import annotations
 
 import functools
+import itertools
+import os
+import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, TypeVar
@@ -40,6 +43,35 @@ class Dynamics:
 
 #: The edge's own dynamics: what a replica uses unless told of a mismatch.
 NO_MISMATCH = Dynamics()
+
+
+@dataclass(frozen=True)
+class WorldSnapshot:
+    """A world's complete simulator state at one tick (design.md §4.10).
+
+    ``bullet`` is Bullet's own serialisation of the client (``saveBullet``): every body's
+    and joint's position and velocity and the contact manifolds with their impulses. The
+    rest is what the world keeps beside Bullet: the motors' commands, the hold's anchor.
+    A snapshot does not carry dynamics: a world restored from it keeps its own mass and
+    friction.
+    """
+
+    state: FloatArray  # the true state vector at that tick
+    bullet: bytes
+    gripper_cmd: float
+    commanded: tuple[list[float], float] | None
+    anchor: list[float] | None
+
+
+#: Names for the files a snapshot passes through: PyBullet reads a .bullet file by name,
+#: and never twice the same name (with file caching off, a name is read afresh anyway).
+_SNAPSHOT_NAMES = itertools.count()
+
+
+def _bullet_file() -> str:
+    return os.path.join(
+        tempfile.gettempdir(), f"spo-des-{os.getpid()}-{next(_SNAPSHOT_NAMES)}.bullet"
+    )
 
 
 def hold_action(task: Task, state: FloatArray) -> FloatArray:
@@ -113,7 +145,11 @@ class World:
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=cid)
         pb.setGravity(0.0, 0.0, -GRAVITY_M_S2, physicsClientId=cid)
         pb.setTimeStep(self._control_dt_s / self.physics_substeps, physicsClientId=cid)
-        pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=cid)
+        # File caching off: a snapshot's file is read afresh each time, never by name
+        # from a cache that would return the first snapshot ever read under it.
+        pb.setPhysicsEngineParameter(
+            deterministicOverlappingPairs=1, enableFileCaching=0, physicsClientId=cid
+        )
         # A world that is never drawn skips the URDFs' visual meshes: the Panda then
         # loads in about a fifth of the time, and physics never reads them.
         flags = 0 if self.visual else pb.URDF_IGNORE_VISUAL_SHAPES
@@ -233,8 +269,12 @@ class World:
         setCollisionFilterGroupMask does; PyBullet's default filters) drops its pairs.
         ``set_state`` drops them too (design.md §4.3).
         """
-        cid = self.client
         self._restore_snapshot()
+        self._drop_pairs()
+
+    def _drop_pairs(self) -> None:
+        """Forget every contact pair of a task body (re-registered with the broadphase)."""
+        cid = self.client
         for name, body in self.objects.items():
             group, mask = (1, -1) if name in self._movable else (2, -3)
             pb.setCollisionFilterGroupMask(body, -1, group, mask, physicsClientId=cid)
@@ -312,6 +352,53 @@ class World:
                 vel = values[vel_slice]
                 pb.resetBaseVelocity(body, vel[:3], vel[3:], physicsClientId=cid)
         self._command([0.0] * N_ARM_JOINTS, values[c["gripper_cmd"].start])  # hold_action
+
+    def snapshot(self) -> WorldSnapshot:
+        """This world's complete simulator state now (design.md §4.10)."""
+        path = _bullet_file()
+        try:
+            pb.saveBullet(path, physicsClientId=self.client)
+            with open(path, "rb") as file:
+                bullet = file.read()
+        finally:
+            if os.path.exists(path):
+                os.remove(path)
+        anchor = None if self._anchor is None else list(self._anchor)
+        return WorldSnapshot(self.state(), bullet, self.gripper_cmd, self._commanded, anchor)
+
+    @_changes_world
+    def _restore_bullet(self, bullet: bytes) -> None:
+        path = _bullet_file()
+        try:
+            with open(path, "wb") as file:
+                file.write(bullet)
+            pb.restoreState(fileName=path, physicsClientId=self.client)
+        finally:
+            os.remove(path)
+
+    def restore(self, snapshot: WorldSnapshot) -> None:
+        """Become the world ``snapshot`` was taken of, with this world's own dynamics.
+
+        Bodies, joints, contacts and their impulses come from Bullet's serialisation, the
+        motor commands and the hold's anchor from the snapshot; the finger motors are
+        given their target again on the next command. The world then continues from the
+        snapshot's state as its own last step had left it (``continues_from``).
+
+        Bullet puts each saved contact manifold back into the pair of this world whose
+        bodies have the same broadphase ids, so the two worlds must have registered their
+        bodies alike: both built the same scene and dropped its pairs once, at the
+        episode's start, and this one has not been ``set_state`` since (which drops them
+        again, under new ids). A compound shape's children share one pair of ids, so
+        Bullet gives them all one saved manifold: on the ring and the cans the restored
+        world is close, not exact (design.md §4.10).
+        """
+        self._restore_bullet(snapshot.bullet)
+        self._finger_target = None
+        self.gripper_cmd = snapshot.gripper_cmd
+        self._commanded = snapshot.commanded
+        self._anchor = None if snapshot.anchor is None else list(snapshot.anchor)
+        self._state = snapshot.state.copy()
+        self._settled = True
 
     def continues_from(self, state: FloatArray) -> bool:
         """Whether the world is exactly at ``state`` as its own last ``step`` left it.

@@ -13,6 +13,9 @@ from spo_des.schema.fields import FieldError, Fields, check_number
 from spo_des.schema.files import special_problem
 
 MODEL_KINDS = ("oracle", "learned", "python")
+#: How the oracle's replica starts a request (design.md §4.10): from the observation's
+#: state vector, or from the edge world's complete simulator state.
+SYNC_MODES = ("observation", "exact")
 #: How the degraded oracle's error grows along a chunk
 #: (``src/spo_des/models/runtime/prediction_noise.py``).
 NOISE_GROWTHS = ("random_walk", "constant")
@@ -61,6 +64,10 @@ class ModelConfig:
     prediction_noise: PredictionNoiseConfig | None = None
     #: Where ``factory`` was written (file, line), for errors found when it is called.
     factory_at: tuple[str, int | None] | None = field(default=None, compare=False)
+    #: oracle only: the replica starts each request from the observation's state vector
+    #: (``observation``, a real-to-sim model fed by sensors) or from the edge world's
+    #: complete simulator state (``exact``, the paper's perfect predictor; DES only).
+    sync: str = "observation"
 
 
 def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
@@ -94,8 +101,15 @@ def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
             raise FieldError(fields.child("checkpoint"), problem)
         checkpoint = str(path)
     noise = _parse_prediction_noise(fields, kind)
+    sync = fields.string("sync", "observation", choices=SYNC_MODES)
+    if sync == "exact" and kind != "oracle":
+        raise FieldError(
+            fields.child("sync"),
+            "only the oracle's replica can start from the edge's simulator state; "
+            f"got kind {kind!r}",
+        )
     fields.finish()
-    return ModelConfig(kind, checkpoint, train, factory, noise)
+    return ModelConfig(kind, checkpoint, train, factory, noise, sync=sync)
 
 
 def _parse_prediction_noise(fields: Fields, kind: str) -> PredictionNoiseConfig | None:

@@ -270,6 +270,7 @@ def _build_robot(env, scenario, key, weights, streams, task, world, hold, shared
         rest=control.quiescence if control.quiescence.skip_holds else None,
         hold_watch=_hold_watch(edge_cfg, weights, epsilon, task),
         rest_anchor_after=edge_cfg.anchor_after,
+        snapshot=world.snapshot if scenario.model.sync == "exact" else None,
     )
     return RobotRun(
         robot, edge, desk, state, cache, counters, accounting, trace, outages, links, epsilon

@@ -12,7 +12,7 @@ import simpy
 from spo_des.core.messages import Request, as_rows, reply_to
 from spo_des.core.service_profile import ServiceProfile
 from spo_des.core.units import ms_to_us
-from spo_des.models.protocols import FloatArray, Policy, WorldModel
+from spo_des.models.protocols import FloatArray, Policy, SyncedWorldModel, WorldModel
 from spo_des.models.runtime.prediction_noise import PredictionNoise
 from spo_des.network.path import Element, Unwired
 from spo_des.sim.safe_stop import HoldAction, hold_until_rest
@@ -56,6 +56,10 @@ def rollout(
     state = request.observation
     if not request.rollout:
         return as_rows(state), policy.act(as_rows(state))
+    if request.sync is not None:  # exact sync (design.md §4.10): the edge's own world
+        if not isinstance(world_model, SyncedWorldModel):
+            raise TypeError("model.sync: exact needs a world model that can sync (the oracle)")
+        state = world_model.sync(request.sync)
     model_steps = 0  # world-model steps behind ``state``
 
     def predict(s: FloatArray, a: FloatArray) -> FloatArray:

@@ -13,7 +13,7 @@ from spo_des.core.constants import N_ARM_JOINTS
 from spo_des.core.kernel import call_at, tick_time_us
 from spo_des.core.messages import Chunk, Request
 from spo_des.core.trace import TickTrace
-from spo_des.models.protocols import FloatArray
+from spo_des.models.protocols import FloatArray, SimSnapshot
 from spo_des.network.path import Element, Unwired
 from spo_des.sim.cache import EdgeCache
 from spo_des.sim.detection import DetectionLog
@@ -232,6 +232,7 @@ class EdgeNode:
         rest: object | None = None,
         hold_watch: Verifier | None = None,
         rest_anchor_after: int = 0,
+        snapshot: Callable[[], SimSnapshot] | None = None,
     ) -> None:
         self.env = env
         self.world = world
@@ -254,6 +255,9 @@ class EdgeNode:
         #: After this many refuted rests in a row the next chunk starts where the robot
         #: rests (the rest anchor, §3.11); 0: never.
         self.rest_anchor_after = rest_anchor_after
+        #: ``model.sync: exact``: the world's complete simulator state, sent with every
+        #: request that asks for a rollout (design.md §4.10); None: observation sync.
+        self.snapshot = snapshot
         self._refuted = 0  # refuted rests since the last executed action
         #: Replays each push's window with and without it (``robot.counterfactual``
         #: ``PushReplay``, set by the assembly), for what the push moved (design.md §5.6);
@@ -295,6 +299,8 @@ class EdgeNode:
         anchored = self._anchored(checks_rest, decision)
         request = self.desk.request(decision, observation, now, at_rest=anchored)
         if request is not None:
+            if self.snapshot is not None and request.rollout:
+                request.sync = self.snapshot()
             self.out.put(request)
         self._act(decision, observation, now)
         self._record(decision, now, delivered)

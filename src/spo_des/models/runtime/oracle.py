@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from spo_des.models.protocols import FloatArray
+from spo_des.models.protocols import FloatArray, SimSnapshot
 from spo_des.robot import NO_MISMATCH, Dynamics, Task, World
+from spo_des.robot.world import WorldSnapshot
 
 
 class ExpertPolicy:
@@ -67,6 +68,15 @@ class OracleWorldModel:
             self.world.step()
             out[i] = self.world.state()
         return out
+
+    def sync(self, snapshot: SimSnapshot) -> FloatArray:
+        """Exact sync (design.md §4.10): the replica becomes the edge's world at the
+        observation's tick, contacts and warm start included, with its own nominal
+        dynamics; the rollout then steps on from there. Returns the true state."""
+        if not isinstance(snapshot, WorldSnapshot):
+            raise TypeError(f"the oracle syncs from a WorldSnapshot, not {type(snapshot).__name__}")
+        self.world.restore(snapshot)
+        return snapshot.state.copy()
 
     def begin_episode(self) -> None:
         """A replica as freshly built, so a prediction never depends on the episodes
