@@ -19,8 +19,7 @@ from spo_des.models.protocols import FloatArray, Policy, WorldModel
 from spo_des.robot import Task, World
 from spo_des.sim.cloud import rollout
 from spo_des.sim.drift import Drift
-
-HoldAction = Callable[[FloatArray], FloatArray]
+from spo_des.sim.safe_stop import HoldAction
 
 
 @dataclass(frozen=True)

@@ -183,7 +183,7 @@ def _one_chunk(
     """Request a chunk from the current observation, execute it, and return its residuals."""
     observation = edge.observe(world.state())
     request = Request(0, 0, observation, horizon, False, True)
-    states, actions = rollout(policy, model, _no_hold, request, predict_last=False)
+    states, actions = rollout(policy, model, _NoHold(), request, predict_last=False)
     residuals = []
     for k in range(horizon):
         if k > 0:
@@ -193,8 +193,14 @@ def _one_chunk(
     return np.asarray(residuals)
 
 
-def _no_hold(state: FloatArray) -> FloatArray:
-    raise AssertionError("a nominal calibration chunk never starts from a hold")
+class _NoHold:
+    """The hold of a nominal calibration chunk, which never starts from one."""
+
+    def __call__(self, state: FloatArray) -> FloatArray:
+        raise AssertionError("a nominal calibration chunk never starts from a hold")
+
+    def settled(self, state: FloatArray) -> bool:
+        raise AssertionError("a nominal calibration chunk never starts from a hold")
 
 
 def residual_weights(
