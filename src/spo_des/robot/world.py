@@ -97,6 +97,7 @@ def _changes_world(method: Callable[..., R]) -> Callable[..., R]:
     @functools.wraps(method)
     def wrapper(self: World, *args: Any, **kwargs: Any) -> R:
         self._state = None
+        self._peak_n = self._evaluation = None
         self._pristine = False
         self._settled = False  # only ``step`` leaves the world as a tick left it
         try:
@@ -164,6 +165,9 @@ class World:
         self._anchor: list[float] | None = None  # where a position hold holds the arm
         self._settled = False  # the last change to the world was a ``step``
         self._state: FloatArray | None = None
+        # What is read off the world and kept until it changes (a quiescent hold does not)
+        self._peak_n: float | None = None
+        self._evaluation: tuple[bool, int] | None = None
         task = self.task
         task.build_scene(self)
         self._comp = task.components()
@@ -527,6 +531,11 @@ class World:
         scene's, but its contacts with the table or other objects are. The edge samples
         it after every step, so a peak inside a tick's earlier substeps is not seen.
         """
+        if self._peak_n is None:
+            self._peak_n = self._read_peak_contact_force_n()
+        return self._peak_n
+
+    def _read_peak_contact_force_n(self) -> float:
         cid = self.client
         held = {
             point[2]
@@ -568,7 +577,9 @@ class World:
 
     def evaluate(self) -> tuple[bool, int]:
         """(success, sub-goals done) on the true state."""
-        return self.task.evaluate(self.state())
+        if self._evaluation is None:
+            self._evaluation = self.task.evaluate(self.state())
+        return self._evaluation
 
     def close(self) -> None:
         """Disconnect the PyBullet client (idempotent)."""
