@@ -27,6 +27,10 @@ network:
 
 model:
   kind: oracle         # the expert as policy and a PyBullet replica as world model
+  # The paper's oracle is a perfect predictor: the replica starts each request from the
+  # edge world's complete simulator state (contacts and warm start included), so every
+  # divergence the tube finds is execution drift (design.md §4.10).
+  sync: exact
 
 edge:
   # The paper's tube radius. Our W whitens each component by its spread over expert

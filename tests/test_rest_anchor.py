@@ -10,9 +10,11 @@ from spo_des.scenario import load_scenario
 from spo_des.study.episode import EpisodeKey, run_episode
 from spo_des.study.run import Calibrator
 
-#: paper_oracle's stack_blocks, no drift, the residual tube: replicate 0 carries the
-#: block to a state where the replica's first step from every observation spins the
-#: block (design.md §3.11), so that without the anchor each chunk's first entry misses.
+#: paper_oracle's stack_blocks, no drift, the residual tube: replicate 0 once carried the
+#: block to a state where the replica's first step from every observation spun the block
+#: (a livelock: every chunk's first entry missed, design.md §3.11). The replica now starts
+#: from no stale contact and the hold holds position (issue 24), so the oracle needs no
+#: anchor there; the anchor stays for learned models, whose first step is their own error.
 STACK_NOMINAL = [
     "sweep=null",
     "task=stack_blocks",
@@ -38,17 +40,16 @@ def episodes() -> dict[bool, dict]:
     return {after > 0: _episode(after, calibrator) for after in (0, 1)}
 
 
-def test_without_the_anchor_the_first_entry_misses_at_one_state_for_ever(episodes) -> None:
+def test_without_the_anchor_the_former_livelock_succeeds_and_its_checks_pass(episodes) -> None:
     off = episodes[False]
-    assert not off["success"] and off["end_reason"] == "time_limit"
-    assert off["misses"] > 5 * off["requests"] / 10  # most chunks miss (a livelock)
+    assert off["success"] and off["end_reason"] == "success"
+    assert off["hits"] / (off["hits"] + off["misses"]) >= 0.99  # was a miss at most checks
 
 
 def test_with_the_anchor_the_same_episode_succeeds_and_its_checks_pass(episodes) -> None:
-    on, off = episodes[True], episodes[False]
+    on = episodes[True]
     assert on["success"]
-    assert on["hits"] / (on["hits"] + on["misses"]) > 0.9
-    assert on["misses"] * 5 < off["misses"]
+    assert on["hits"] / (on["hits"] + on["misses"]) >= 0.99
     assert np.isfinite(on["e_max"])
 
 
