@@ -8,10 +8,13 @@ from helpers import ROOT
 from spo_des.scenario import load_scenario
 from spo_des.study.run import run_scenario
 
+#: Tight, so that misses and flushes really happen (since the replica starts from no stale
+#: contact and the hold holds position, handover's first 80 steps stay within 0.5).
+EPSILON = 0.2
 OVERRIDES = [
     "control.max_steps=80",
     "replicates=2",
-    "edge.epsilon_base=0.5",  # tight, so that misses and flushes really happen
+    f"edge.epsilon_base={EPSILON}",
     "strategies={blocking: {}, t1sc: {}, nftc: {k: 10}, spo: {k_min: 2, k_max: 6, beta: 1}, "
     "open_loop_chunk: {k: 8}}",
     # frequent short handovers so that outages fall inside these short episodes
@@ -63,11 +66,11 @@ def test_horizon_stays_within_bounds(run_dir):
 def test_no_verified_action_runs_outside_the_tube(run_dir):
     episodes, ticks = _frames(run_dir)
     verified = ticks[ticks.strategy.isin(["t1sc", "nftc", "spo"]) & ticks.executed]
-    assert (verified.e_t <= 0.5).all()
+    assert (verified.e_t <= EPSILON).all()
     assert episodes[episodes.strategy.isin(["t1sc", "nftc", "spo"])].misses.sum() > 0
     # the unverified strategies do run actions outside it: the tube had work to do
     unverified = ticks[ticks.strategy.isin(["open_loop_chunk"]) & ticks.executed]
-    assert (unverified.e_t > 0.5).any()
+    assert (unverified.e_t > EPSILON).any()
 
 
 def test_actions_are_never_older_than_the_fastest_round_trip(run_dir):
