@@ -147,3 +147,27 @@ def test_hold_start_fields_are_checked(calibration, match):
     with pytest.raises(ScenarioError, match=match):
         parse_scenario(_document({"kind": "residual", **calibration}), source="<test>",
                        base_dir=ROOT)  # fmt: skip
+
+
+def test_a_position_whose_hold_checks_were_all_exact_keeps_the_nominal_row():
+    """The oracle's replica starts a rollout from the edge's own held state, so the first
+    check after a hold can have e = 0 in every calibration chunk: its ε_k is 0 and its row
+    is the nominal W (the cap), never NaN."""
+    from spo_des.models.calibration.residual import ResidualCalibration
+
+    rng = np.random.default_rng(0)
+    residuals = rng.normal(size=(40, 3, 4))
+    hold_residuals = rng.normal(size=(20, 2, 4))
+    hold_residuals[:, 0] = 0.0  # position 0 after a hold: exactly predicted
+    variance = residuals.reshape(-1, 4).var(axis=0)
+    hold_variance = np.maximum(hold_residuals.var(axis=0), 1e-6)
+    tube = ResidualCalibration(
+        residuals=residuals, variance=variance, floor=1e-6, weights=1.0 / variance,
+        hold_residuals=hold_residuals, hold_variance=hold_variance,
+        hold_weights=1.0 / hold_variance,
+    )  # fmt: skip
+    for rule in ("conformal", "chi2"):
+        rows = tube.hold_rows(rule, 0.05)
+        assert np.isfinite(rows).all()
+        np.testing.assert_array_equal(rows[0], tube.weights)
+        assert np.all(rows[1] <= tube.weights)

@@ -107,8 +107,14 @@ class ResidualCalibration:
         ``W``: a check after a hold is never held to a tighter tube (design.md §3.10)."""
         if self.hold_weights is None:
             return None
-        scale = (self.epsilon(rule, alpha) / self.hold_epsilons(rule, alpha)) ** 2
-        return np.asarray(np.minimum(self.hold_weights * scale[:, None], self.weights))
+        hold_epsilons = self.hold_epsilons(rule, alpha)
+        # A position whose checks after a hold all had e = 0 (the oracle's replica starts
+        # its rollout from the edge's own held state) has ε_k = 0: no scale is too large
+        # there, and its row is the cap, the nominal W.
+        exact = hold_epsilons <= 0.0
+        scale = (self.epsilon(rule, alpha) / np.where(exact, 1.0, hold_epsilons)) ** 2
+        rows = np.minimum(self.hold_weights * scale[:, None], self.weights)
+        return np.asarray(np.where(exact[:, None], self.weights, rows))
 
 
 def auto_epsilon(alpha: float, components: float) -> float:
