@@ -4,7 +4,9 @@
 # link is good most of the time but drops out for tens of milliseconds every few
 # seconds (handovers) and, rarely, for seconds (radio-link failures)?
 # Field reference: docs/scenarios.md. Defaults not repeated here: 50 Hz control,
-# 5 physics substeps, 600 executed steps, 120 s time limit, oracle models.
+# 5 physics substeps, 600 executed steps, 120 s time limit, oracle models whose replica
+# starts each request from the observation (model.sync: observation, what a deployed
+# real-to-sim model can do; design.md §4.10 says why this scenario keeps it).
 name: handover
 description: >
   5G link to a regional cloud (RTT ~60 ms with correlated jitter) with Poisson
