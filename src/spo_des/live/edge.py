@@ -212,7 +212,9 @@ def run_live_episode(
     world = resources.edge_world(scenario)
     world.make_fresh()
     world.reset(streams["task_init"])
-    hold = make_safe_stop(task, scenario.edge, 1.0 / scenario.control.rate_hz)
+    hold = make_safe_stop(
+        task, scenario.edge, 1.0 / scenario.control.rate_hz, scenario.control.quiescence
+    )
     shape = task.d_a, strategy_bounds(scenario.strategy(key.strategy))
     connection = Connection(address, keys=keys)
     try:

@@ -93,7 +93,7 @@ def scenario_bounds(scenario: Scenario) -> dict[int, PointBounds]:
         at = point.scenario
         task = make_task(at.task)
         strategies = {spec.label: strategy_bounds(spec) for spec in at.strategies}
-        hold = make_safe_stop(task, at.edge, 1.0 / at.control.rate_hz)
+        hold = make_safe_stop(task, at.edge, 1.0 / at.control.rate_hz, at.control.quiescence)
         fastest = np.full(N_ARM_JOINTS, MAX_JOINT_SPEED_RAD_S)
         jerk_limited = hold.mode != "zero_velocity"
         bounds[point.index] = PointBounds(

@@ -120,7 +120,9 @@ class Slot(threading.Thread):
         warmed: set[tuple[int, int]] = set()
         for index, point in self.server.points.items():
             task = resources.task(point.task)
-            hold = make_safe_stop(task, point.edge, 1.0 / point.control.rate_hz)
+            hold = make_safe_stop(
+                task, point.edge, 1.0 / point.control.rate_hz, point.control.quiescence
+            )
             policy, world_model = resources.models(point)
             self.models[index] = policy, world_model, hold
             if (id(policy), id(world_model)) not in warmed:

@@ -144,3 +144,29 @@ class World(Protocol):
     def peak_contact_force_n(self) -> float:
         """The largest contact force (N) of the last step."""
         ...
+
+
+class SimSnapshot(Protocol):
+    """A world's complete simulator state at one tick (``World.snapshot``): the simulator's
+    privileged channel for ``model.sync: exact`` (design.md §4.10), never on the wire."""
+
+    @property
+    def state(self) -> FloatArray:
+        """The true state vector at that tick."""
+        ...
+
+
+@runtime_checkable
+class Snapshotting(Protocol):
+    """A world that can give its complete simulator state (``robot.World`` can)."""
+
+    def snapshot(self) -> SimSnapshot: ...
+
+
+@runtime_checkable
+class SyncedWorldModel(WorldModel, Protocol):
+    """A world model that can start a rollout from the edge's own simulator state."""
+
+    def sync(self, snapshot: SimSnapshot) -> FloatArray:
+        """Become the world of ``snapshot``; its true state vector is returned."""
+        ...

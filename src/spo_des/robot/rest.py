@@ -1,21 +1,21 @@
 """When a held world is at rest, so that a tick may carry its state over unstepped.
 
-A Panda held by its velocity motors is never exactly still: the motors are solved
-as soft constraints against gravity, and the arm creeps at about 3e-4 to 3e-3 rad/s
-for as long as a hold lasts, carrying a grasped object with it. Resting objects on
-the table settle to 1e-9 m/s and below. The defaults (``spo_des.core.constants``) sit just
-above that creep, so a hold that has stopped the arm counts as at rest; a scenario
-that wants the creep simulated leaves ``control.quiescence.skip_holds`` off
-(design.md §4.9).
+A held Panda holds position (design.md §3.7): after the first held tick its joints
+move by about 1e-11 rad a tick. Resting objects on the table settle to micrometres; the
+groceries' cans keep turning at about 5e-4 rad/s in Bullet's rolling friction. The
+defaults (``spo_des.core.constants``), measured when the hold was a velocity motor's
+that let the arm creep at 3e-4 to 3e-3 rad/s, sit well above both (design.md §4.9).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+
+import numpy as np
 
 from spo_des.models.protocols import RestThresholds
 
-__all__ = ["RestThresholds", "at_rest"]
+__all__ = ["RestThresholds", "Stillness", "at_rest"]
 
 
 def _below(values: Sequence[float], limit: float) -> bool:
@@ -43,3 +43,20 @@ def at_rest(
         if not (_below(velocity[:3], rest.linear_m_s) and _below(velocity[3:], rest.angular_rad_s)):
             return False
     return True
+
+
+class Stillness:
+    """Whether a state vector of a task is at rest: ``at_rest`` on its own slices.
+
+    ``components`` is the task's layout (``Task.components``); its movable objects are
+    those with a ``NAME.vel`` component.
+    """
+
+    def __init__(self, components: Mapping[str, slice], rest: RestThresholds) -> None:
+        self.joint_vel = components["joint_vel"]
+        self.finger_vel = components["finger_vel"]
+        self.body_vels = tuple(part for name, part in components.items() if name.endswith(".vel"))
+        self.rest = rest
+
+    def __call__(self, state: np.ndarray) -> bool:
+        return at_rest(state.tolist(), self.joint_vel, self.finger_vel, self.body_vels, self.rest)

@@ -9,6 +9,9 @@ motors) is a PyBullet motor, so it is solved in every substep of every step.
 from __future__ import annotations
 
 import functools
+import itertools
+import os
+import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, TypeVar
@@ -41,6 +44,35 @@ class Dynamics:
 NO_MISMATCH = Dynamics()
 
 
+@dataclass(frozen=True)
+class WorldSnapshot:
+    """A world's complete simulator state at one tick (design.md §4.10).
+
+    ``bullet`` is Bullet's own serialisation of the client (``saveBullet``): every body's
+    and joint's position and velocity and the contact manifolds with their impulses. The
+    rest is what the world keeps beside Bullet: the motors' commands, the hold's anchor.
+    A snapshot does not carry dynamics: a world restored from it keeps its own mass and
+    friction.
+    """
+
+    state: FloatArray  # the true state vector at that tick
+    bullet: bytes
+    gripper_cmd: float
+    commanded: tuple[list[float], float] | None
+    anchor: list[float] | None
+
+
+#: Names for the files a snapshot passes through: PyBullet reads a .bullet file by name,
+#: and never twice the same name (with file caching off, a name is read afresh anyway).
+_SNAPSHOT_NAMES = itertools.count()
+
+
+def _bullet_file() -> str:
+    return os.path.join(
+        tempfile.gettempdir(), f"spo-des-{os.getpid()}-{next(_SNAPSHOT_NAMES)}.bullet"
+    )
+
+
 def hold_action(task: Task, state: FloatArray) -> FloatArray:
     """The ``zero_velocity`` SafeStop: arm still, gripper keeps its commanded state."""
     gripper = state[task.components()["gripper_cmd"]]
@@ -65,6 +97,7 @@ def _changes_world(method: Callable[..., R]) -> Callable[..., R]:
     @functools.wraps(method)
     def wrapper(self: World, *args: Any, **kwargs: Any) -> R:
         self._state = None
+        self._peak_n = self._evaluation = None
         self._pristine = False
         self._settled = False  # only ``step`` leaves the world as a tick left it
         try:
@@ -112,7 +145,11 @@ class World:
         pb.setAdditionalSearchPath(data_path(), physicsClientId=cid)
         pb.setGravity(0.0, 0.0, -GRAVITY_M_S2, physicsClientId=cid)
         pb.setTimeStep(self._control_dt_s / self.physics_substeps, physicsClientId=cid)
-        pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=cid)
+        # File caching off: a snapshot's file is read afresh each time, never by name
+        # from a cache that would return the first snapshot ever read under it.
+        pb.setPhysicsEngineParameter(
+            deterministicOverlappingPairs=1, enableFileCaching=0, physicsClientId=cid
+        )
         # A world that is never drawn skips the URDFs' visual meshes: the Panda then
         # loads in about a fifth of the time, and physics never reads them.
         flags = 0 if self.visual else pb.URDF_IGNORE_VISUAL_SHAPES
@@ -125,8 +162,12 @@ class World:
         self.gripper_cmd = panda.GRIPPER_OPEN
         self._finger_target: float | None = None  # what the finger motors were last given
         self._commanded: tuple[list[float], float] | None = None  # the arm and gripper command
+        self._anchor: list[float] | None = None  # where a position hold holds the arm
         self._settled = False  # the last change to the world was a ``step``
         self._state: FloatArray | None = None
+        # What is read off the world and kept until it changes (a quiescent hold does not)
+        self._peak_n: float | None = None
+        self._evaluation: tuple[bool, int] | None = None
         task = self.task
         task.build_scene(self)
         self._comp = task.components()
@@ -218,6 +259,7 @@ class World:
         pb.restoreState(self._clean, physicsClientId=self.client)
         self._finger_target = None
         self._commanded = None
+        self._anchor = None
 
     def _restore_clean(self) -> None:
         """Back to the clean snapshot, with no contact manifold of a task object left.
@@ -228,11 +270,14 @@ class World:
         reused world would start an episode differently from a fresh one.
         Re-registering each task body with the broadphase (what
         setCollisionFilterGroupMask does; PyBullet's default filters) drops its pairs.
-        ``set_state`` keeps them: a replica queried along the edge's own trajectory
-        then carries the same contact history as the edge and predicts it exactly.
+        ``set_state`` drops them too (design.md §4.3).
         """
-        cid = self.client
         self._restore_snapshot()
+        self._drop_pairs()
+
+    def _drop_pairs(self) -> None:
+        """Forget every contact pair of a task body (re-registered with the broadphase)."""
+        cid = self.client
         for name, body in self.objects.items():
             group, mask = (1, -1) if name in self._movable else (2, -3)
             pb.setCollisionFilterGroupMask(body, -1, group, mask, physicsClientId=cid)
@@ -288,13 +333,18 @@ class World:
         """Set every body from ``state``; the end-effector pose follows from the joints.
 
         The motor command becomes the hold action of ``state``, so a ``step`` without
-        an ``apply`` is also a pure function of the state.
+        an ``apply`` is also a pure function of the state. So are the contacts: every
+        pair of a task body starts with no contact history (``_restore_clean``). A world
+        set this way keeps none of what it simulated before, whatever it was asked last:
+        a replica whose compound shapes kept the contact points of an earlier query
+        pressed a held block with forces of a grasp long gone, and spun it at 0.18 rad/s
+        in one tick (design.md §4.3).
         """
         c = self._comp
         cid = self.client
         # PyBullet reads a list of floats several times faster than a numpy array.
         values = state.tolist()
-        self._restore_snapshot()
+        self._restore_clean()
         q = values[c["joint_pos"]] + values[c["fingers"]]
         dq = values[c["joint_vel"]] + values[c["finger_vel"]]
         self._reset_joints(q, dq)
@@ -305,6 +355,62 @@ class World:
                 vel = values[vel_slice]
                 pb.resetBaseVelocity(body, vel[:3], vel[3:], physicsClientId=cid)
         self._command([0.0] * N_ARM_JOINTS, values[c["gripper_cmd"].start])  # hold_action
+
+    def snapshot(self) -> WorldSnapshot:
+        """This world's complete simulator state now (design.md §4.10)."""
+        path = _bullet_file()
+        try:
+            pb.saveBullet(path, physicsClientId=self.client)
+            with open(path, "rb") as file:
+                bullet = file.read()
+        finally:
+            if os.path.exists(path):
+                os.remove(path)
+        anchor = None if self._anchor is None else list(self._anchor)
+        return WorldSnapshot(self.state(), bullet, self.gripper_cmd, self._commanded, anchor)
+
+    @_changes_world
+    def _restore_bullet(self, bullet: bytes) -> None:
+        path = _bullet_file()
+        try:
+            with open(path, "wb") as file:
+                file.write(bullet)
+            pb.restoreState(fileName=path, physicsClientId=self.client)
+        finally:
+            os.remove(path)
+
+    def restore(self, snapshot: WorldSnapshot) -> None:
+        """Become the world ``snapshot`` was taken of, with this world's own dynamics.
+
+        Bodies, joints, contacts and their impulses come from Bullet's serialisation, the
+        motor commands and the hold's anchor from the snapshot; the finger motors are
+        given their target again on the next command. The world then continues from the
+        snapshot's state as its own last step had left it (``continues_from``).
+
+        Bullet puts each saved contact manifold back into the pair of this world whose
+        bodies have the same broadphase ids, so the two worlds must have registered their
+        bodies alike: both built the same scene and dropped its pairs once, at the
+        episode's start, and this one has not been ``set_state`` since (which drops them
+        again, under new ids). A compound shape's children share one pair of ids, so
+        Bullet gives them all one saved manifold: on the ring and the cans the restored
+        world is close, not exact (design.md §4.10).
+        """
+        self._restore_bullet(snapshot.bullet)
+        self._finger_target = None
+        self.gripper_cmd = snapshot.gripper_cmd
+        self._commanded = snapshot.commanded
+        self._anchor = None if snapshot.anchor is None else list(snapshot.anchor)
+        self._state = snapshot.state.copy()
+        self._settled = True
+
+    def continues_from(self, state: FloatArray) -> bool:
+        """Whether the world is exactly at ``state`` as its own last ``step`` left it.
+
+        Then a model may step on from here instead of setting ``state`` again: the
+        contacts, the solver's warm start and the motors are the simulation's own, as
+        they would be in the real world one tick on (design.md §4.3).
+        """
+        return self._settled and self._state is not None and np.array_equal(self._state, state)
 
     def _reset_joints(self, q: Sequence[float], dq: Sequence[float]) -> None:
         """Every joint of ``panda.ALL_JOINTS`` to its position and velocity.
@@ -323,16 +429,24 @@ class World:
         self._command(*_servo_command(action))
 
     def _command(self, velocities: list[float], gripper: float) -> None:
-        """Arm joint velocities (already within the limits) and the gripper's sign."""
+        """Arm joint velocities (already within the limits) and the gripper's sign.
+
+        All-zero velocities are a hold: the arm is held by position at the pose where
+        the hold began (``_hold``); any other command ends the hold.
+        """
         cid = self.client
-        pb.setJointMotorControlArray(
-            self.robot,
-            panda.ARM_JOINTS,
-            pb.VELOCITY_CONTROL,
-            targetVelocities=velocities,
-            forces=panda.ARM_FORCE_LIMIT,
-            physicsClientId=cid,
-        )
+        if any(velocities):
+            self._anchor = None
+            pb.setJointMotorControlArray(
+                self.robot,
+                panda.ARM_JOINTS,
+                pb.VELOCITY_CONTROL,
+                targetVelocities=velocities,
+                forces=panda.ARM_FORCE_LIMIT,
+                physicsClientId=cid,
+            )
+        else:
+            self._hold()
         self.gripper_cmd = panda.GRIPPER_OPEN if gripper > 0 else panda.GRIPPER_CLOSED
         self._commanded = (velocities, self.gripper_cmd)
         target = panda.FINGER_OPEN_M if self.gripper_cmd > 0 else panda.FINGER_CLOSED_M
@@ -349,6 +463,30 @@ class World:
                 maxVelocity=panda.FINGER_VEL_LIMIT,
                 physicsClientId=cid,
             )
+
+    def _hold(self) -> None:
+        """Hold the arm joints at the pose where the hold began (design.md §3.7).
+
+        A real arm told to hold keeps its pose against gravity; PyBullet's velocity
+        motors, solved as soft constraints, let it creep without end. The first held
+        command takes the joints' positions as the target; later ones keep it, so the
+        arm comes back to it after an overshoot or a push.
+        """
+        cid = self.client
+        if self._anchor is None:
+            joints = pb.getJointStates(self.robot, panda.ARM_JOINTS, physicsClientId=cid)
+            self._anchor = [joint[0] for joint in joints]
+        pb.setJointMotorControlArray(
+            self.robot,
+            panda.ARM_JOINTS,
+            pb.POSITION_CONTROL,
+            targetPositions=self._anchor,
+            targetVelocities=[0.0] * N_ARM_JOINTS,
+            forces=panda.ARM_FORCE_LIMIT,
+            positionGains=[panda.HOLD_POSITION_GAIN] * N_ARM_JOINTS,
+            velocityGains=[panda.HOLD_VELOCITY_GAIN] * N_ARM_JOINTS,
+            physicsClientId=cid,
+        )
 
     def _set_robot(self, q: FloatArray, dq: FloatArray, gripper_cmd: float) -> None:
         """Arm at ``q``/``dq``, fingers at the gripper command's target, servo holding."""
@@ -393,6 +531,11 @@ class World:
         scene's, but its contacts with the table or other objects are. The edge samples
         it after every step, so a peak inside a tick's earlier substeps is not seen.
         """
+        if self._peak_n is None:
+            self._peak_n = self._read_peak_contact_force_n()
+        return self._peak_n
+
+    def _read_peak_contact_force_n(self) -> float:
         cid = self.client
         held = {
             point[2]
@@ -434,7 +577,9 @@ class World:
 
     def evaluate(self) -> tuple[bool, int]:
         """(success, sub-goals done) on the true state."""
-        return self.task.evaluate(self.state())
+        if self._evaluation is None:
+            self._evaluation = self.task.evaluate(self.state())
+        return self._evaluation
 
     def close(self) -> None:
         """Disconnect the PyBullet client (idempotent)."""

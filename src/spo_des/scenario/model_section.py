@@ -14,6 +14,9 @@ from spo_des.schema.files import special_problem
 from spo_des.schema.settings import internal, read_field, setting
 
 MODEL_KINDS = ("oracle", "learned", "python")
+#: How the oracle's replica starts a request (design.md §4.10): from the observation's
+#: state vector, or from the edge world's complete simulator state.
+SYNC_MODES = ("observation", "exact")
 #: How the degraded oracle's error grows along a chunk
 #: (``src/spo_des/models/runtime/prediction_noise.py``).
 NOISE_GROWTHS = ("random_walk", "constant")
@@ -128,6 +131,15 @@ class ModelConfig:
         "`kind: oracle` only (any other kind is a field error): the degraded oracle "
         "(design.md §4.8); `null` → no noise",
     )
+    sync: str = setting(
+        "observation",
+        "`kind: oracle` only: how the replica starts a request. `observation`: from the "
+        "observation's state vector, with no contact history (a real-to-sim model fed by "
+        "sensors); `exact`: from the edge world's complete simulator state at that tick, "
+        "contacts and solver warm start included (the paper's perfect predictor; DES only, "
+        "live mode refuses it; design.md §4.10)",
+        choices=SYNC_MODES,
+    )
     #: Where ``factory`` was written (file, line), for errors found when it is called.
     factory_at: tuple[str, int | None] | None = internal(None)
 
@@ -163,8 +175,15 @@ def parse_model(fields: Fields, base_dir: Path) -> ModelConfig:
             raise FieldError(fields.child("checkpoint"), problem)
         checkpoint = str(path)
     noise = _parse_prediction_noise(fields, kind)
+    sync = read_field(ModelConfig, fields, "sync")
+    if sync == "exact" and kind != "oracle":
+        raise FieldError(
+            fields.child("sync"),
+            "only the oracle's replica can start from the edge's simulator state; "
+            f"got kind {kind!r}",
+        )
     fields.finish()
-    return ModelConfig(kind, checkpoint, train, factory, noise)
+    return ModelConfig(kind, checkpoint, train, factory, noise, sync=sync)
 
 
 def _parse_prediction_noise(fields: Fields, kind: str) -> PredictionNoiseConfig | None:

@@ -27,7 +27,7 @@ from spo_des.core.seeding import COMPONENTS, episode_streams, generator
 from spo_des.core.service_profile import ServiceProfile, read_profile
 from spo_des.core.trace import TickTrace
 from spo_des.core.units import ms_to_us, s_to_us
-from spo_des.models.protocols import FloatArray, World
+from spo_des.models.protocols import FloatArray, SimSnapshot, Snapshotting, World
 from spo_des.models.runtime.prediction_noise import PredictionNoise
 from spo_des.network import OutageSchedule, build_link
 from spo_des.network.link import Link
@@ -294,6 +294,7 @@ def _build_robot(
         watch=_hold_watch(edge_cfg, tube, task),
         anchor=RestAnchor(edge_cfg.anchor_after, cache) if edge_cfg.anchor_after > 0 else None,
         clock=parts.clock,
+        snapshot=_snapshot(scenario, world),
     )
     return RobotRun(
         robot, edge, desk, state, cache, counters, accounting, trace, outages, links, tube.epsilon
@@ -312,6 +313,16 @@ def _links(scenario: Scenario, streams: Streams, outages: OutageSchedule) -> dic
         )
         for direction in ("uplink", "downlink")
     }
+
+
+def _snapshot(scenario: Scenario, world: World) -> Callable[[], SimSnapshot] | None:
+    """``model.sync: exact``: what the edge sends the replica with each rollout's request
+    (design.md §4.10); None under observation sync."""
+    if scenario.model.sync != "exact":
+        return None
+    if not isinstance(world, Snapshotting):
+        raise TypeError(f"model.sync exact needs a world with snapshot(); got {type(world)}")
+    return world.snapshot
 
 
 def _hold_watch(edge_cfg: Any, tube: Tube, task: Task) -> HoldWatch | None:

@@ -18,7 +18,7 @@ from spo_des.core.constants import N_ARM_JOINTS
 from spo_des.core.kernel import call_at, tick_time_us
 from spo_des.core.messages import Chunk
 from spo_des.core.trace import TickTrace
-from spo_des.models.protocols import FloatArray, RestThresholds, World
+from spo_des.models.protocols import FloatArray, RestThresholds, SimSnapshot, World
 from spo_des.network.path import Element, Unwired
 from spo_des.sim.detection import DetectionLog
 from spo_des.sim.deviation import BodyPositions, DeviationLog
@@ -91,6 +91,7 @@ class EdgeNode:
         watch: HoldWatch | None = None,
         anchor: RestAnchor | None = None,
         clock: Callable[[], int] | None = None,
+        snapshot: Callable[[], SimSnapshot] | None = None,
     ) -> None:
         self.env = env
         self.world = world
@@ -109,6 +110,9 @@ class EdgeNode:
         self.watch = watch
         self.anchor = anchor
         self.clock = clock
+        #: ``model.sync: exact``: the world's complete simulator state, sent with every
+        #: request that asks for a rollout (design.md §4.10); None: observation sync.
+        self.snapshot = snapshot
         self._rest_holds = 0  # consecutive held ticks that commanded the arm to rest
         self.done = simpy.Event(env)
         self._joint_vel = world.task.components()["joint_vel"]
@@ -142,6 +146,8 @@ class EdgeNode:
         anchored = anchor is not None and anchor.anchored(checks_rest, decision)
         request = self.desk.request(decision, observation, now, at_rest=anchored)
         if request is not None:
+            if self.snapshot is not None and request.rollout:
+                request.sync = self.snapshot()
             self.out.put(request)
         self._act(decision, observation, now)
         self._record(decision, now, delivered)

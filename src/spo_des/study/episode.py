@@ -76,7 +76,9 @@ def run_episode(
             world.make_fresh()  # no Bullet state carried over from an earlier episode
             world.reset(robot_stream["task_init"])
         begin_episode(world_model)
-        hold = make_safe_stop(task, scenario.edge, 1.0 / scenario.control.rate_hz)
+        hold = make_safe_stop(
+            task, scenario.edge, 1.0 / scenario.control.rate_hz, scenario.control.quiescence
+        )
         outcome = simulate(
             scenario, key, tube, streams, task, worlds, (policy, world_model), hold,
             push_replay=_push_replay(scenario, task, resources),

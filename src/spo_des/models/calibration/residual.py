@@ -113,8 +113,14 @@ class ResidualCalibration:
         ``W``: a check after a hold is never held to a tighter tube (design.md §3.10)."""
         if self.hold_weights is None:
             return None
-        scale = (self.epsilon(rule, alpha) / self.hold_epsilons(rule, alpha)) ** 2
-        return np.asarray(np.minimum(self.hold_weights * scale[:, None], self.weights))
+        hold_epsilons = self.hold_epsilons(rule, alpha)
+        # A position whose checks after a hold all had e = 0 (the oracle's replica starts
+        # its rollout from the edge's own held state) has ε_k = 0: no scale is too large
+        # there, and its row is the cap, the nominal W.
+        exact = hold_epsilons <= 0.0
+        scale = (self.epsilon(rule, alpha) / np.where(exact, 1.0, hold_epsilons)) ** 2
+        rows = np.minimum(self.hold_weights * scale[:, None], self.weights)
+        return np.asarray(np.where(exact[:, None], self.weights, rows))
 
 
 def auto_epsilon(alpha: float, components: float) -> float:
@@ -187,7 +193,7 @@ def _one_chunk(
     """Request a chunk from the current observation, execute it, and return its residuals."""
     observation = edge.observe(world.state())
     request = Request(0, 0, observation, horizon, False, True)
-    states, actions = rollout(policy, model, _no_hold, request, predict_last=False)
+    states, actions = rollout(policy, model, _NoHold(), request, predict_last=False)
     residuals = []
     for k in range(horizon):
         if k > 0:
@@ -197,8 +203,14 @@ def _one_chunk(
     return np.asarray(residuals)
 
 
-def _no_hold(state: FloatArray) -> FloatArray:
-    raise AssertionError("a nominal calibration chunk never starts from a hold")
+class _NoHold:
+    """The hold of a nominal calibration chunk, which never starts from one."""
+
+    def __call__(self, state: FloatArray) -> FloatArray:
+        raise AssertionError("a nominal calibration chunk never starts from a hold")
+
+    def settled(self, state: FloatArray) -> bool:
+        raise AssertionError("a nominal calibration chunk never starts from a hold")
 
 
 def residual_weights(
