@@ -20,7 +20,7 @@ from spo_des.cli import main
 from spo_des.live import protocol
 from spo_des.live.auth import EdgeKeys, is_local, load_edge_keys, load_server_keys, make_keys
 from spo_des.live.server import Server
-from spo_des.live.transport import Connection, ServerLost
+from spo_des.live.transport import Connection, ServerLost, check_server
 from spo_des.scenario import load_scenario
 from spo_des.tools.arguments import DEFAULT_BIND, parser
 
@@ -172,6 +172,8 @@ def test_a_server_with_keys_serves_listed_edges_and_refuses_the_rest_at_the_hand
                 assert "refused this edge's key" in _hello(address, stranger)
             assert "uses CURVE keys and this edge has none" in _hello(address, None)
             assert "failed: is it started with `--keys`" in _hello(address, other_server)
+            # `spo-des live --server --keys` checks the server as its edge will connect
+            check_server(address, load_edge_keys(keys / "ours" / "robot1"))
     finally:
         running.stop()
     logged = [r.getMessage() for r in caplog.records if "is not listed" in r.getMessage()]
