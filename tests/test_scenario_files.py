@@ -49,7 +49,7 @@ def test_resolved_is_plain_yaml(tmp_path: Path) -> None:
         "max_steps": 600,
         "time_limit_s": 120.0,
         "quiescence": {
-            "skip_holds": False,
+            "skip_holds": True,
             "joint_vel_rad_s": 0.005,
             "finger_vel_m_s": 0.001,
             "linear_m_s": 0.002,

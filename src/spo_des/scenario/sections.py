@@ -71,11 +71,14 @@ def _speed(default: float, doc: str) -> float:
 class QuiescenceConfig:
     """Held ticks of a world at rest carry its state over unstepped (design.md §4.9).
 
-    Off by default. The speeds are those below which the world counts as at rest.
+    On by default (docs/performance.md, "Rest and contact": the paired study). The speeds
+    are those below which the world counts as at rest.
     """
 
     skip_holds: bool = setting(
-        False, "a held tick of a world at rest is not stepped (design.md §4.9)"
+        True,
+        "a held tick of a world at rest is not stepped (design.md §4.9; `false` steps "
+        "every held tick, the same results within the paired study's intervals)",
     )
     joint_vel_rad_s: float = _speed(
         REST_JOINT_VEL_RAD_S, "at rest: every arm joint slower than this (rad/s)"
