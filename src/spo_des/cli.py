@@ -332,7 +332,7 @@ def _check_live(scenario: Scenario) -> None:
     _check_sync(scenario)
 
 
-def _check_sync(scenario: Any) -> None:
+def _check_sync(scenario: Scenario) -> None:
     """Exact sync is the simulator's privileged channel (design.md §4.10): a real edge
     sends its observation, never its simulator, so live mode refuses it."""
     from spo_des.scenario.errors import ScenarioError
