@@ -108,8 +108,11 @@ def _document(calibration=None, **extra):
 
 def test_a_spo_episode_verifies_a_chunk_after_a_hold_with_the_hold_rows():
     """spo requests every chunk from a hold: rows that no state can pass make every
-    check miss, while the same nominal weights alone let every check pass."""
-    scn = parse_scenario(_document(), source="<test>", base_dir=ROOT)
+    check miss, while the same nominal weights alone let every check pass. A 1 mm object
+    tracker keeps every observation off the prediction: a held world at rest is now
+    predicted exactly (issue 24), and e = 0 passes any weights."""
+    noisy = {"drift": {"sensor_noise": {"object_pos_m": 0.001}}}
+    scn = parse_scenario(_document(**noisy), source="<test>", base_dir=ROOT)
     d_s = make_task(TASK).d_s
     open_tube = np.full(d_s, 1e-12)
     closed_after_hold = TubeWeights(open_tube, np.full((5, d_s), 1e12))
