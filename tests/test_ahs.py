@@ -1,12 +1,13 @@
 """Adaptive Horizon Scaling under a scripted series of hits and misses."""
 
 import pytest
+from strategy_harness import ScriptedEdge, chunk
 
 from spo_des.strategies.ahs import AdaptiveHorizon
 
 
 def test_k_sequence_under_scripted_hits_and_misses():
-    ahs = AdaptiveHorizon(k_min=2, k_max=10, beta=1, epsilon_base=20.0)
+    ahs = AdaptiveHorizon(k_min=2, k_max=10, beta=1, epsilon_base=20.0, first_horizon="k_min")
     # None = the previous chunk ran out without a miss; a number = the miss error.
     script = [None, None, None, None, 50.0, None, None, 25.0, 100.0, None]
     ks = [ahs.next(error) for error in script]
@@ -16,9 +17,28 @@ def test_k_sequence_under_scripted_hits_and_misses():
 
 
 def test_k_saturates_at_k_max_and_beta_steps():
-    ahs = AdaptiveHorizon(k_min=2, k_max=10, beta=3, epsilon_base=20.0)
+    ahs = AdaptiveHorizon(k_min=2, k_max=10, beta=3, epsilon_base=20.0, first_horizon="k_min")
     ks = [ahs.next(None) for _ in range(6)]
     assert ks == [2, 5, 8, 10, 10, 10]
+
+
+def test_algorithm_1_as_printed_grows_k_before_the_first_rollout():
+    """K ← K_min, then the empty-cache step adds β before the first chunk: K_min + β, and
+    K_max after (K_max − K_min)/β chunks, as the paper says."""
+    ahs = AdaptiveHorizon(k_min=2, k_max=10, beta=1, epsilon_base=20.0)
+    ks = [ahs.next(None) for _ in range(9)]
+    assert ks == [3, 4, 5, 6, 7, 8, 9, 10, 10]
+    assert ks.index(10) + 1 == (10 - 2) // 1
+
+
+@pytest.mark.parametrize(("first_horizon", "first_k"), [("k_min_plus_beta", 3), ("k_min", 2)])
+def test_spo_first_request_asks_for_the_first_horizon(first_horizon, first_k):
+    params = {"k_min": 2, "k_max": 10, "beta": 1, "first_horizon": first_horizon}
+    edge = ScriptedEdge("spo", params)
+    edge.step()
+    edge.deliver(chunk(0, [1.0] * first_k))
+    edge.run(first_k + 1)  # the chunk runs out; the next request grows K by β
+    assert [d.request.horizon for _, d in edge.sent] == [first_k, first_k + 1]
 
 
 def test_small_miss_just_over_epsilon_keeps_most_of_k():

@@ -259,5 +259,5 @@ def test_spo_des_list_shows_every_kind_with_its_parameters():
     out = subprocess.run(
         [sys.executable, "-m", "spo_des.cli", "list"], capture_output=True, text=True, check=True
     ).stdout
-    assert "  spo                 k_min=2, k_max=10, beta=1\n" in out
+    assert "  spo                 k_min=2, k_max=10, beta=1, first_horizon=k_min_plus_beta\n" in out
     assert "  frozen_prefix_blend k=10, s=min(5, k), d=auto\n" in out

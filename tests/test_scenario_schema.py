@@ -57,11 +57,12 @@ def test_defaults_of_a_minimal_file(tmp_path: Path) -> None:
     assert scenario.outages.sources == ()
     assert scenario.events == ()
     assert (scenario.seed, scenario.replicates) == (0, 10)
+    spo = {"k_min": 2, "k_max": 10, "beta": 1, "first_horizon": "k_min_plus_beta"}
     assert [(s.label, s.kind, s.params) for s in scenario.strategies] == [
         ("blocking", "blocking", {}),
         ("t1sc", "t1sc", {}),
         ("nftc", "nftc", {"k": 10}),
-        ("spo", "spo", {"k_min": 2, "k_max": 10, "beta": 1}),
+        ("spo", "spo", spo),
         ("open_loop_chunk", "open_loop_chunk", {"k": 10}),
     ]
     assert scenario.report.baselines == ("blocking", "nftc")
@@ -80,7 +81,11 @@ def test_labelled_strategies_and_default_baselines() -> None:
         strategies={"spo_k20": {"strategy": "spo", "k_max": 20}, "nftc": {"k": 5}, "t1sc": None}
     )
     assert [(s.label, s.kind, s.params) for s in scenario.strategies] == [
-        ("spo_k20", "spo", {"k_min": 2, "k_max": 20, "beta": 1}),
+        (
+            "spo_k20",
+            "spo",
+            {"k_min": 2, "k_max": 20, "beta": 1, "first_horizon": "k_min_plus_beta"},
+        ),
         ("nftc", "nftc", {"k": 5}),
         ("t1sc", "t1sc", {}),
     ]
@@ -91,6 +96,7 @@ def test_labelled_strategies_and_default_baselines() -> None:
         "k_min": 2,
         "k_max": 20,
         "beta": 1,
+        "first_horizon": "k_min_plus_beta",
     }
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from spo_des.models.protocols import FloatArray
-from spo_des.strategies.ahs import AdaptiveHorizon
+from spo_des.strategies.ahs import FIRST_HORIZONS, AdaptiveHorizon
 from spo_des.strategies.base import Decision, EdgeView, RequestSpec, Strategy
 from spo_des.strategies.params import MAX_K, ParamError, param
 
@@ -86,11 +86,16 @@ class OpenLoopChunk(FixedChunk):
 
 @dataclass(frozen=True)
 class SPOParams:
-    """SPO's Adaptive Horizon Scaling bounds: K starts at k_min and grows by beta per hit."""
+    """SPO's Adaptive Horizon Scaling: K from k_min, grown by beta per request, cut on a miss."""
 
-    k_min: int = param(2, "smallest horizon; the first request's", min=1, max=MAX_K)
+    k_min: int = param(2, "smallest horizon", min=1, max=MAX_K)
     k_max: int = param(10, "largest horizon", min=1, max=MAX_K)
     beta: int = param(1, "horizon growth per request after a hit", min=1, max=MAX_K)
+    first_horizon: str = param(
+        "k_min_plus_beta",
+        "the first request's horizon: K_min + β (Algorithm 1 as printed) or K_min",
+        choices=FIRST_HORIZONS,
+    )
 
     def __post_init__(self) -> None:
         if self.k_max < self.k_min:
@@ -112,6 +117,7 @@ class SpeculativePolicyOrchestration(CachedStrategy):
             k_max=params.k_max,
             beta=params.beta,
             epsilon_base=view.verifier.epsilon_base,
+            first_horizon=params.first_horizon,
         )
         self._miss_error: float | None = None
 

@@ -73,6 +73,7 @@ class PipelinedSPO(Strategy):
             k_max=params.k_min if self.auto_k_max else int(params.k_max),
             beta=params.beta,
             epsilon_base=view.verifier.epsilon_base,
+            first_horizon="k_min",  # ours: its first request asks for K_min (design.md §3.6)
         )
         self.rtt = RoundTripEstimator()
         self.var_gain = params.rttvar_gain
