@@ -237,15 +237,16 @@ def test_entry_points_register_strategies_by_name(package: Path):
         resolve_strategy("ext_missing")
 
 
-def test_frozen_prefix_s_defaults_to_min_5_k_in_the_class_and_the_reader(tmp_path: Path):
-    assert FrozenPrefixParams().s == 5
-    assert FrozenPrefixParams(k=3).s == 3
+def test_frozen_prefix_s_defaults_to_half_of_k_in_the_class_and_the_reader(tmp_path: Path):
+    assert FrozenPrefixParams().s == 15
+    assert FrozenPrefixParams(k=3).s == 1
     path = tmp_path / "fp.yaml"
-    path.write_text("task: stack_blocks\nstrategies:\n  frozen_prefix_blend: {k: 3}\n")
+    path.write_text("task: stack_blocks\nstrategies:\n  frozen_prefix_blend: {k: 7}\n")
     assert load_scenario(path).strategy("frozen_prefix_blend").params == {
-        "k": 3,
+        "k": 7,
         "s": 3,
         "d": "auto",
+        "delay_window": 10,
     }
 
 
@@ -260,4 +261,4 @@ def test_spo_des_list_shows_every_kind_with_its_parameters():
         [sys.executable, "-m", "spo_des.cli", "list"], capture_output=True, text=True, check=True
     ).stdout
     assert "  spo                 k_min=2, k_max=10, beta=1, first_horizon=k_min_plus_beta\n" in out
-    assert "  frozen_prefix_blend k=10, s=min(5, k), d=auto\n" in out
+    assert "  frozen_prefix_blend k=30, s=k // 2, d=auto, delay_window=10\n" in out

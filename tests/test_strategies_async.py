@@ -11,6 +11,8 @@ from spo_des.core.messages import Request
 from spo_des.network.path import Collect
 from spo_des.sim.cloud import CloudServer, InferenceCost
 from spo_des.strategies.ensemble import ensemble_weights
+from spo_des.strategies.frozen_prefix import FrozenPrefixParams, soft_mask
+from spo_des.strategies.params import ParamError
 
 ASYNC = {"actions_per_chunk": 4, "chunk_size_threshold": 0.5, "aggregate": "weighted_average"}
 
@@ -107,15 +109,18 @@ def test_cloud_keeps_only_a_robots_latest_replaceable_request():
     assert cloud.queue_delays_us == [0, 10_000, 20_000]
 
 
-def test_frozen_prefix_blend_freezes_d_actions_and_soft_masks_the_rest():
+def test_frozen_prefix_blend_requests_every_s_steps_from_the_previous_request():
+    """RTC's period: s executed steps counted from the previous request, not from the
+    reply's arrival; the reply's first d steps are frozen, the rest to H − s blended."""
     edge = ScriptedEdge("frozen_prefix_blend", {"k": 6, "s": 2, "d": "auto"})
     assert edge.run(2) == [None, None]
-    edge.deliver(chunk(0, [10, 11, 12, 13, 14, 15]), rtt_ticks=2)  # d = 2; ticks 2..7
+    edge.deliver(chunk(0, [10, 11, 12, 13, 14, 15]), rtt_ticks=2)  # ticks 2..7
     assert edge.run(2) == [10, 11]
-    decision = edge.step()  # tick 4: two steps ran → request, indexed from tick 4
+    decision = edge.step()  # tick 4: two steps ran since the request → request
     assert float(decision.entry.action[0]) == 12
     assert edge.sent[-1][0] == 4 and decision.request.start_tick == 4
     assert edge.run(1) == [13]
+    # the reply to tick 4's request, after 2 ticks: d = 2, for ticks 4..9
     edge.deliver(chunk(1, [20, 21, 22, 23, 24, 25], obs_tick=4), rtt_ticks=2)
     w2 = (2 / 3) * (math.exp(2 / 3) - 1) / (math.e - 1)  # c_i = (H − s − i)/(H − s − d + 1)
     w3 = (1 / 3) * (math.exp(1 / 3) - 1) / (math.e - 1)
@@ -123,4 +128,24 @@ def test_frozen_prefix_blend_freezes_d_actions_and_soft_masks_the_rest():
     assert edge.run(4) == pytest.approx(expected)
     # the two ticks of the frozen prefix had passed; 14 and 15 were replaced by the blend
     assert edge.counters.superseded == 4
-    assert [tick for tick, _ in edge.sent] == [0, 4, 8]
+    # tick 6: s = 2 steps (ticks 4, 5) since the request at 4; then none while in flight
+    assert [tick for tick, _ in edge.sent] == [0, 4, 6]
+
+
+def test_frozen_prefix_caps_the_prefix_at_h_minus_s():
+    """The reference's weights (get_prefix_weights, "exp"): with start 2, end 6 of 10 the
+    linear ramp is 1 1 4/5 3/5 2/5 1/5 0 0 0 0; a prefix longer than H − s is cut there."""
+    ramp = np.array([1, 1, 4 / 5, 3 / 5, 2 / 5, 1 / 5, 0, 0, 0, 0])
+    assert soft_mask(10, 4, 2) == pytest.approx(ramp * np.expm1(ramp) / (math.e - 1))
+    assert list(soft_mask(10, 6, 7)) == [1, 1, 1, 1, 0, 0, 0, 0, 0, 0]
+
+
+def test_frozen_prefix_delay_is_the_largest_recent_round_trip():
+    edge = ScriptedEdge("frozen_prefix_blend", {"k": 8, "s": 4, "delay_window": 2})
+    strategy = edge.strategy
+    assert strategy.delay_ticks() == 0  # no reply yet
+    for rtt_ticks in (3.5, 2.0, 1.0):
+        edge.deliver(chunk(99, [0.0]), rtt_ticks=rtt_ticks)  # stale, still a sample
+    assert strategy.delay_ticks() == 2  # max of the last two round trips (2, 1) in ticks
+    with pytest.raises(ParamError, match="d ≤ s"):
+        FrozenPrefixParams(k=8, s=2, d=3)
