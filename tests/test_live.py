@@ -17,7 +17,7 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 
-from spo_des.core.messages import Chunk, Request
+from spo_des.core.messages import Chunk, Pull, Request
 from spo_des.core.results import EPISODE_SCHEMA, TICK_SCHEMA
 from spo_des.live import protocol
 from spo_des.live.edge import RemoteCloud, run_live_episode
@@ -65,16 +65,21 @@ def test_a_request_and_a_reply_cross_the_wire_in_the_sizes_the_des_charges() -> 
     queued = rng.normal(size=(3, 8))
     obs = rng.normal(size=31)
     request = Request(7, 120_000, rng.normal(size=31), 6, True, queued_actions=queued,
-                      start_tick=42, replaceable=True, label=9, from_rest=True)  # fmt: skip
+                      start_tick=42, awaits_pull=True, must_go=True, label=9,
+                      from_rest=True)  # fmt: skip
     frame = protocol.encode_request(request)
     assert len(frame) == request.size_bytes()
     back = protocol.decode_request(frame)
     assert (back.request_id, back.obs_time_us, back.horizon, back.start_tick, back.label) == (
         7, 120_000, 6, 42, 9,
     )  # fmt: skip
-    assert back.from_hold and back.rollout and back.replaceable and back.from_rest
-    plain = protocol.encode_request(Request(0, 0, obs, 1, True))
-    assert not protocol.decode_request(plain).from_rest
+    assert back.from_hold and back.rollout and back.awaits_pull and back.must_go
+    assert back.from_rest
+    plain = protocol.decode_request(protocol.encode_request(Request(0, 0, obs, 1, True)))
+    assert not (plain.from_rest or plain.awaits_pull or plain.must_go)
+    pull = protocol.encode_pull(Pull(0, 123_456))
+    assert len(pull) == Pull(0, 0).size_bytes()
+    assert protocol.decode_pull(pull) == Pull(0, 123_456)
     np.testing.assert_array_equal(back.observation, request.observation.astype(np.float32))
     assert back.queued_actions is not None
     np.testing.assert_array_equal(back.queued_actions, request.queued_actions.astype(np.float32))
@@ -262,11 +267,11 @@ def _answers(sockets: list[Any], count: int) -> list[tuple[int, bytes]]:
     return got
 
 
-def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
+def test_the_server_batches_requests_of_two_edges_and_evicts_a_waiting_observation(
     scenario_file: Path,
 ) -> None:
     """The real server in a thread, two edge sockets; a batch window of 2 s holds every
-    request sent here in one batch, so what is batched and replaced does not depend on
+    request sent here in one batch, so what is batched and evicted does not depend on
     timing."""
     import threading
 
@@ -295,13 +300,16 @@ def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
             world.reset(np.random.default_rng(0))
             observation = world.state()
 
-        def request(request_id: int, replaceable: bool) -> bytes:
-            message = Request(request_id, 0, observation, 4, False, replaceable=replaceable)
+        def request(request_id: int, awaits_pull: bool, must_go: bool = False) -> bytes:
+            message = Request(
+                request_id, 0, observation, 4, False, awaits_pull=awaits_pull, must_go=must_go
+            )
             return protocol.encode_request(message)
 
-        edges[0].send(request(0, replaceable=False))
-        edges[1].send(request(0, replaceable=True))
-        edges[1].send(request(1, replaceable=True))  # takes request 0's place in the queue
+        edges[0].send(request(0, awaits_pull=False))
+        edges[1].send(request(0, awaits_pull=True, must_go=True))
+        edges[1].send(request(1, awaits_pull=True))  # evicts the waiting must-go 0
+        edges[1].send(protocol.encode_pull(Pull(0, 0)))  # LeRobot's GetActions: serves 1
         replies = _answers(edges, 2)
     finally:
         server.stopping.set()
@@ -311,7 +319,7 @@ def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
         context.term()
     decoded = {index: protocol.decode_reply(frame) for index, frame in replies}
     assert sorted(decoded) == [0, 1]
-    assert decoded[0].request_id == 0 and decoded[1].request_id == 1  # 0 was replaced
+    assert decoded[0].request_id == 0 and decoded[1].request_id == 1  # 0 was evicted
     assert decoded[0].batch == decoded[1].batch == 2
     for reply in decoded.values():  # a 4-step chunk rolled out from the observation sent
         assert reply.actions.shape[0] == 4

@@ -1,13 +1,14 @@
 """async_threshold and temporal_ensemble on scripted deliveries: exact action sequences."""
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 import simpy
-from strategy_harness import ScriptedEdge, chunk, shape
+from strategy_harness import TICK_US, ScriptedEdge, chunk, shape
 
-from spo_des.core.messages import Request
+from spo_des.core.messages import Pull, Request
 from spo_des.network.path import Collect
 from spo_des.sim.cloud import CloudServer, InferenceCost
 from spo_des.strategies.ensemble import ensemble_weights
@@ -20,20 +21,37 @@ ASYNC = {"actions_per_chunk": 4, "chunk_size_threshold": 0.5, "aggregate": "weig
 def _async_with_overlap(aggregate: str) -> tuple[ScriptedEdge, list]:
     edge = ScriptedEdge("async_threshold", {**ASYNC, "aggregate": aggregate})
     assert edge.run(2) == [None, None]  # empty queue: an observation each tick
-    edge.deliver(chunk(0, [10, 11, 12, 13], label=0))  # timesteps 0..3
-    head = edge.run(2)  # tick 3 leaves 2 of 4 queued: 0.5 ≤ threshold → send, label 1
+    edge.deliver(chunk(0, [10, 11, 12, 13], label=0))  # timesteps 0..3, nothing ran yet
+    head = edge.run(2)  # runs 0, 1; tick 3 leaves 2 of 4 queued: 0.5 ≤ threshold → send
     edge.deliver(chunk(2, [20, 21, 22, 23], label=1))  # timesteps 1..4; 1 already ran
     return edge, head + edge.run(4)
 
 
-def test_async_sends_while_the_queue_is_below_threshold_and_marks_must_go_once():
+def test_async_labels_each_observation_with_the_last_executed_timestep_and_must_goes_once():
     edge, _ = _async_with_overlap("weighted_average")
     ticks = [tick for tick, _ in edge.sent]
-    assert ticks[:3] == [0, 1, 3]
-    must_go = [not d.request.replaceable for _, d in edge.sent]
-    assert must_go[:3] == [True, False, False]
-    assert [d.request.label for _, d in edge.sent][:3] == [0, 0, 1]
-    assert shape(edge.sent[0][1].request) == (4, True, True)  # sent while holding
+    assert ticks[:4] == [0, 1, 3, 4]  # tick 2 ran timestep 0 and left 3 of 4: no send
+    sent = [d.request for _, d in edge.sent]
+    assert [r.must_go for r in sent][:4] == [True, False, False, False]
+    assert all(r.awaits_pull for r in sent)  # each waits for LeRobot's GetActions
+    # max(latest_action, 0): 0 before anything ran, then the timestep this tick ran
+    assert [r.label for r in sent][:4] == [0, 0, 1, 2]
+    assert shape(sent[0]) == (4, True, True)  # sent while holding
+
+
+def test_async_runs_the_second_action_first_after_an_empty_queue():
+    """LeRobot labels the observation of an idle robot with the timestep it last ran, so
+    the chunk's first action (for that timestep) is dropped and its second runs first."""
+    edge = ScriptedEdge("async_threshold", ASYNC)
+    assert edge.run(1) == [None]
+    edge.deliver(chunk(0, [10, 11, 12, 13], label=0))
+    assert edge.run(5) == [10, 11, 12, 13, None]  # the queue ran dry at tick 4
+    dry = edge.requests[3]  # sent at tick 4 on the empty queue: must-go, labelled 3
+    assert (dry.obs_time_us, dry.label, dry.must_go) == (4 * TICK_US, 3, True)
+    assert not dict(edge.sent)[5].request.must_go  # one must-go per received chunk
+    edge.deliver(chunk(3, [30, 31, 32, 33], label=3))  # timesteps 3..6; 3 already ran
+    assert edge.run(4) == [31, 32, 33, None]
+    assert edge.counters.superseded == 1
 
 
 @pytest.mark.parametrize(
@@ -50,6 +68,18 @@ def test_async_aggregates_two_overlapping_chunks(aggregate, merged):
     assert actions == pytest.approx([10, 11, *merged, 23, None])
     assert edge.counters.superseded == 1  # timestep 1 of the second chunk had run
     assert edge.counters.merged == 2  # the first chunk's timesteps 2 and 3
+
+
+def test_async_rebuilds_the_queue_from_the_incoming_chunk():
+    """A queued timestep the incoming chunk does not cover leaves the queue (LeRobot's
+    ``_aggregate_action_queues`` builds a new queue from the incoming actions only)."""
+    edge = ScriptedEdge("async_threshold", ASYNC)
+    assert edge.run(2) == [None, None]
+    edge.deliver(chunk(0, [10, 11, 12, 13], label=0))  # timesteps 0..3
+    assert edge.run(1) == [10]
+    edge.deliver(chunk(1, [20, 21], label=0))  # timesteps 0..1: 0 ran, 1 merges, 2 and 3 go
+    assert edge.run(2) == pytest.approx([0.3 * 11 + 0.7 * 21, None])
+    assert (edge.counters.superseded, edge.counters.merged) == (3, 1)
 
 
 def test_ensemble_weights_are_normalised_exponentials_oldest_first():
@@ -79,13 +109,15 @@ class _Integrator:
         return np.ones_like(states)
 
 
-def test_cloud_keeps_only_a_robots_latest_replaceable_request():
+def _lerobot_server(script: list[tuple[int, Any]]) -> tuple[CloudServer, list[tuple[int, int]]]:
+    """A real cloud (10 ms per chunk) fed ``script``'s messages at their µs; returns it and
+    each chunk it sent as (label, done µs)."""
     env = simpy.Environment()
     served = Collect()
     model = _Integrator()
     cloud = CloudServer(
         env,
-        servers=1,
+        servers=2,  # slots to spare: whatever waits, waits for the robot's pull
         cost=InferenceCost(10.0, 0.0),
         rng=np.random.default_rng(0),
         policy=model,
@@ -94,19 +126,68 @@ def test_cloud_keeps_only_a_robots_latest_replaceable_request():
         predict_last=False,
     )
     cloud.out = served
-    for request_id, replaceable in [(0, False), (1, True), (2, False), (3, True)]:
-        request = Request(request_id, 0, np.zeros(2), 1, False)
-        request.replaceable = replaceable
-        cloud.put(request)
+
+    def feed() -> Any:
+        for at_us, message in script:
+            yield env.timeout(at_us - int(env.now))
+            cloud.put(message)
+
+    env.process(feed())
     env.run()
-    # 3 takes 1's place in the queue; the must-go 2 is never replaced
-    assert [(c.request_id, c.done_us) for c in served.received] == [
-        (0, 10_000),
-        (3, 20_000),
-        (2, 30_000),
-    ]
-    assert cloud.replaced == 1
-    assert cloud.queue_delays_us == [0, 10_000, 20_000]
+    return cloud, [(c.label, c.done_us) for c in served.received]
+
+
+def _observation(request_id: int, label: int, *, must_go: bool = False) -> Request:
+    return Request(
+        request_id, 0, np.zeros(2), 1, False, awaits_pull=True, must_go=must_go, label=label
+    )
+
+
+def test_lerobot_server_runs_one_inference_per_pull():
+    """An observation waits for the robot's GetActions; a second one waits for the next
+    pull, though a slot is free: one inference in flight per robot."""
+    cloud, chunks = _lerobot_server([
+        (0, _observation(0, 0, must_go=True)),
+        (5_000, _observation(1, 1)),  # evicts nothing: 0 is still waiting for a pull
+        (20_000, Pull(0, 0)),  # serves 1, the latest accepted observation
+        (25_000, _observation(2, 2)),
+        (60_000, Pull(0, 0)),  # the reply to 1 reached the edge: serves 2
+        (90_000, Pull(0, 0)),  # waits: nothing to serve
+        (95_000, _observation(3, 3)),  # served at once on arrival
+    ])  # fmt: skip
+    assert chunks == [(1, 30_000), (2, 70_000), (3, 105_000)]
+    assert cloud.session(0).evicted == 1
+
+
+def test_lerobot_server_evicts_the_waiting_observation_must_go_included():
+    cloud, chunks = _lerobot_server([
+        (0, Pull(0, 0)),
+        (1_000, _observation(0, 0, must_go=True)),  # served: a pull was waiting
+        (2_000, _observation(1, 1, must_go=True)),
+        (3_000, _observation(2, 2)),  # evicts the must-go 1
+        (20_000, Pull(0, 0)),
+    ])  # fmt: skip
+    assert chunks == [(0, 11_000), (2, 30_000)]
+    assert cloud.session(0).evicted == 1
+
+
+def test_lerobot_server_skips_an_observation_whose_timestep_was_predicted():
+    """Before the first inference every observation is accepted; after it a non-must-go
+    observation of a predicted timestep is skipped, a must-go one is not."""
+    cloud, chunks = _lerobot_server([
+        (0, _observation(0, 0)),
+        (1_000, _observation(1, 0)),  # nothing processed yet: accepted, evicts 0
+        (2_000, Pull(0, 0)),  # serves 1: timestep 0 is now predicted
+        (20_000, _observation(2, 0)),  # skipped
+        (21_000, Pull(0, 0)),  # waits
+        (22_000, _observation(3, 0)),  # skipped
+        (23_000, _observation(4, 0, must_go=True)),  # must-go: served
+        (40_000, Pull(0, 0)),
+        (41_000, _observation(5, 1)),  # a new timestep: served
+    ])  # fmt: skip
+    assert chunks == [(0, 12_000), (0, 33_000), (1, 51_000)]
+    session = cloud.session(0)
+    assert (session.filtered, session.evicted, session.predicted) == (2, 1, {0, 1})
 
 
 def test_frozen_prefix_blend_requests_every_s_steps_from_the_previous_request():

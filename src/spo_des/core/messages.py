@@ -32,9 +32,11 @@ class Request:
     queued_actions: FloatArray | None = None
     #: Absolute tick index at which the chunk's first action is meant to run; -1: on arrival.
     start_tick: int = -1
-    #: Async inference: a waiting request the cloud may replace by a newer one (LeRobot's
-    #: server keeps only the latest observation unless it is marked must-go).
-    replaceable: bool = False
+    #: Async inference, LeRobot's server (design.md §3.8): the observation waits in the
+    #: robot's one-place queue until a :class:`Pull` asks for a chunk.
+    awaits_pull: bool = False
+    #: LeRobot's must-go flag: the server's timestep filter lets the observation through.
+    must_go: bool = False
     #: Which robot sent it (fleet): the cloud replaces only that robot's waiting request.
     robot: int = 0
     label: int = 0  # a timestep label returned with the chunk (async inference)
@@ -79,6 +81,20 @@ class Chunk:
 
     def unused(self) -> int:
         return self.horizon - self.executed - self.discarded
+
+
+@dataclass(frozen=True)
+class Pull:
+    """LeRobot's ``GetActions`` call (edge → cloud): serve this robot's waiting observation.
+
+    It carries nothing but its header; the reply is the chunk for that observation.
+    """
+
+    robot: int
+    sent_us: int
+
+    def size_bytes(self) -> int:
+        return MESSAGE_HEADER_BYTES
 
 
 def reply_to(request: Request, states: FloatArray, actions: FloatArray, done_us: int) -> Chunk:

@@ -25,7 +25,7 @@ import numpy as np
 import pyarrow as pa
 import simpy
 
-from spo_des.core.messages import Request, reply_to
+from spo_des.core.messages import Pull, Request, reply_to
 from spo_des.live import protocol
 from spo_des.live.clock import RealTime
 from spo_des.live.transport import Connection, ServerLost
@@ -77,8 +77,11 @@ class RemoteCloud:
     def set_speed(self, at_us: int, factor: float) -> None:
         raise ValueError("a cloud_speed event cannot be applied to a live server")
 
-    def put(self, request: Request) -> None:
-        """A request reached the cloud's side of the link: send it now."""
+    def put(self, request: Request | Pull) -> None:
+        """A request (or a pull) reached the cloud's side of the link: send it now."""
+        if isinstance(request, Pull):
+            self.connection.send(protocol.encode_pull(request))
+            return
         frame = protocol.encode_request(request)
         sent_us = self.clock()  # before the send: a stall after it is part of the hop
         if self.connection.send(frame):

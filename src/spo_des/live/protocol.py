@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from spo_des.core.messages import MESSAGE_HEADER_BYTES, Request
+from spo_des.core.messages import MESSAGE_HEADER_BYTES, Pull, Request
 from spo_des.models.protocols import FloatArray
 
 VERSION = 1
@@ -29,8 +29,9 @@ REQUEST = 3  # edge → cloud: an observation and a horizon
 REPLY = 4  # cloud → edge: the predicted chunk
 BYE = 5  # edge → cloud: the episode ended
 ERROR = 6  # cloud → edge: the cloud cannot serve (JSON: message)
+PULL = 7  # edge → cloud: LeRobot's GetActions, serve the waiting observation (header only)
 
-_FROM_HOLD, _ROLLOUT, _REPLACEABLE, _FROM_REST = 1, 2, 4, 8
+_FROM_HOLD, _ROLLOUT, _AWAITS_PULL, _FROM_REST, _MUST_GO = 1, 2, 4, 8, 16
 _POST_STATE = 1
 
 #: magic, version, type, flags, request id, horizon, queued rows, d_s, d_a, observation
@@ -40,7 +41,9 @@ _REQUEST = struct.Struct("<cBBBIHHHHqii")
 #: queue µs, batch size, 6 bytes of padding
 _REPLY = struct.Struct("<cBBBIHHHHIIH6x")
 _CONTROL = struct.Struct("<cBBB")
-assert _REQUEST.size == _REPLY.size == MESSAGE_HEADER_BYTES
+#: magic, version, type, flags, sent time (µs), 20 bytes of padding
+_PULL = struct.Struct("<cBBBq20x")
+assert _REQUEST.size == _REPLY.size == _PULL.size == MESSAGE_HEADER_BYTES
 
 
 class ProtocolError(ValueError):
@@ -78,8 +81,9 @@ def encode_request(request: Request) -> bytes:
     flags = (
         (_FROM_HOLD if request.from_hold else 0)
         | (_ROLLOUT if request.rollout else 0)
-        | (_REPLACEABLE if request.replaceable else 0)
+        | (_AWAITS_PULL if request.awaits_pull else 0)
         | (_FROM_REST if request.from_rest else 0)
+        | (_MUST_GO if request.must_go else 0)
     )
     header = _REQUEST.pack(
         MAGIC, VERSION, REQUEST, flags, request.request_id, request.horizon,
@@ -103,11 +107,24 @@ def decode_request(frame: bytes, robot: int = 0) -> Request:
         bool(flags & _ROLLOUT),
         queued_actions=body[d_s:].reshape(n_queued, d_a).astype(np.float64) if n_queued else None,
         start_tick=start_tick,
-        replaceable=bool(flags & _REPLACEABLE),
+        awaits_pull=bool(flags & _AWAITS_PULL),
+        must_go=bool(flags & _MUST_GO),
         robot=robot,
         label=label,
         from_rest=bool(flags & _FROM_REST),
     )
+
+
+def encode_pull(pull: Pull) -> bytes:
+    """A pull is its header alone, the size the DES charges it (design.md §2.7)."""
+    return _PULL.pack(MAGIC, VERSION, PULL, 0, pull.sent_us)
+
+
+def decode_pull(frame: bytes, robot: int = 0) -> Pull:
+    fields = _unpack(_PULL, frame, PULL)
+    if len(frame) != _PULL.size:
+        raise ProtocolError(f"a {len(frame)}-byte pull, expected {_PULL.size}")
+    return Pull(robot, fields[4])
 
 
 @dataclass(frozen=True)

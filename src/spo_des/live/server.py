@@ -6,9 +6,9 @@ time) is a *session*, opened by its hello. Requests queue in arrival order for o
 oracle's replica is a PyBullet client, which is not shared between threads). With
 ``cloud.batch_window_ms > 0`` the requests arriving within the window of a batch's
 first are served together by one slot, one after another: a CPU has no lock-step
-batching to offer, so a batch costs the sum of its rollouts. A replaceable request
-(async inference) takes the queue place of the same edge's replaceable request that
-still waits, as in the DES cloud (design.md §2.6).
+batching to offer, so a batch costs the sum of its rollouts. An observation that
+awaits a pull (async inference) goes to the edge's policy server session, LeRobot's
+one-place queue behind ``GetActions``, as in the DES cloud (design.md §3.8).
 
 Each served request's real service time (µs, the rollout only) and queue wait are
 sent back in the reply's header and, with ``--profile FILE``, recorded for the DES to
@@ -37,6 +37,7 @@ from spo_des.live import protocol
 from spo_des.live.transport import HEARTBEAT_IVL_MS, HEARTBEAT_TIMEOUT_MS
 from spo_des.models.runtime.prediction_noise import PredictionNoise
 from spo_des.sim.cloud import rollout
+from spo_des.sim.policy_server import PolicyServerSession
 from spo_des.sim.safe_stop import make_safe_stop
 from spo_des.study.resources import EpisodeResources
 
@@ -53,14 +54,15 @@ class Session:
     point: int
     predict_last: bool
     noise: PredictionNoise | None
-    waiting: list[Request] | None = None  # its replaceable request still queued
+    #: LeRobot's policy server for the requests that await a pull (design.md §3.8)
+    policy: PolicyServerSession = field(default_factory=PolicyServerSession)
 
 
 @dataclass
 class Job:
     """Requests served together (one, without batching), each with its arrival (ns)."""
 
-    entries: list[tuple[Session, list[Request], int]] = field(default_factory=list)
+    entries: list[tuple[Session, Request, int]] = field(default_factory=list)
 
 
 class Server:
@@ -145,6 +147,15 @@ class Server:
             if session is None:
                 raise protocol.ProtocolError("a request before the episode's hello")
             self._queue(session, protocol.decode_request(frame), arrived_ns)
+        elif kind == protocol.PULL:
+            session = self.sessions.get(identity)
+            if session is None:
+                raise protocol.ProtocolError("a pull before the episode's hello")
+            protocol.decode_pull(frame)
+            with self.lock:
+                served = session.policy.pull()
+            if served is not None:
+                self._enqueue(session, served, arrived_ns)
         else:
             raise protocol.ProtocolError(f"unexpected message of type {kind}")
 
@@ -168,14 +179,16 @@ class Server:
         return Session(identity, int(hello["point"]), bool(hello["predict_last"]), noise)
 
     def _queue(self, session: Session, request: Request, arrived_ns: int) -> None:
-        with self.lock:
-            if request.replaceable and session.waiting is not None:
-                session.waiting[0] = request
+        if request.awaits_pull:
+            with self.lock:
+                served = session.policy.observe(request)
+            if served is None:
                 return
-            holder = [request]
-            if request.replaceable:
-                session.waiting = holder
-        entry = (session, holder, arrived_ns)
+            request = served
+        self._enqueue(session, request, arrived_ns)
+
+    def _enqueue(self, session: Session, request: Request, arrived_ns: int) -> None:
+        entry = (session, request, arrived_ns)
         if self.window_ns <= 0:
             self.jobs.put(Job([entry]))
         elif self._open is not None:
@@ -253,12 +266,7 @@ class Slot(threading.Thread):
         server = self.server
         started_ns = time.monotonic_ns()
         compute_ns = 0
-        requests = []
-        with server.lock:
-            for session, holder, _ in job.entries:
-                if session.waiting is holder:
-                    session.waiting = None
-                requests.append(holder[0])
+        requests = [request for _, request, _ in job.entries]
         results = []
         for (session, _, arrived_ns), request in zip(job.entries, requests, strict=True):
             policy, world_model, hold = models[session.point]

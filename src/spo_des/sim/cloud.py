@@ -9,12 +9,13 @@ from typing import Any
 import numpy as np
 import simpy
 
-from spo_des.core.messages import Request, as_rows, reply_to
+from spo_des.core.messages import Pull, Request, as_rows, reply_to
 from spo_des.core.service_profile import ServiceProfile
 from spo_des.core.units import ms_to_us
 from spo_des.models.protocols import FloatArray, Policy, WorldModel
 from spo_des.models.runtime.prediction_noise import PredictionNoise
 from spo_des.network.path import Element, Unwired
+from spo_des.sim.policy_server import PolicyServerSession
 from spo_des.sim.safe_stop import HoldAction, hold_until_rest
 
 
@@ -105,8 +106,8 @@ class BatchCost:
         return ms_to_us(mean_ms * factor * speed_factor)
 
 
-#: A request waiting for service: its holder (see ``put``) and its arrival (µs).
-Entry = tuple[list[Request], int]
+#: A request waiting for service and its arrival (µs).
+Entry = tuple[Request, int]
 
 
 class CloudServer:
@@ -144,13 +145,13 @@ class CloudServer:
         self.out: Element = Unwired("cloud")
         self.busy_us = 0
         self.generated = 0
-        self.replaced = 0  # replaceable requests overwritten while they waited
+        #: LeRobot's policy server per robot, for requests that await a pull (design.md §3.8)
+        self.sessions: dict[int, PolicyServerSession] = {}
         self.queue_delays_us: list[int] = []  # arrival to service start, per request served
         self.batch_sizes: list[int] = []  # requests per service (all 1 without batching)
         self.batching = batching
         self.prediction_noise = prediction_noise
         self._open: list[Entry] | None = None  # the batch collecting requests, if any
-        self._waiting: dict[int, list[Request]] = {}
         self._speed_changes: list[tuple[int, float]] = []
 
     def set_speed(self, at_us: int, factor: float) -> None:
@@ -165,23 +166,28 @@ class CloudServer:
                 factor = value
         return factor
 
-    def put(self, request: Request) -> None:
-        """A request was delivered: queue it for a slot.
+    def put(self, message: Request | Pull) -> None:
+        """A request (or a pull) was delivered: queue what it lets be served for a slot.
 
-        A replaceable request takes the queue place of the same robot's replaceable
-        request that still waits, if there is one (LeRobot's server keeps the latest
-        observation only); must-go requests are never replaced.
+        An observation that awaits a pull, and the pull itself, go to the robot's policy
+        server session (LeRobot's, ``spo_des.sim.policy_server``), which hands on the
+        observation to serve once both are there; any other request queues at once.
         """
-        if request.replaceable:
-            waiting = self._waiting.get(request.robot)
-            if waiting is not None:
-                waiting[0] = request
-                self.replaced += 1
-                return
-            self._waiting[request.robot] = holder = [request]
+        if isinstance(message, Pull):
+            served = self.session(message.robot).pull()
+        elif message.awaits_pull:
+            served = self.session(message.robot).observe(message)
         else:
-            holder = [request]
-        entry = (holder, int(self.env.now))
+            served = message
+        if served is not None:
+            self._queue(served)
+
+    def session(self, robot: int) -> PolicyServerSession:
+        """The policy server session of ``robot`` (made on its first message)."""
+        return self.sessions.setdefault(robot, PolicyServerSession())
+
+    def _queue(self, request: Request) -> None:
+        entry = (request, int(self.env.now))
         if self.batching is None:
             self.env.process(self._serve([entry]))
         elif self._open is not None:
@@ -213,10 +219,7 @@ class CloudServer:
         with self.slots.request() as slot:
             yield slot
             requests = []
-            for holder, arrived_us in batch:
-                request = holder[0]
-                if self._waiting.get(request.robot) is holder:
-                    del self._waiting[request.robot]
+            for request, arrived_us in batch:
                 self.queue_delays_us.append(int(self.env.now) - arrived_us)
                 requests.append(request)
             self.batch_sizes.append(len(requests))

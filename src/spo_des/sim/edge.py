@@ -11,7 +11,7 @@ import simpy
 
 from spo_des.core.constants import N_ARM_JOINTS
 from spo_des.core.kernel import call_at, tick_time_us
-from spo_des.core.messages import Chunk, Request
+from spo_des.core.messages import Chunk, Pull, Request
 from spo_des.core.trace import TickTrace
 from spo_des.models.protocols import FloatArray
 from spo_des.network.path import Element, Unwired
@@ -159,7 +159,8 @@ def make_request(
         spec.rollout,
         queued_actions=spec.queued_actions,
         start_tick=spec.start_tick,
-        replaceable=spec.replaceable,
+        awaits_pull=spec.awaits_pull,
+        must_go=spec.must_go,
         robot=robot,
         label=spec.label,
         from_rest=at_rest and spec.from_hold and spec.queued_actions is None,
@@ -266,11 +267,14 @@ class EdgeNode:
         #: Live mode: wall µs since the episode began (None in the DES, which has no wall).
         self.clock: Callable[[], int] | None = None
         self.done = simpy.Event(env)
+        self._pulled_us = 0  # when the last pull left (strategies that pull, §3.8)
         self._joint_vel = world.task.components()["joint_vel"]
         self._bodies = BodyPositions.of(world.task.components())
 
     def start(self) -> None:
         self.state.joint_vel.append(self.world.state()[self._joint_vel])
+        if self.strategy.pulls:
+            self._pull()
         call_at(self.env, 0, self._tick)
 
     def put(self, chunk: Chunk) -> None:
@@ -278,12 +282,23 @@ class EdgeNode:
         chunk.delivered = True
         chunk.delivered_us = int(self.env.now)
         self.state.inbox.append(chunk)
+        if self.strategy.pulls:
+            self._pull()  # LeRobot's receive loop calls GetActions again at once
+
+    def _pull(self) -> None:
+        """Send a pull (LeRobot's ``GetActions``, design.md §3.8) up the uplink."""
+        pull = Pull(self.robot, int(self.env.now))
+        self._pulled_us = pull.sent_us
+        self.desk.bytes_up += pull.size_bytes()
+        self.out.put(pull)
 
     def _tick(self) -> None:
         """Control tick ``n`` at ``n·Δt`` (µs); schedules the next one unless the episode ended."""
         now = int(self.env.now)
         started_us = self.clock() if self.clock is not None else 0
         delivered = self._drain()
+        if self.strategy.pulls and now - self._pulled_us >= self.strategy.view.request_timeout_us:
+            self._pull()  # no reply within the timeout: the call is made again (§3.8)
         observation = self.drift.observe(self.world.state())
         if self.hold_watch is not None:
             self._watch(observation)

@@ -1,16 +1,21 @@
 """LeRobot's asynchronous inference: a queue threshold, must-go observations, aggregation.
 
-Source: LeRobot's async inference (``RobotClient``/``PolicyServer``, "SmolVLA:
-efficient asynchronous inference", Shukor et al. 2025). The client sends an
-observation on every tick while ``queue / actions_per_chunk ≤ chunk_size_threshold``;
-one sent on an empty queue is marked must-go. Timesteps count executed actions, so an
-observation carries the timestep of the next action and the returned chunk is indexed
-from it. Actions at or before the last executed timestep are dropped; where the new
-chunk overlaps the queue the two are merged with ``aggregate``. Nothing is verified.
+Source: LeRobot's async inference (lerobot @7427f318, ``src/lerobot/async_inference/``
+``robot_client.py`` and ``policy_server.py``; "SmolVLA: efficient asynchronous
+inference", Shukor et al. 2025); the fidelity table is in docs/strategies.md. The
+client sends an observation on every tick while ``queue / actions_per_chunk ≤
+chunk_size_threshold``, after the tick's action; one sent on an empty queue is marked
+must-go, once per received chunk. Timesteps count executed actions: an observation is
+labelled with the last executed one, ``max(latest_action, 0)``, and the returned chunk
+is indexed from it. An incoming chunk rebuilds the queue: its actions at or before the
+last executed timestep are dropped, the others are merged with ``aggregate`` where the
+queue holds the same timestep, and queued actions the chunk does not cover go. Nothing
+is verified.
 
-The server keeps only the latest observation that waits for a slot (a must-go one is
-never replaced): ``CloudServer`` replaces a robot's waiting replaceable request. Its
-joint-space similarity filter for non-must-go observations is not modelled.
+The server (``spo_des.sim.policy_server``) keeps at most one waiting observation and
+serves it only when the client's ``GetActions`` call (a :class:`~spo_des.core.messages.Pull`,
+sent by the edge at the start and whenever a reply reaches it) asks, so each robot
+has one inference in flight.
 """
 
 from __future__ import annotations
@@ -55,6 +60,7 @@ class AsyncThreshold(Strategy):
     Params = AsyncParams
     params: AsyncParams
     verifies = False
+    pulls = True
 
     def __init__(self, params: AsyncParams, view: EdgeView) -> None:
         super().__init__(params, view)
@@ -62,8 +68,8 @@ class AsyncThreshold(Strategy):
         self.threshold = params.chunk_size_threshold
         self.aggregate = AGGREGATES[params.aggregate]
         self.queue: dict[int, Prediction] = {}  # timestep → the action that will run
-        self.next_timestep = 0  # = executed actions so far
-        self._must_go_armed = True  # one must-go per received chunk, as LeRobot's client
+        self.latest_action = -1  # the last executed timestep (LeRobot's ``latest_action``)
+        self._must_go = True  # one must-go per received chunk, as LeRobot's client
 
     def horizon(self) -> int:
         return self.k
@@ -72,33 +78,36 @@ class AsyncThreshold(Strategy):
         return len(self.queue)
 
     def accept(self, chunk: Chunk) -> None:
-        """Index from the observation's timestep; drop the past, merge the overlap."""
+        """Rebuild the queue from the chunk: drop the past, merge the overlap (LeRobot's)."""
         counters = self.view.counters
-        self._must_go_armed = True
+        self._must_go = True
+        rebuilt: dict[int, Prediction] = {}
         for index in range(chunk.horizon):
             timestep = chunk.label + index
             new = Prediction(chunk, index, chunk.actions[index])
-            if timestep < self.next_timestep:
+            if timestep <= self.latest_action:
                 drop(new, counters, merged=False)
                 continue
-            old = self.queue.get(timestep)
+            old = self.queue.pop(timestep, None)
             if old is not None:
                 drop(old, counters, merged=True)
                 new = Prediction(chunk, index, self.aggregate(old.action, new.action))
-            self.queue[timestep] = new
+            rebuilt[timestep] = new
+        for left in self.queue.values():  # queued steps the chunk does not cover
+            drop(left, counters, merged=False)
+        self.queue = rebuilt
 
     def decide(self, observation: FloatArray, now_us: int) -> Decision:
-        label = self.next_timestep  # the observation is of the state action `label` meets
         decision = Decision()
-        prediction = self.queue.pop(label, None)
-        if prediction is not None:
-            entry = entry_of(prediction, self.view.cache.alignment)
+        if self.queue:
+            timestep = min(self.queue)  # LeRobot's queue runs in timestep order
+            entry = entry_of(self.queue.pop(timestep), self.view.cache.alignment)
             error, outside, culprit = self.check(observation, entry)
             self._count(outside)
             decision = Decision(entry, error, outside, culprit)
-            self.next_timestep += 1
+            self.latest_action = timestep
         if len(self.queue) / self.k <= self.threshold:
-            self._send(decision, label)
+            self._send(decision)
         return decision
 
     def _count(self, outside: bool) -> None:
@@ -107,14 +116,18 @@ class AsyncThreshold(Strategy):
         else:
             self.view.counters.hits += 1
 
-    def _send(self, decision: Decision, label: int) -> None:
-        counters = self.view.counters
+    def _send(self, decision: Decision) -> None:
+        """The observation of this tick, sent after its action, labelled as LeRobot does."""
         empty = not self.queue
-        must_go = empty and self._must_go_armed
+        must_go = empty and self._must_go
         if must_go:
-            self._must_go_armed = False
+            self._must_go = False
         if empty:
-            counters.empty_requests += 1
+            self.view.counters.empty_requests += 1
         decision.request = RequestSpec(
-            self.k, from_hold=empty and decision.entry is None, replaceable=not must_go, label=label
+            self.k,
+            from_hold=empty and decision.entry is None,
+            awaits_pull=True,
+            must_go=must_go,
+            label=max(self.latest_action, 0),
         )

@@ -45,7 +45,8 @@ class RequestSpec:
     rollout: bool = True  # False: blocking inference, one action for the observation itself
     queued_actions: FloatArray | None = None  # still to run before the hand-over tick
     start_tick: int = -1  # hand-over tick: where the reply is spliced in; -1 on arrival
-    replaceable: bool = False  # the cloud may replace it by this robot's newer request
+    awaits_pull: bool = False  # the cloud serves it when a pull asks (LeRobot's server)
+    must_go: bool = False  # LeRobot's must-go: past the server's timestep filter
     label: int = 0  # a timestep label the reply carries back (async inference)
 
 
@@ -99,6 +100,9 @@ class Strategy(ABC):
     verifies: ClassVar[bool] = True
     #: Which state an entry is checked against: ``None`` uses ``edge.verify_alignment``.
     cache_alignment: ClassVar[str | None] = None
+    #: The edge sends a :class:`~spo_des.core.messages.Pull` at the start and whenever a
+    #: reply reaches it (LeRobot's blocking ``GetActions`` loop, design.md §3.8).
+    pulls: ClassVar[bool] = False
 
     def __init__(self, params: Any, view: EdgeView) -> None:
         if not isinstance(params, self.Params):
