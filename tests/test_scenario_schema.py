@@ -56,7 +56,7 @@ def test_defaults_of_a_minimal_file(tmp_path: Path) -> None:
     assert scenario.network.downlink.delay.mean_ms == 0.0
     assert scenario.outages.sources == ()
     assert scenario.events == ()
-    assert (scenario.seed, scenario.replicates) == (0, 10)
+    assert (scenario.seed, scenario.replicates, scenario.seeding) == (0, 10, "shared")
     spo = {"k_min": 2, "k_max": 10, "beta": 1, "first_horizon": "k_min_plus_beta"}
     assert [(s.label, s.kind, s.params) for s in scenario.strategies] == [
         ("blocking", "blocking", {}),

@@ -199,5 +199,35 @@ def describe_scenario(
     sweep = scenario.get("sweep")
     if isinstance(sweep, dict) and sweep:
         grid = "; ".join(f"{k} ∈ {v}" for k, v in sweep.items())
-        lines.append(f"Sweep: {grid}")
+        lines.append(f"Sweep: {grid}; {describe_seeding(scenario.get('seeding'), sweep)}")
     return lines
+
+
+#: Swept fields that change what a component draws even when the points share their
+#: streams (design.md §6.3), and what the report says about them.
+_DRAWN_PER_POINT = {
+    "task": "each task draws its own scene from the shared task_init stream",
+    "cloud.robots": "the robots a larger fleet adds draw streams no smaller point has",
+}
+
+
+def describe_seeding(seeding: Any, sweep: dict[str, Any]) -> str:
+    """How the sweep's points draw (design.md §6.3): shared streams or their own."""
+    if seeding == "per_point":
+        return "each point draws its own streams (seeding: per_point)"
+    if seeding is None:  # a run folder from before the field: its points drew their own
+        return "each point drew its own streams (a run from before `seeding`)"
+    text = (
+        "every point replays replicate r's scene, link delays, outages and drift (seeding: shared)"
+    )
+    notes = [note for path, note in _DRAWN_PER_POINT.items() if path in _swept_paths(sweep)]
+    return text + "".join(f"; but {note}" for note in notes)
+
+
+def _swept_paths(sweep: dict[str, Any]) -> set[str]:
+    """The dotted paths a sweep document sets, zip groups included."""
+    paths = {key for key in sweep if key != "zip"}
+    for group in sweep.get("zip") or []:
+        if isinstance(group, dict):
+            paths.update(group)
+    return paths

@@ -26,6 +26,7 @@ import pyarrow as pa
 import simpy
 
 from spo_des.core.messages import Pull, Request, reply_to
+from spo_des.core.seeding import stream_point
 from spo_des.live import protocol
 from spo_des.live.clock import RealTime
 from spo_des.live.transport import Connection, ServerLost
@@ -174,7 +175,9 @@ def run_live_episode(
     if scenario.cloud.robots != 1:
         raise ValueError("live mode runs one robot per edge process (cloud.robots: 1)")
     task = resources.task(scenario.task)
-    streams = robot_streams(scenario.seed, key.point, key.replicate, 0)
+    streams = robot_streams(
+        scenario.seed, stream_point(scenario.seeding, key.point), key.replicate, 0
+    )
     world = resources.edge_world(scenario)
     world.make_fresh()
     world.reset(streams["task_init"])

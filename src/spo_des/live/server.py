@@ -32,7 +32,7 @@ import pyarrow.parquet as pq
 import zmq
 
 from spo_des.core.messages import Request
-from spo_des.core.seeding import episode_streams
+from spo_des.core.seeding import episode_streams, stream_point
 from spo_des.live import protocol
 from spo_des.live.transport import HEARTBEAT_IVL_MS, HEARTBEAT_TIMEOUT_MS
 from spo_des.models.runtime.prediction_noise import PredictionNoise
@@ -171,7 +171,8 @@ class Server:
         cfg = point.model.prediction_noise
         if cfg is not None and cfg.size != 0:
             # the stream the DES cloud draws a degraded oracle's errors from (design.md §4.8)
-            rng = episode_streams(point.seed, int(hello["point"]), int(hello["replicate"]))
+            keyed = stream_point(point.seeding, int(hello["point"]))
+            rng = episode_streams(point.seed, keyed, int(hello["replicate"]))
             weights = np.asarray(hello["weights"], dtype=np.float64)
             noise = PredictionNoise(
                 rng["prediction_noise"], weights, size=cfg.size, growth=cfg.growth

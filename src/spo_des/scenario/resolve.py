@@ -191,6 +191,7 @@ def resolved_document(scenario: Scenario) -> dict[str, Any]:
         "drift": plain(scenario.drift),
         "strategies": strategies_document(scenario.strategies),
         "seed": scenario.seed,
+        "seeding": scenario.seeding,
         "replicates": scenario.replicates,
         "report": plain(scenario.report),
         "sweep": sweep_document(scenario.sweep),

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from spo_des.core.seeding import SEEDINGS
 from spo_des.network.config import NetworkConfig, OutagesConfig, parse_network, parse_outages
 from spo_des.scenario import resolve
 from spo_des.scenario.document import TOP, read_document
@@ -42,7 +43,7 @@ from spo_des.schema.fields import FieldError, Fields, describe
 
 TOP_LEVEL_FIELDS = (
     "name", "description", "task", "control", "network", "outages", "events", "cloud",
-    "model", "edge", "drift", "strategies", "seed", "replicates", "report", "sweep",
+    "model", "edge", "drift", "strategies", "seed", "seeding", "replicates", "report", "sweep",
 )  # fmt: skip
 #: Most replicates of each strategy and point (each is a whole simulated episode).
 MAX_REPLICATES = 100_000
@@ -78,6 +79,8 @@ class Scenario:
     resolved: dict[str, Any] = field(compare=False, repr=False)
     #: The validated document before defaults (with any overrides); sweeps start from it.
     document: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    #: Whether the sweep's points share their streams (design.md §6.3).
+    seeding: str = "shared"
 
     def points(self) -> list[SweepPoint]:
         """The sweep's points in product order; a scenario without a sweep is one point."""
@@ -211,6 +214,7 @@ def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origi
     drift = parse_drift(top.mapping("drift"), push_targets)
     strategies = parse_strategies(top)
     seed = top.integer("seed", 0, min=0)
+    seeding = top.string("seeding", "shared", choices=SEEDINGS)
     replicates = top.integer("replicates", 10, min=1, max=MAX_REPLICATES)
     report = parse_report(top.mapping("report"), tuple(spec.label for spec in strategies))
     sweep = parse_sweep(top.mapping("sweep"), origins)
@@ -218,5 +222,6 @@ def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origi
     scenario = Scenario(
         name, description, source, base_dir, task, control, network, outages, events, cloud,
         model, edge, drift, strategies, seed, replicates, report, sweep, {}, document,
+        seeding,
     )  # fmt: skip
     return dataclasses.replace(scenario, resolved=resolve.resolved_document(scenario))

@@ -7,6 +7,7 @@ from typing import Any
 
 import pyarrow as pa
 
+from spo_des.core.seeding import stream_point
 from spo_des.models.protocols import FloatArray
 from spo_des.sim.assembly import robot_streams, simulate
 from spo_des.sim.safe_stop import make_safe_stop
@@ -61,7 +62,8 @@ def run_episode(
     task = resources.task(scenario.task)
     policy, world_model = resources.models(scenario)
     robots = scenario.cloud.robots
-    streams = [robot_streams(scenario.seed, key.point, key.replicate, r) for r in range(robots)]
+    point = stream_point(scenario.seeding, key.point)  # design.md §6.3
+    streams = [robot_streams(scenario.seed, point, key.replicate, r) for r in range(robots)]
     worlds = [resources.edge_world(scenario)] + [
         _own_world(scenario, task) for _ in range(1, robots)
     ]
