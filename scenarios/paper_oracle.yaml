@@ -58,4 +58,7 @@ sweep:
       control.max_steps: [600, 600, 3000]
 
 seed: 0
+# The points are three tasks, three different scenes whatever the streams: nothing to
+# pair along this axis, so each point keeps the streams of its own index (design.md §6.3).
+seeding: per_point
 replicates: 10
