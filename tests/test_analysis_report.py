@@ -22,6 +22,7 @@ import yaml
 from PIL import Image
 
 from spo_des.analysis import holm, load, write_report, write_summary
+from spo_des.analysis.load import DERIVED_COLUMNS
 from spo_des.analysis.tables import METRICS
 from spo_des.core.results import EPISODE_SCHEMA, FAILURE_SCHEMA, TICK_SCHEMA
 
@@ -89,6 +90,7 @@ def _episode(ticks: dict, point: int, label: str, replicate: int) -> dict:
         "mean_K": float(ticks["horizon_k"].mean()), "pred_generated": generated,
         "pred_executed": min(generated, int(executed.sum())),
         "pred_discarded": generated - min(generated, int(executed.sum())),
+        "pred_flushed": min(misses, generated - min(generated, int(executed.sum()))),
         "e_max": float(e.max()), "e_p95": float(np.percentile(e, 95)),
         "staleness_p50_ms": float(np.median(stale)),
         "staleness_p99_ms": float(np.percentile(stale, 99)),
@@ -166,7 +168,12 @@ def _folder_bytes(folder: Path) -> dict[str, bytes]:
 
 def test_load_gives_frames_in_the_schema(reported: Path) -> None:
     results = load(reported)
-    assert list(results.episodes.columns) == EPISODE_SCHEMA.names
+    # the schema's columns, then the two the analysis derives (both readings of the paper)
+    assert list(results.episodes.columns) == [*EPISODE_SCHEMA.names, *DERIVED_COLUMNS]
+    blocking = results.episodes[results.episodes["strategy"] == "blocking"]
+    assert (blocking["hit_rate_ticks"] == 0).all()  # its one action per request is no cache
+    spo = results.episodes[results.episodes["strategy"] == "spo"]
+    assert list(spo["hit_rate_ticks"]) == list(spo["exec_steps"] / spo["ticks"])
     assert list(results.ticks.columns) == TICK_SCHEMA.names
     assert list(results.failures.columns) == FAILURE_SCHEMA.names
     assert len(results.episodes) == 2 * 4 * 3
@@ -174,6 +181,18 @@ def test_load_gives_frames_in_the_schema(reported: Path) -> None:
     assert results.strategies == ["blocking", "nftc", "spo"]
     assert results.points == [0, 1]
     assert results.scenario["seed"] == 7 and results.manifest["run_id"] == "run-1"
+
+
+def test_report_shows_both_readings_of_the_papers_metrics(reported: Path) -> None:
+    summary = (reported / "report" / "summary.md").read_text(encoding="utf-8")
+    header = summary.splitlines()[2]
+    for column in ("hit_rate", "hit_rate_ticks", "pred_discarded", "pred_flushed"):
+        assert f"| {column} " in header
+    report = (reported / "report" / "report.md").read_text(encoding="utf-8")
+    for noun in ("share of ticks served from the cache", "number of predictions flushed on a miss"):
+        assert noun in report  # its key sentences name both readings
+    paired = pd.read_csv(reported / "report" / "tables" / "paired.csv")
+    assert {"hit_rate_ticks", "pred_flushed"} <= set(paired["metric"])
 
 
 def test_report_writes_every_listed_file(reported: Path) -> None:

@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from spo_des.analysis import stats
+from spo_des.analysis.load import with_derived
 
 #: The swept field that makes a run a model-accuracy sweep.
 NOISE_PATH = "model.prediction_noise.size"
@@ -26,17 +27,11 @@ PANELS = (
 )
 
 
-def with_discard_ratio(episodes: pd.DataFrame) -> pd.DataFrame:
-    """``discarded_per_step``: predicted steps thrown away per step executed (NaN at 0)."""
-    executed = episodes["pred_executed"].astype(float).where(episodes["pred_executed"] > 0)
-    return episodes.assign(discarded_per_step=episodes["pred_discarded"] / executed)
-
-
 def accuracy_table(
     episodes: pd.DataFrame, strategies: Sequence[str], points: Sequence[int], seed: int
 ) -> pd.DataFrame:
     """Mean and 95% bootstrap CI of each panel's column, per point and strategy."""
-    frame = with_discard_ratio(episodes)
+    frame = with_derived(episodes) if "discarded_per_step" not in episodes else episodes
     rows = []
     for point in points:
         for strategy in strategies:

@@ -117,6 +117,28 @@ def _may_hold(group: pq.RowGroupMetaData, column: str, value: int) -> bool:
     return True
 
 
+#: Columns the analysis derives from each episode row (not stored in episodes.parquet).
+DERIVED_COLUMNS = ("hit_rate_ticks", "discarded_per_step")
+
+
+def with_derived(episodes: pd.DataFrame) -> pd.DataFrame:
+    """The episodes with the columns the paper's metrics need in their other reading.
+
+    ``hit_rate_ticks``: the share of control ticks served from the cache (the paper's η
+    as "fraction of control steps served from the speculative cache"), beside
+    ``hit_rate``'s share per check or request (design.md §5.2); blocking's one action per
+    request is no cache, so 0. ``discarded_per_step``: predicted steps discarded (all
+    causes) per step executed, NaN when nothing was executed.
+    """
+    ticks = episodes["ticks"].astype(float).where(episodes["ticks"] > 0)
+    cached = (episodes["strategy_kind"] != "blocking").astype(float)
+    executed = episodes["pred_executed"].astype(float).where(episodes["pred_executed"] > 0)
+    return episodes.assign(
+        hit_rate_ticks=cached * episodes["exec_steps"] / ticks,
+        discarded_per_step=episodes["pred_discarded"] / executed,
+    )
+
+
 def _select(table: pa.Table, point: int | None, strategy: str | None) -> pa.Table:
     if point is not None:
         table = table.filter(pc.equal(table["point"], point))
@@ -202,6 +224,7 @@ def load(run_dir: Path | str, *, with_ticks: bool = True) -> Results:
     failures = _read_table(root / "failures.parquet", FAILURE_SCHEMA)
     manifest = _read_json(root / "manifest.json")
     episodes = episodes.sort_values(EPISODE_KEY, kind="stable").reset_index(drop=True)
+    episodes = with_derived(episodes)
     return Results(
         run_dir=root,
         episodes=episodes,

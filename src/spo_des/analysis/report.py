@@ -174,9 +174,14 @@ def _replay_blocks(folder: Path) -> list[doc.Block]:
     return blocks
 
 
+#: The metrics the report says in sentences: both readings of the paper's discards and
+#: hit rate (docs/paper_comparison.md).
+HEADLINE = ("sim_time_s", "idle_s", "pred_discarded", "pred_flushed", "hit_rate", "hit_rate_ticks")
+
+
 def _key_sentences(results: Results, paired: pd.DataFrame) -> list[str]:
     """Plain sentences for the headline metrics (all sentences are in paired.csv)."""
-    keep = paired[paired["metric"].isin(["sim_time_s", "idle_s", "pred_discarded", "hit_rate"])]
+    keep = paired[paired["metric"].isin(HEADLINE)]
     many = len(results.points) > 1
     return [
         (f"{results.point_label(int(r['point']))}: " if many else "") + str(r["sentence"])

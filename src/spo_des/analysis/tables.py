@@ -26,13 +26,26 @@ class Metric(NamedTuple):
     noun: str = ""  # how a sentence names it, when the title does not read as one
 
 
+#: The paper defines neither "discarded predictions" nor its hit rate η precisely, so both
+#: readings are shown (docs/paper_comparison.md): discards on a miss (Algorithm 1's one
+#: discard) and of every cause; η per check or request, and per control tick.
 METRICS: list[Metric] = [
     Metric("sim_time_s", "task time", "s", True),
     Metric("idle_s", "idle time", "s", True),
-    Metric("hit_rate", "cache hit rate", "", False),
+    Metric("hit_rate", "hit rate per request", "", False, "cache hit rate per check or request"),
+    Metric(
+        "hit_rate_ticks", "hit rate per tick", "", False, "share of ticks served from the cache"
+    ),
     Metric("mean_K", "mean horizon K", "steps", None),
     Metric(
-        "pred_discarded", "discarded predictions", "steps", True, "number of discarded predictions"
+        "pred_discarded", "discarded, all causes", "steps", True, "number of discarded predictions"
+    ),
+    Metric(
+        "pred_flushed",
+        "discarded on a miss",
+        "steps",
+        True,
+        "number of predictions flushed on a miss",
     ),
     Metric("e_max", "max tracking error", "", True),
     # Predicted vs observed position of each executed cached action (src/spo_des/sim/deviation.py):
@@ -44,7 +57,10 @@ METRICS: list[Metric] = [
     Metric("bytes_down", "downlink traffic", "bytes", True),
 ]
 METRIC_BY_COLUMN = {m.column: m for m in METRICS}
-SUMMARY_METRICS = ["sim_time_s", "idle_s", "hit_rate", "mean_K", "pred_discarded"]
+SUMMARY_METRICS = [
+    "sim_time_s", "idle_s", "hit_rate", "hit_rate_ticks", "mean_K", "pred_discarded",
+    "pred_flushed",
+]  # fmt: skip
 
 
 def metric_table(
