@@ -41,6 +41,22 @@ def test_spo_first_request_asks_for_the_first_horizon(first_horizon, first_k):
     assert [d.request.horizon for _, d in edge.sent] == [first_k, first_k + 1]
 
 
+def test_spo_flushes_on_a_miss_holds_and_asks_for_a_horizon_cut_by_rho():
+    """Algorithm 1's edge: a hit runs the cached action; a miss flushes the cache, holds
+    (SafeStop) and requests at once, K cut to ⌊K/ρ⌋ with ρ = e_miss/ε."""
+    edge = ScriptedEdge("spo", {"k_min": 1, "k_max": 10, "beta": 1}, epsilon=1.0)
+    edge.step()  # empty cache: the first request, K_min + β = 2
+    edge.deliver(chunk(0, [1.0, 2.0]))
+    assert edge.run(2) == [1.0, 2.0]
+    edge.step()  # ran out without a miss: K = 3
+    edge.deliver(chunk(1, [3.0, 4.0, 5.0]))
+    assert edge.run(1) == [3.0]
+    decision = edge.step([1.5, 0.0])  # e = 1.5 > ε: a miss
+    assert decision.entry is None and decision.miss
+    assert edge.counters.flushed == 2  # the missed entry and the one behind it
+    assert [d.request.horizon for _, d in edge.sent] == [2, 3, 2]  # ⌊3 / 1.5⌋
+
+
 def test_small_miss_just_over_epsilon_keeps_most_of_k():
     ahs = AdaptiveHorizon(k_min=1, k_max=10, beta=1, epsilon_base=20.0)
     for _ in range(10):

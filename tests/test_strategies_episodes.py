@@ -1,5 +1,7 @@
 """The newer strategies on real short episodes: accounting closes, nothing runs undelivered."""
 
+import itertools
+
 import pytest
 from helpers import run, scenario
 
@@ -25,3 +27,22 @@ def test_every_predicted_step_is_executed_or_discarded(label):
     assert row["pred_generated"] == row["pred_executed"] + row["pred_discarded"]
     assert row["pred_executed"] == row["exec_steps"]
     assert row["idle_s"] < 0.5  # none of them stops at chunk boundaries (RTT ≈ 2-3 ticks)
+
+
+def test_async_threshold_has_one_inference_in_flight_over_a_real_link():
+    """LeRobot's client pulls a chunk (GetActions) at the start and when a reply arrives,
+    so over the paper's link (each way 60-90 ms) replies come at least one round trip
+    apart, one at a time, though the client sends an observation on most ticks."""
+    document = {
+        **DOCUMENT,
+        "network": {"uplink": "delay 75ms 15ms", "downlink": "delay 75ms 15ms"},
+        "strategies": {"async_threshold": {"actions_per_chunk": 8}},
+    }
+    result = run(scenario(document), "async_threshold")
+    replies = result.ticks.column("replies_delivered").to_pylist()
+    sent = sum(result.ticks.column("request_sent").to_pylist())
+    at = [tick for tick, count in enumerate(replies) if count > 0]
+    assert len(at) >= 2 and max(replies) == 1
+    # a pull's round trip: ≥ 2 × 60 ms up and down, + 6 ms of service, at 20 ms a tick
+    assert min(b - a for a, b in itertools.pairwise(at)) >= 6
+    assert sent > 2 * len(at)  # the other observations were evicted or skipped
