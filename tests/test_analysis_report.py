@@ -202,8 +202,9 @@ def test_report_writes_every_listed_file(reported: Path) -> None:
                         "staleness_cdf", "timeline"}  # fmt: skip
     assert names == {
         "summary.md", "report.md", "report.html",
-        *(f"figures/{f}.png" for f in expected_figures | {"sweep"}),
-        *(f"tables/{t}.csv" for t in ["metrics", "success", "paired", "missing_episodes"]),
+        *(f"figures/{f}.png" for f in expected_figures | {"sweep", "sweep_paired"}),
+        *(f"tables/{t}.csv" for t in ["metrics", "success", "paired", "missing_episodes",
+                                      "sweep_paired"]),
     }  # fmt: skip
 
 
@@ -219,7 +220,7 @@ def test_figures_are_non_blank_pngs(reported: Path) -> None:
 def test_html_embeds_every_image(reported: Path) -> None:
     html = (reported / "report" / "report.html").read_text(encoding="utf-8")
     sources = re.findall(r'src="([^"]*)"', html)
-    assert len(sources) == 8
+    assert len(sources) == 9
     assert all(s.startswith("data:image/png;base64,") for s in sources)
     assert not re.search(r"href=|url\(|<link|<script", html)
     first = sources[0].split(",", 1)[1]
@@ -267,6 +268,27 @@ def test_paired_difference_has_the_right_sign(reported: Path) -> None:
     for _, family in table.groupby("metric"):  # Holm within each metric's 6 comparisons
         expected = holm(family["p_value"].to_numpy())
         np.testing.assert_allclose(family["p_holm"], expected, rtol=1e-9, equal_nan=True)
+
+
+def test_sweep_paired_differences_pair_each_replicate_with_the_first_point(
+    reported: Path,
+) -> None:
+    table = pd.read_csv(reported / "report" / "tables" / "sweep_paired.csv")
+    first = table[table["point"] == 0]
+    assert (first[["mean", "ci_low", "ci_high"]] == 0).all().all()  # x − x, every replicate
+    eps = load(reported).episodes.set_index(["strategy", "point", "replicate"]).sort_index()
+    for strategy in ("blocking", "spo"):
+        for metric, column in (("idle_s", "idle_s"), ("success_rate", "success")):
+            x = eps.loc[(strategy, 1), column].astype(float)
+            y = eps.loc[(strategy, 0), column].astype(float)
+            at = (table["point"] == 1) & (table["strategy"] == strategy)
+            row = table[at & (table["metric"] == metric)]
+            assert float(row["mean"].iloc[0]) == pytest.approx(float((x - y).mean()))
+            assert row["ci_low"].iloc[0] <= row["mean"].iloc[0] <= row["ci_high"].iloc[0]
+            assert int(row["n"].iloc[0]) == 4
+    report = (reported / "report" / "report.md").read_text(encoding="utf-8")
+    assert "Change from the first sweep point" not in report  # the caption is the figure's
+    assert "mean over replicates r of x(point, r) − x(first point, r)" in report
 
 
 def test_two_reports_are_byte_identical(tmp_path: Path, reported: Path) -> None:

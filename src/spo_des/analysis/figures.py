@@ -16,6 +16,7 @@ import pandas as pd
 from spo_des.analysis import accuracy, traces
 from spo_des.analysis import plotting as pl
 from spo_des.analysis.load import Results
+from spo_des.analysis.sweep_pairs import first_point_differences, pairing
 from spo_des.analysis.tables import METRIC_BY_COLUMN
 
 
@@ -125,9 +126,12 @@ SWEPT = [
 ]  # fmt: skip
 
 
-def sweep_figure(table: pd.DataFrame, results: Results, colours: dict[str, Any]) -> Any:
+def sweep_figure(
+    table: pd.DataFrame, results: Results, colours: dict[str, Any], paired: bool = False
+) -> Any:
     """Every metric against the swept parameter: a panel each, a line per strategy with
-    its CI band, all panels sharing the x axis and one legend."""
+    its CI band, all panels sharing the x axis and one legend. ``paired``: the table
+    holds differences against the first point (``sweep_pairs``), drawn about a zero line."""
     from matplotlib.figure import Figure
 
     name, xs, numeric = sweep_axis(results)
@@ -142,7 +146,10 @@ def sweep_figure(table: pd.DataFrame, results: Results, colours: dict[str, Any])
             colour = colours[strategy]
             ax.plot(own["x"], own["mean"], "o-", ms=4, color=colour, label=strategy)
             ax.fill_between(own["x"], own["ci_low"], own["ci_high"], color=colour, alpha=0.18, lw=0)
-        ax.set_ylabel(_label(column) if column in METRIC_BY_COLUMN else "success rate")
+        label = _label(column) if column in METRIC_BY_COLUMN else "success rate"
+        ax.set_ylabel(f"Δ {label}" if paired else label)
+        if paired:
+            ax.axhline(0.0, color="0.5", lw=0.8, zorder=0)
     if not numeric:
         names = point_names(results)
         numbered = bool(sweep_key(results))
@@ -153,7 +160,12 @@ def sweep_figure(table: pd.DataFrame, results: Results, colours: dict[str, Any])
         ax.set_xlabel(name)
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside upper right", ncols=len(labels), fontsize="small")
-    fig.suptitle(f"Metrics against {name} (mean, 95% CI)", fontweight="bold")
+    title = (
+        "Change from the first sweep point (mean, 95% CI)"
+        if paired
+        else f"Metrics against {name} (mean, 95% CI)"
+    )
+    fig.suptitle(title, fontweight="bold")
     return fig
 
 
@@ -214,7 +226,7 @@ TRACE_COLUMNS = {
 }  # fmt: skip
 FIGURE_ORDER = [
     "horizon_k", "tracking_error", "idle", "discarded", "tradeoff", "staleness_cdf",
-    "timeline", "sweep", "model_accuracy",
+    "timeline", "sweep", "sweep_paired", "model_accuracy",
 ]  # fmt: skip
 
 
@@ -261,14 +273,41 @@ def _estimate_plan(
          lambda: tradeoff_figure(table, point, strategies, colours)),
     ]  # fmt: skip
     if len(results.points) > 1:
-        both = pd.concat([table, success_as_metric(success)], ignore_index=True)
-        caption = f"Every metric across the sweep, one line per strategy.{key}"
-        plan.append(("sweep", caption, lambda: sweep_figure(both, results, colours)))
+        plan += _sweep_plan(results, table, success, colours)
     name, sizes, numeric = sweep_axis(results)
     if name == accuracy.NOISE_PATH and numeric:
         plan.append(("model_accuracy", _accuracy_caption(results),
                      lambda: _accuracy(results, sizes, colours)))  # fmt: skip
     return plan
+
+
+def _sweep_plan(
+    results: Results, table: pd.DataFrame, success: pd.DataFrame, colours: dict[str, Any]
+) -> Plan:
+    """The sweep's two figures: every metric along the axis, and its change from the
+    first point, replicate by replicate (design.md §6.6)."""
+    key = sweep_key(results)
+    both = pd.concat([table, success_as_metric(success)], ignore_index=True)
+    diffs = sweep_differences(results)
+    paired = (
+        "Every metric's change from the first sweep point, per strategy: the mean over "
+        f"replicates r of x(point, r) − x(first point, r). "
+        f"{pairing(results.scenario.get('seeding'))}{key}"
+    )
+    return [
+        ("sweep", f"Every metric across the sweep, one line per strategy.{key}",
+         lambda: sweep_figure(both, results, colours)),
+        ("sweep_paired", paired, lambda: sweep_figure(diffs, results, colours, paired=True)),
+    ]  # fmt: skip
+
+
+def sweep_differences(results: Results) -> pd.DataFrame:
+    """The sweep figure's metrics, each point against the first (``sweep_pairs``)."""
+    seed = results.manifest.get("seed")
+    return first_point_differences(
+        results.episodes, results.strategies, results.points, SWEPT,
+        seed if isinstance(seed, int) else 0,
+    )  # fmt: skip
 
 
 def _accuracy(results: Results, sizes: dict[int, float], colours: dict[str, Any]) -> Any:

@@ -211,6 +211,10 @@ def write_report(run_dir: Path | str, baselines: Sequence[str] | None = None) ->
     _write_csv(t.paired, out / "tables" / "paired.csv")
     if t.detection is not None:
         _write_csv(t.detection, out / "tables" / "detection.csv")
+    if len(results.points) > 1:
+        from spo_des.analysis.figures import sweep_differences
+
+        _write_csv(sweep_differences(results), out / "tables" / "sweep_paired.csv")
     _write_csv(results.missing, out / "tables" / "missing_episodes.csv")
     _write_text(out / "summary.md", doc.to_markdown(_summary_blocks(results, t), out))
     blocks = _report_blocks(results, t, figures)
