@@ -1,13 +1,15 @@
 # The three public projects' strategies beside the paper's, each at its reference's own
-# size, on the paper's network: LeRobot's async inference (its client and server),
-# ACT's temporal ensembling at ACT's chunk of 100 and at spo-des's default 10, and
-# RTC's schedule; NFTC and SPO as the paper runs them. How each one follows its
-# reference, line by line: docs/strategies.md, "Fidelity to the references".
+# size, on the paper's network: LeRobot's async inference (its client and server) at
+# LeRobot's chunk of 50 and at spo-des's default 10, ACT's temporal ensembling at ACT's
+# chunk of 100 and at spo-des's default 10, and RTC's schedule; NFTC and SPO as the
+# paper runs them. How each one follows its reference, line by line: docs/strategies.md,
+# "Fidelity to the references".
 name: reference_strategies
 description: >
   stack_blocks at 50 Hz over the paper's WAN (75 ms +- 15 ms each way) with the paper's
-  edge drift and epsilon 20: NFTC, SPO, async_threshold, temporal_ensemble at k 10 and
-  at ACT's k 100, frozen_prefix_blend; 10 replicates each.
+  edge drift and epsilon 20: NFTC, SPO, async_threshold at 10 and at LeRobot's 50
+  actions, temporal_ensemble at k 10 and at ACT's k 100, frozen_prefix_blend; 10
+  replicates each.
 task: stack_blocks
 
 control:
@@ -43,7 +45,10 @@ drift:
 strategies:
   nftc: {k: 10}
   spo: {k_min: 2, k_max: 10, beta: 1}
-  async_threshold: {}          # LeRobot's defaults: 10 actions, threshold 0.5, weighted_average
+  async_threshold: {}          # spo-des's defaults: 10 actions, threshold 0.5, weighted_average
+  # LeRobot's own example size (robot_client.py's usage: --actions_per_chunk=50; the
+  # field has no default): 1 s of actions per chunk at 50 Hz, several round trips.
+  async_threshold_lerobot: {strategy: async_threshold, actions_per_chunk: 50}
   temporal_ensemble: {k: 10}
   # ACT's own chunk (its README trains with --chunk_size 100; LeRobot's ACT default is
   # 100 too): 2 s of predictions per query, so a reply 150-250 ms late still covers
