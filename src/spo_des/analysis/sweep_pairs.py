@@ -19,6 +19,11 @@ from spo_des.analysis import stats
 
 COLUMNS = ["point", "strategy", "metric", "n", "mean", "ci_low", "ci_high"]
 
+#: An episode of a point pairs with the first point's of the same replicate and robot: a
+#: fleet's robot r keeps its streams at every point (design.md §6.3), and the robots a
+#: larger fleet adds have no partner.
+PAIR_KEY = ["replicate", "robot"]
+
 #: The metric the sweep figures call ``success_rate`` is the mean of this episode column.
 SOURCE = {"success_rate": "success"}
 
@@ -31,7 +36,8 @@ def first_point_differences(
     seed: int,
 ) -> pd.DataFrame:
     """Per point, strategy and metric: the mean over replicates of ``x(point, r) −
-    x(first point, r)`` with its 95% interval, over the replicates both points have.
+    x(first point, r)`` with its 95% interval, over the replicates (and robots) both
+    points have.
 
     In the shape of the metric table (``mean``, ``ci_low``, ``ci_high``), so the sweep
     figure draws either; the first point's row is 0 by construction.
@@ -40,9 +46,9 @@ def first_point_differences(
     first = points[0] if points else 0
     for strategy in strategies:
         own = episodes[episodes["strategy"] == strategy]
-        base = own[own["point"] == first].set_index("replicate")
+        base = own[own["point"] == first].set_index(PAIR_KEY)
         for point in points:
-            at = own[own["point"] == point].set_index("replicate")
+            at = own[own["point"] == point].set_index(PAIR_KEY)
             common = base.index.intersection(at.index)
             for metric in metrics:
                 column = SOURCE.get(metric, metric)
