@@ -60,6 +60,14 @@ def test_paired_table_sign_size_and_sentence() -> None:
     assert same["sentence"] == "spo and blocking did not differ in max tracking error."
 
 
+def test_a_fleets_robots_pair_robot_by_robot() -> None:
+    two = pd.concat([_episodes().assign(robot=0), _episodes().assign(robot=1)])
+    table = tables.paired_table(two, ["blocking", "spo"], [0], ["blocking"], seed=1)
+    idle = table[table["metric"] == "idle_s"].iloc[0]
+    assert idle["n_pairs"] == 10  # 5 replicates × 2 robots, not every robot × every robot
+    assert idle["median_diff"] == -3.0
+
+
 def test_a_missing_baseline_gives_no_comparison() -> None:
     table = tables.paired_table(_episodes(), ["blocking", "spo"], [0], ["nftc"], seed=1)
     assert table.empty

@@ -22,7 +22,7 @@ from spo_des.analysis.load import load
 from spo_des.analysis.stats import bootstrap_ci, stream_seed
 
 METRICS = ("success", "sim_time_s", "idle_s", "hit_rate", "pred_discarded")
-KEY = ["point_label", "strategy", "replicate"]
+KEY = ["point_label", "strategy", "replicate", "robot"]  # a fleet: robot r against robot r
 SEED = 0
 
 

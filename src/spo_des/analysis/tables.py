@@ -144,6 +144,8 @@ def paired_table(
     10-replicate run unable to show any effect (Wilcoxon's smallest p there is 0.002).
     """
     rows = []
+    # A fleet's robots are episodes of their own: robot r pairs with robot r.
+    key = ["replicate", "robot"] if "robot" in episodes else ["replicate"]
     for point in points:
         for i, base in enumerate(baselines):
             base_rows = _group(episodes, point, base)
@@ -152,7 +154,7 @@ def paired_table(
                 if strategy in baselines[: i + 1] or base_rows.empty:
                     continue
                 other = _group(episodes, point, strategy)
-                joined = other.merge(base_rows, on="replicate", suffixes=("", "_base"))
+                joined = other.merge(base_rows, on=key, suffixes=("", "_base"))
                 for metric in METRICS:
                     rows.append(_paired_row(joined, point, base, strategy, metric, seed))
     table = pd.DataFrame(rows, columns=PAIRED_COLUMNS)
