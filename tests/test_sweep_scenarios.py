@@ -123,7 +123,14 @@ def test_model_accuracy_short_form_draws_its_figure(tmp_path: Path):
     summary = run_scenario(scenario, tmp_path, jobs=1, report=True)
     assert (summary.ran, summary.failures) == (4, [])
     assert (tmp_path / "report" / "figures" / "model_accuracy.png").is_file()
-    assert "model_accuracy.png" in (tmp_path / "report" / "report.md").read_text()
+    report = (tmp_path / "report" / "report.md").read_text()
+    assert "model_accuracy.png" in report
+    assert "### Crossing points along the model error" in report
+    crossings = (tmp_path / "report" / "tables" / "crossings.csv").read_text().splitlines()
+    assert crossings[0] == "question,value,low,high,n,crossed,unit"
+    assert [line.split(",")[0] for line in crossings[1:]] == [
+        "spo's idle advantage over blocking halves", "spo idles more than blocking",
+    ]  # fmt: skip
 
 
 def test_disturbance_short_form_reports_its_pushes(tmp_path: Path):

@@ -14,7 +14,8 @@ import numpy as np
 import pandas as pd
 
 from spo_des.analysis import stats
-from spo_des.analysis.load import with_derived
+from spo_des.analysis.crossings import Question, crossing_table
+from spo_des.analysis.load import Results, with_derived
 
 #: The swept field that makes a run a model-accuracy sweep.
 NOISE_PATH = "model.prediction_noise.size"
@@ -25,6 +26,52 @@ PANELS = (
     ("hit_rate", "cache hit rate"),
     ("dev_obj_max_m", "max object deviation (m)"),
 )
+
+
+def _questions() -> tuple[Question, ...]:
+    """Where each verified strategy's idle advantage over blocking halves and where it
+    idles more than blocking; where NFTC's discards per executed step pass SPO's."""
+    verified = [
+        q
+        for s in ("spo", "spo_pipelined", "nftc")
+        for q in (
+            Question(
+                f"{s}'s idle advantage over blocking halves", "blocking", s, "idle_s", 0.5, True
+            ),
+            Question(f"{s} idles more than blocking", "blocking", s, "idle_s", 0.0, False),
+        )
+    ]
+    waste = Question(
+        "nftc's discards per step pass spo's", "nftc", "spo", "discarded_per_step", 0, False
+    )
+    return (*verified, waste)
+
+
+#: The crossing points docs/strategies.md reads off a model-accuracy sweep.
+QUESTIONS = _questions()
+
+
+def noise_sizes(results: Results) -> dict[int, float]:
+    """Each point's prediction-noise size, when the run sweeps that alone; else empty."""
+    sizes = {}
+    for point in results.manifest.get("points", []):
+        values = point.get("values", {})
+        size = values.get(NOISE_PATH)
+        if set(values) != {NOISE_PATH} or not isinstance(size, (int, float)):
+            return {}
+        sizes[int(point["index"])] = float(size)
+    return sizes if len(sizes) > 1 else {}
+
+
+def crossings(results: Results, seed: int) -> pd.DataFrame:
+    """The crossing points of a model-accuracy sweep, in units of ε (W units when the
+    episodes used different ε), with bootstrap intervals over replicates."""
+    sizes = noise_sizes(results)
+    eps = results.episodes["epsilon_base"].dropna().unique()
+    scale = float(eps[0]) if len(eps) == 1 and eps[0] > 0 else 1.0
+    xs = {point: size / scale for point, size in sizes.items()}
+    table = crossing_table(results.episodes, xs, QUESTIONS, seed)
+    return table.assign(unit="ε" if scale != 1.0 else "W units")
 
 
 def accuracy_table(

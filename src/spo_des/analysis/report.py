@@ -14,7 +14,7 @@ from typing import Any
 
 import pandas as pd
 
-from spo_des.analysis import detection, tables
+from spo_des.analysis import accuracy, crossings, detection, tables
 from spo_des.analysis import document as doc
 from spo_des.analysis.describe import describe_scenario
 from spo_des.analysis.format import (
@@ -94,6 +94,9 @@ class _Tables:
             if detection.has_pushes(eps)
             else None
         )
+        self.crossings = (
+            accuracy.crossings(results, seed) if accuracy.noise_sizes(results) else None
+        )
 
 
 def _summary_blocks(results: Results, t: _Tables) -> list[doc.Block]:
@@ -135,6 +138,12 @@ def _report_blocks(results: Results, t: _Tables, figures: list[Any]) -> list[doc
             doc.Heading("Detection of pushes", 3),
             doc.Paragraph(detection.PARAGRAPH),
             doc.Table(detection.detection_display(results, t.detection)),
+        ]
+    if t.crossings is not None and not t.crossings.empty:
+        blocks += [
+            doc.Heading("Crossing points along the model error", 3),
+            doc.Table(crossings.crossing_display(t.crossings)),
+            doc.Paragraph(crossings.PARAGRAPH),
         ]
     blocks += [doc.Heading("Paired comparisons against the baselines")]
     if t.paired.empty:
@@ -211,6 +220,8 @@ def write_report(run_dir: Path | str, baselines: Sequence[str] | None = None) ->
     _write_csv(t.paired, out / "tables" / "paired.csv")
     if t.detection is not None:
         _write_csv(t.detection, out / "tables" / "detection.csv")
+    if t.crossings is not None:
+        _write_csv(t.crossings, out / "tables" / "crossings.csv")
     if len(results.points) > 1:
         from spo_des.analysis.figures import sweep_differences
 
