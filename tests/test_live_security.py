@@ -21,13 +21,14 @@ import yaml
 import zmq
 import zmq.utils.monitor
 
-from spo_des.core.messages import Request
+from spo_des.core.messages import Pull, Request
 from spo_des.live import protocol
 from spo_des.live.server import Server
 from spo_des.live.session import (
     MAX_JOINT_SPEED_RAD_S,
     Refused,
     check_hello,
+    check_pull,
     check_request,
     largest_frame,
     scenario_bounds,
@@ -182,7 +183,8 @@ def _header(frame: bytes, **fields: int) -> bytes:
         (_header(_request(), queued=1), "request: 1 queued actions; spo sends at most 0"),
         (_header(_request(), d_s=45), "request: d_s 45; task stack_blocks has d_s = 46"),
         (_header(_request(), d_a=7), "request: d_a 7; task stack_blocks has d_a = 8"),
-        (_header(_request(), flags=16), "request: flags 0x10 set a bit"),
+        (_header(_request(), flags=32), "request: flags 0x20 set a bit"),
+        (_header(_request(), flags=16), "request: flags 0x10 mark a pulled observation; spo does"),
         (_request()[:-4], "request: a 212-byte frame, its header says 216"),
         (_request(observation=np.full(D_S, np.nan)), "request: the observation holds a value"),
         # every field out of bounds: the first, the horizon, is the one named
@@ -303,12 +305,40 @@ def test_messages_an_edge_never_sends_are_refused(running: Running) -> None:
     }
     ready = protocol.encode_control(protocol.READY, {})
     assert _ask(peer, ready)[1] == {
-        "error": "a message of type 2; an edge sends hello, request or bye"
+        "error": "a message of type 2; an edge sends hello, request, pull or bye"
     }
     assert "not an spo-des live message" in _ask(peer, b"\x00" * 7)[1]["error"]
     deep = b"S\x01\x01\x00" + b"[" * 5000 + b"]" * 5000
     assert "not JSON" in _ask(peer, deep)[1]["error"]
     assert running.server.stats.served == 0
+
+
+def test_only_a_strategy_that_pulls_sends_pulls_and_pulled_observations(
+    scenario_file: Path,
+) -> None:
+    """A pull is its header alone, from a session whose strategy pulls; the flags that mark
+    an observation for a pull come only from such a session (docs/live.md, "Pull")."""
+    pulling = ["strategies.async_threshold={actions_per_chunk: 4}"]
+    point = scenario_bounds(load_scenario(scenario_file, pulling))[0]
+    assert point.strategies["async_threshold"].pulls and not point.strategies["spo"].pulls
+    pull = protocol.encode_pull(Pull(0, 12_345))
+    check_pull(pull, point, "async_threshold")
+    flagged, padded = bytearray(pull), bytearray(pull)
+    flagged[3], padded[31] = 2, 1
+    for frame, message in [
+        (pull, "pull: spo does not pull"),
+        (bytes(flagged), "pull: a pull with flags 0x02; a pull sets none"),
+        (bytes(padded), "pull: a pull whose padding is not zero"),
+        (pull + bytes(4), "pull: a 36-byte pull, expected 32"),
+    ]:
+        with pytest.raises(Refused) as refused:
+            check_pull(frame, point, "spo" if frame is pull else "async_threshold")
+        assert str(refused.value) == message
+    for kw in ({"awaits_pull": True}, {"must_go": True}):
+        with pytest.raises(Refused, match="mark a pulled observation; spo does not pull"):
+            check_request(_request(4, **kw), point, "spo")
+        got = check_request(_request(4, **kw), point, "async_threshold")
+        assert (got.awaits_pull, got.must_go) == (kw.get("awaits_pull", False), "must_go" in kw)
 
 
 def test_an_edge_has_at_most_one_waiting_request_and_an_ended_session_none(
@@ -321,7 +351,7 @@ def test_an_edge_has_at_most_one_waiting_request_and_an_ended_session_none(
         busy, leaving, other = served.edge(), served.edge(), served.edge()
         for socket in (busy, leaving, other):
             assert _ask(socket, _hello_frame())[0] == protocol.READY
-        for request_id in range(3):  # must-go (not replaceable): still one waits
+        for request_id in range(3):  # every request, not only a pulled one: still one waits
             busy.send(_request(3, request_id=request_id))
         leaving.send(_request(3, request_id=9))
         leaving.send(protocol.encode_control(protocol.BYE, {}))  # its request is cancelled

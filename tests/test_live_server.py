@@ -1,5 +1,5 @@
 """`spo-des serve`'s own parts, with the real server in a thread (or a child process)
-and raw edge sockets: batching and replacement, the slots' warm-up and their replica's
+and raw edge sockets: batching, replacement and eviction, the slots' warm-up and their replica's
 rebuilds, and what happens when a server cannot start. Edges ask in lock step wherever
 an order matters, so the order is set here, not by timing; no time is asserted.
 """
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-from spo_des.core.messages import Request
+from spo_des.core.messages import Pull, Request
 from spo_des.live import protocol
 from spo_des.live.transport import ServerLost
 from spo_des.scenario import load_scenario
@@ -30,7 +30,10 @@ SCENARIO = {
     "network": {"uplink": "delay 20ms 5ms", "downlink": "delay 20ms 5ms"},
     "model": {"kind": "oracle"},
     "edge": {"epsilon_base": 20},
-    "strategies": {"spo": {"k_min": 2, "k_max": 10, "beta": 1}},
+    "strategies": {
+        "spo": {"k_min": 2, "k_max": 10, "beta": 1},
+        "async_threshold": {"actions_per_chunk": 4},
+    },
     "seed": 0,
     "replicates": 1,
 }
@@ -43,9 +46,9 @@ def scenario_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def _job(path: Path) -> tuple[Any, Any, Any]:
+def _job(path: Path, label: str = "spo") -> tuple[Any, Any, Any]:
     point = load_scenario(path).points()[0].scenario
-    spec = point.strategies[0]
+    spec = point.strategy(label)
     return point, EpisodeKey(0, "", spec.label, spec.kind, 0), Calibrator()(point)
 
 
@@ -72,18 +75,21 @@ def _answers(sockets: list[Any], count: int) -> list[tuple[int, bytes]]:
     return got
 
 
-def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
+def test_the_server_batches_requests_of_two_edges_replaces_and_evicts_waiting_ones(
     scenario_file: Path,
 ) -> None:
     """The real server in a thread, two edge sockets; a batch window of 2 s holds every
-    request sent here in one batch, so what is batched and replaced does not depend on
-    timing."""
+    request sent here in one batch, so what is batched, replaced and evicted does not
+    depend on timing. Edge 0 (spo) sends two requests: the second takes the first's place
+    in the slots' queue. Edge 1 (async_threshold) sends two observations that await a
+    pull: the second evicts the waiting first (must-go included), and its pull serves it."""
     import zmq
 
     from spo_des.live.server import Server
 
     scenario = load_scenario(scenario_file, ["cloud.batch_window_ms=2000"])
     point, key, tube = _job(scenario_file)
+    pulling = _job(scenario_file, "async_threshold")[1]
     server = Server(scenario, "tcp://127.0.0.1:*")
     server.start()
     thread = threading.Thread(target=server.run)
@@ -91,9 +97,9 @@ def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
     context = zmq.Context()
     edges = [context.socket(zmq.DEALER) for _ in range(2)]
     try:
-        for socket in edges:
+        for socket, strategy in zip(edges, (key, pulling), strict=True):
             socket.connect(server.endpoint)
-            socket.send(_hello(point, key, tube))
+            socket.send(_hello(point, strategy, tube))
         ready = _answers(edges, 2)
         assert sorted(i for i, _ in ready) == [0, 1]
         assert all(protocol.message_type(f) == protocol.READY for _, f in ready)
@@ -103,13 +109,17 @@ def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
             world.reset(np.random.default_rng(0))
             observation = world.state()
 
-        def request(request_id: int, replaceable: bool) -> bytes:
-            message = Request(request_id, 0, observation, 4, False, replaceable=replaceable)
+        def request(request_id: int, awaits_pull: bool = False, must_go: bool = False) -> bytes:
+            message = Request(
+                request_id, 0, observation, 4, False, awaits_pull=awaits_pull, must_go=must_go
+            )
             return protocol.encode_request(message, 8)
 
-        edges[0].send(request(0, replaceable=False))
-        edges[1].send(request(0, replaceable=True))
-        edges[1].send(request(1, replaceable=True))  # takes request 0's place in the queue
+        edges[0].send(request(0))
+        edges[0].send(request(1))  # takes request 0's place in the slots' queue
+        edges[1].send(request(0, awaits_pull=True, must_go=True))
+        edges[1].send(request(1, awaits_pull=True))  # evicts the waiting must-go 0
+        edges[1].send(protocol.encode_pull(Pull(0, 0)))  # LeRobot's GetActions: serves 1
         replies = _answers(edges, 2)
     finally:
         server.stopping.set()
@@ -119,8 +129,9 @@ def test_the_server_batches_requests_of_two_edges_and_replaces_a_waiting_one(
         context.term()
     decoded = {index: protocol.decode_reply(frame) for index, frame in replies}
     assert sorted(decoded) == [0, 1]
-    assert decoded[0].request_id == 0 and decoded[1].request_id == 1  # 0 was replaced
+    assert decoded[0].request_id == 1 and decoded[1].request_id == 1  # each edge's 0 went
     assert decoded[0].batch == decoded[1].batch == 2
+    assert server.stats.replaced == 1  # edge 0's; edge 1's was evicted before it queued
     for reply in decoded.values():  # a 4-step chunk rolled out from the observation sent
         assert reply.actions.shape[0] == 4
         np.testing.assert_array_equal(reply.states[0], observation.astype(np.float32))

@@ -7,8 +7,10 @@ oracle's replica is a PyBullet client, which is not shared between threads). Wit
 ``cloud.batch_window_ms > 0`` the requests arriving within the window of a batch's
 first are served together by one slot, one after another: a CPU has no lock-step
 batching to offer, so a batch costs the sum of its rollouts. An edge has at most one
-request waiting for a slot: a newer one takes its place, as a replaceable request
-(async inference) does in the DES cloud (design.md §2.6).
+request waiting for a slot: a newer one takes its place. An observation that awaits a
+pull (async inference) first goes to the edge's policy server session, LeRobot's
+one-place queue behind ``GetActions``, as in the DES cloud (design.md §3.8), and
+reaches the slots' queue when a pull lets it.
 
 Every message is checked against the scenario's bounds before any of it reaches a slot
 (``spo_des.live.session``; docs/live.md, "Security"); a refused message ends its
@@ -37,7 +39,7 @@ import pyarrow.parquet as pq
 import zmq
 
 from spo_des.core.messages import Request
-from spo_des.core.seeding import episode_streams
+from spo_des.core.seeding import episode_streams, stream_point
 from spo_des.live import protocol
 from spo_des.live.auth import (
     CURVE_FRAME_OVERHEAD,
@@ -52,6 +54,7 @@ from spo_des.live.session import (
     Refusals,
     Refused,
     check_hello,
+    check_pull,
     check_request,
     largest_frame,
     scenario_bounds,
@@ -223,8 +226,17 @@ class Server:
                 raise Refused("request: before the episode's hello")
             bounds = self.bounds[session.hello.point]
             self._queue(session, check_request(frame, bounds, session.hello.strategy), arrived_ns)
+        elif kind == protocol.PULL:
+            session = self.sessions.get(identity)
+            if session is None:
+                raise Refused("pull: before the episode's hello")
+            check_pull(frame, self.bounds[session.hello.point], session.hello.strategy)
+            with self.lock:
+                served = session.policy.pull()
+            if served is not None:
+                self._enqueue(session, served, arrived_ns)
         else:
-            raise Refused(f"a message of type {kind}; an edge sends hello, request or bye")
+            raise Refused(f"a message of type {kind}; an edge sends hello, request, pull or bye")
 
     def _session(self, identity: bytes, hello: Hello) -> Session:
         noise = None
@@ -232,7 +244,8 @@ class Server:
         cfg = point.model.prediction_noise
         if cfg is not None and cfg.size != 0:
             # the stream the DES cloud draws a degraded oracle's errors from (design.md §4.8)
-            rng = episode_streams(point.seed, hello.point, hello.replicate)
+            keyed = stream_point(point.seeding, hello.point)  # design.md §6.3
+            rng = episode_streams(point.seed, keyed, hello.replicate)
             noise = PredictionNoise(
                 rng["prediction_noise"], hello.weights, size=cfg.size, growth=cfg.growth
             )
@@ -246,6 +259,15 @@ class Server:
                 session.waiting = None
 
     def _queue(self, session: Session, request: Request, arrived_ns: int) -> None:
+        if request.awaits_pull:  # LeRobot's one-place queue behind its pulls (§3.8)
+            with self.lock:
+                served = session.policy.observe(request)
+            if served is None:
+                return
+            request = served
+        self._enqueue(session, request, arrived_ns)
+
+    def _enqueue(self, session: Session, request: Request, arrived_ns: int) -> None:
         with self.lock:
             if session.waiting is not None:  # one waiting request per edge: the newest
                 session.waiting[0] = request

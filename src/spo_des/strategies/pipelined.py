@@ -73,7 +73,8 @@ class PipelinedSPO(Strategy):
         self.auto_k_max = params.k_max == AUTO
         self.k_max_cap = params.k_max_cap
         k_max = params.k_min if self.auto_k_max else int(params.k_max)  # auto: sized per request
-        self.ahs = horizon_scaler(params, k_max, view.verifier.epsilon_base)
+        # ours: its first request asks for K_min (design.md §3.6)
+        self.ahs = horizon_scaler(params, k_max, view.verifier.epsilon_base, first_horizon="k_min")
         self.rtt = RoundTripEstimator()
         self.var_gain = params.rttvar_gain
         self.margin_us = ms_to_us(params.margin_ms)

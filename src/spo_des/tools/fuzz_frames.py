@@ -2,7 +2,8 @@
 
 Every builder takes the fuzzer's generator and returns frames that ``spo-des serve``
 must refuse (docs/live.md, "Security"): random bytes; requests whose header has an
-extreme field (always at least one out of bounds); requests before a hello; hellos for
+extreme field (always at least one out of bounds) and pulls the session may not send;
+requests before a hello; hellos for
 other scenarios, points and strategies, or with bad weights; messages of several
 frames; types an edge never sends; frames above the socket's largest message.
 """
@@ -15,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from spo_des.core.messages import Pull
 from spo_des.live import protocol
 from spo_des.live.session import PointBounds
 
@@ -55,7 +57,7 @@ class FrameMaker:
         """A legal request (horizon 1..K, no queued actions) unless ``fields`` change it."""
         bound = self.at.strategies[self.strategy]
         values = {
-            "flags": int(self.rng.integers(0, 16)),
+            "flags": int(self.rng.integers(0, 32)) & self._legal_flags(),
             "request_id": int(self.rng.integers(0, 2**32)),
             "horizon": int(self.rng.integers(1, bound.horizon + 1)),
             "queued": 0,
@@ -81,6 +83,12 @@ class FrameMaker:
             body[int(self.rng.integers(0, max(1, body_floats)))] = fill
         return header + body.tobytes()
 
+    def _legal_flags(self) -> int:
+        """The flag bits this session's strategy may set (the pull bits if it pulls)."""
+        if self.at.strategies[self.strategy].pulls:
+            return protocol.REQUEST_FLAGS
+        return protocol.REQUEST_FLAGS & ~protocol.PULL_FLAGS
+
     def pick(self, options: list[Any]) -> Any:
         """One of ``options``, whatever their types."""
         return options[int(self.rng.integers(0, len(options)))]
@@ -100,7 +108,7 @@ class FrameMaker:
     def extreme_request(self) -> bytes:
         """A request with at least one header field out of bounds, or a lying body."""
         bound = self.at.strategies[self.strategy]
-        choice = int(self.rng.integers(0, 8))
+        choice = int(self.rng.integers(0, 9))
         if choice == 0:
             return self.request(horizon=self.pick([0, bound.horizon + 1, _U16]))
         if choice == 1:
@@ -110,8 +118,9 @@ class FrameMaker:
             return self.request(d_s=self.pick(wrong))
         if choice == 3:
             return self.request(d_a=self.pick([0, self.at.d_a + 1, _U16]))
-        if choice == 4:
-            return self.request(flags=int(self.rng.integers(16, 256)))
+        if choice == 4:  # a bit this protocol does not define, or one the strategy may not set
+            illegal = [bit for bit in (1 << i for i in range(8)) if not bit & self._legal_flags()]
+            return self.request(flags=int(self.rng.integers(0, 256)) | self.pick(illegal))
         if choice == 5:  # a body that is not the header's size
             frame = self.request()
             cut = int(self.rng.integers(1, 100))
@@ -122,9 +131,26 @@ class FrameMaker:
                       "start_tick": -1, "label": 0}  # fmt: skip
             fill = self.pick([np.nan, np.inf, -np.inf])
             return self._request_frame(values, self.at.d_s, fill)
+        if choice == 8:
+            return self.bad_pull()
         return self.request(
             horizon=_U16, queued=_U16, d_s=_U16, d_a=_U16, flags=255
         )  # every field at once: the 17 GB request of a lying header
+
+    def bad_pull(self) -> bytes:
+        """A pull the session may not send: from a strategy that does not pull, or (from
+        one that does) with a flag, a padding byte set, or a body."""
+        pull = bytearray(protocol.encode_pull(Pull(0, int(self.rng.integers(0, 2**62)))))
+        broken = int(self.rng.integers(0, 3))
+        if not self.at.strategies[self.strategy].pulls and self.rng.random() < 0.5:
+            return bytes(pull)  # well formed, but this session's strategy does not pull
+        if broken == 0:
+            pull[3] = int(self.rng.integers(1, 256))
+        elif broken == 1:
+            pull[int(self.rng.integers(12, 32))] = int(self.rng.integers(1, 256))
+        else:
+            pull += bytes(int(self.rng.integers(1, 100)))
+        return bytes(pull)
 
     def foreign_hello(self) -> bytes:
         """A hello the server must refuse: another scenario, point or strategy, bad fields."""
@@ -158,7 +184,7 @@ class FrameMaker:
 
     def wrong_type(self) -> bytes:
         """A control message of a type an edge never sends."""
-        kind = self.pick([0, protocol.READY, protocol.REPLY, protocol.ERROR, 7, 255])
+        kind = self.pick([0, protocol.READY, protocol.REPLY, protocol.ERROR, 8, 255])
         return _control(kind, b"{}")
 
     def multipart(self) -> list[bytes]:
