@@ -94,6 +94,25 @@ def test_a_scenario_bounds_each_strategy_by_its_own_parameters(scenario_file: Pa
     assert point.largest_request() == 32 + 4 * (D_S + 24 * D_A)
 
 
+def test_a_rollout_is_budgeted_the_hold_and_its_settling_only_from_a_hold(
+    scenario_file: Path,
+) -> None:
+    """The slot's step budget (``PointBounds.most_steps``): K, the queued actions, and for
+    a request from a hold the hold to rest and the ticks the world settles after it
+    (``hold_until_rest``); the conformance edge's request from a hold overran it without
+    the settling."""
+    from spo_des.sim.safe_stop import MAX_SETTLE_TICKS
+
+    point = scenario_bounds(load_scenario(scenario_file))[0]
+    observation = np.zeros(D_S)
+    queued = np.zeros((3, D_A))
+    assert point.most_steps(Request(0, 0, observation, 4, False)) == 4
+    assert point.most_steps(Request(0, 0, observation, 4, False, queued_actions=queued)) == 7
+    held = point.hold_ticks + MAX_SETTLE_TICKS
+    assert point.most_steps(Request(0, 0, observation, 4, True)) == 4 + held
+    assert point.most_steps(Request(0, 0, observation, 4, True, from_rest=True)) == 4
+
+
 def test_every_built_in_strategy_asks_within_the_bounds_it_declares(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

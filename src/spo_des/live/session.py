@@ -27,6 +27,7 @@ from spo_des.core.constants import N_ARM_JOINTS
 from spo_des.core.messages import Request
 from spo_des.live import protocol
 from spo_des.models.protocols import FloatArray
+from spo_des.sim.safe_stop import MAX_SETTLE_TICKS
 
 if TYPE_CHECKING:
     from spo_des.scenario.scenario import Scenario
@@ -68,9 +69,12 @@ class PointBounds:
     joint_vel: slice | None  # checked against MAX_JOINT_SPEED_RAD_S (a jerk-limited hold)
 
     def most_steps(self, request: Request) -> int:
-        """The world-model steps a rollout of ``request`` may take at most."""
+        """The world-model steps a rollout of ``request`` may take at most: its queued
+        actions, the hold to rest and the settling after it (``hold_until_rest``, at most
+        ``MAX_SETTLE_TICKS``; none for a request not from a hold, or from rest), K."""
         queued = 0 if request.queued_actions is None else len(request.queued_actions)
-        return queued + self.hold_ticks + request.horizon
+        hold = self.hold_ticks + MAX_SETTLE_TICKS if request.from_hold else 0
+        return queued + (0 if request.from_rest else hold) + request.horizon
 
     def largest_request(self) -> int:
         """The largest legal request frame at this point (bytes)."""
