@@ -41,8 +41,10 @@ def test_resolved_is_plain_yaml(tmp_path: Path) -> None:
     assert yaml.safe_load(yaml.safe_dump(scenario.resolved)) == scenario.resolved
     assert list(scenario.resolved) == [
         "name", "description", "task", "control", "network", "outages", "events", "cloud",
-        "model", "edge", "drift", "strategies", "seed", "replicates", "report", "sweep",
+        "model", "edge", "drift", "strategies", "seed", "seeding", "replicates", "report",
+        "sweep",
     ]  # fmt: skip
+    assert scenario.resolved["seeding"] == "shared"  # the default (design.md §6.3)
     assert scenario.resolved["control"] == {
         "rate_hz": 50.0,
         "physics_substeps": 5,
@@ -105,7 +107,7 @@ def test_paper_oracle_holds_the_papers_numbers() -> None:
         ("blocking", {}),
         ("t1sc", {}),
         ("nftc", {"k": 10}),
-        ("spo", {"k_min": 2, "k_max": 10, "beta": 1}),
+        ("spo", {"k_min": 2, "k_max": 10, "beta": 1, "first_horizon": "k_min_plus_beta"}),
         ("spo_pipelined", {**scenario.strategy("spo_pipelined").params, "k_max": 10}),
     ]
     assert scenario.outages.sources == ()
