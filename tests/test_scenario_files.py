@@ -43,6 +43,7 @@ def test_resolved_is_plain_yaml(tmp_path: Path) -> None:
         "name", "description", "task", "control", "network", "outages", "events", "cloud",
         "model", "edge", "drift", "strategies", "seed", "seeding", "replicates", "report", "sweep",
     ]  # fmt: skip
+    assert scenario.resolved["seeding"] == "shared"  # the default (design.md §6.3)
     assert scenario.resolved["control"] == {
         "rate_hz": 50.0,
         "physics_substeps": 5,
