@@ -22,6 +22,7 @@ import yaml
 from PIL import Image
 
 from spo_des.analysis import holm, load, write_report, write_summary
+from spo_des.analysis.load import DERIVED_COLUMNS
 from spo_des.analysis.tables import METRICS
 from spo_des.core.results import EPISODE_SCHEMA, FAILURE_SCHEMA, TICK_SCHEMA
 
@@ -89,6 +90,7 @@ def _episode(ticks: dict, point: int, label: str, replicate: int) -> dict:
         "mean_K": float(ticks["horizon_k"].mean()), "pred_generated": generated,
         "pred_executed": min(generated, int(executed.sum())),
         "pred_discarded": generated - min(generated, int(executed.sum())),
+        "pred_flushed": min(misses, generated - min(generated, int(executed.sum()))),
         "e_max": float(e.max()), "e_p95": float(np.percentile(e, 95)),
         "staleness_p50_ms": float(np.median(stale)),
         "staleness_p99_ms": float(np.percentile(stale, 99)),
@@ -166,7 +168,12 @@ def _folder_bytes(folder: Path) -> dict[str, bytes]:
 
 def test_load_gives_frames_in_the_schema(reported: Path) -> None:
     results = load(reported)
-    assert list(results.episodes.columns) == EPISODE_SCHEMA.names
+    # the schema's columns, then the two the analysis derives (both readings of the paper)
+    assert list(results.episodes.columns) == [*EPISODE_SCHEMA.names, *DERIVED_COLUMNS]
+    blocking = results.episodes[results.episodes["strategy"] == "blocking"]
+    assert (blocking["hit_rate_ticks"] == 0).all()  # its one action per request is no cache
+    spo = results.episodes[results.episodes["strategy"] == "spo"]
+    assert list(spo["hit_rate_ticks"]) == list(spo["exec_steps"] / spo["ticks"])
     assert list(results.ticks.columns) == TICK_SCHEMA.names
     assert list(results.failures.columns) == FAILURE_SCHEMA.names
     assert len(results.episodes) == 2 * 4 * 3
@@ -176,6 +183,18 @@ def test_load_gives_frames_in_the_schema(reported: Path) -> None:
     assert results.scenario["seed"] == 7 and results.manifest["run_id"] == "run-1"
 
 
+def test_report_shows_both_readings_of_the_papers_metrics(reported: Path) -> None:
+    summary = (reported / "report" / "summary.md").read_text(encoding="utf-8")
+    header = summary.splitlines()[2]
+    for column in ("hit_rate", "hit_rate_ticks", "pred_discarded", "pred_flushed"):
+        assert f"| {column} " in header
+    report = (reported / "report" / "report.md").read_text(encoding="utf-8")
+    for noun in ("share of ticks served from the cache", "number of predictions flushed on a miss"):
+        assert noun in report  # its key sentences name both readings
+    paired = pd.read_csv(reported / "report" / "tables" / "paired.csv")
+    assert {"hit_rate_ticks", "pred_flushed"} <= set(paired["metric"])
+
+
 def test_report_writes_every_listed_file(reported: Path) -> None:
     out = reported / "report"
     names = set(_folder_bytes(out))
@@ -183,8 +202,9 @@ def test_report_writes_every_listed_file(reported: Path) -> None:
                         "staleness_cdf", "timeline"}  # fmt: skip
     assert names == {
         "summary.md", "report.md", "report.html",
-        *(f"figures/{f}.png" for f in expected_figures | {"sweep"}),
-        *(f"tables/{t}.csv" for t in ["metrics", "success", "paired", "missing_episodes"]),
+        *(f"figures/{f}.png" for f in expected_figures | {"sweep", "sweep_paired"}),
+        *(f"tables/{t}.csv" for t in ["metrics", "success", "paired", "missing_episodes",
+                                      "sweep_paired"]),
     }  # fmt: skip
 
 
@@ -200,7 +220,7 @@ def test_figures_are_non_blank_pngs(reported: Path) -> None:
 def test_html_embeds_every_image(reported: Path) -> None:
     html = (reported / "report" / "report.html").read_text(encoding="utf-8")
     sources = re.findall(r'src="([^"]*)"', html)
-    assert len(sources) == 8
+    assert len(sources) == 9
     assert all(s.startswith("data:image/png;base64,") for s in sources)
     assert not re.search(r"href=|url\(|<link|<script", html)
     first = sources[0].split(",", 1)[1]
@@ -248,6 +268,27 @@ def test_paired_difference_has_the_right_sign(reported: Path) -> None:
     for _, family in table.groupby("metric"):  # Holm within each metric's 6 comparisons
         expected = holm(family["p_value"].to_numpy())
         np.testing.assert_allclose(family["p_holm"], expected, rtol=1e-9, equal_nan=True)
+
+
+def test_sweep_paired_differences_pair_each_replicate_with_the_first_point(
+    reported: Path,
+) -> None:
+    table = pd.read_csv(reported / "report" / "tables" / "sweep_paired.csv")
+    first = table[table["point"] == 0]
+    assert (first[["mean", "ci_low", "ci_high"]] == 0).all().all()  # x − x, every replicate
+    eps = load(reported).episodes.set_index(["strategy", "point", "replicate"]).sort_index()
+    for strategy in ("blocking", "spo"):
+        for metric, column in (("idle_s", "idle_s"), ("success_rate", "success")):
+            x = eps.loc[(strategy, 1), column].astype(float)
+            y = eps.loc[(strategy, 0), column].astype(float)
+            at = (table["point"] == 1) & (table["strategy"] == strategy)
+            row = table[at & (table["metric"] == metric)]
+            assert float(row["mean"].iloc[0]) == pytest.approx(float((x - y).mean()))
+            assert row["ci_low"].iloc[0] <= row["mean"].iloc[0] <= row["ci_high"].iloc[0]
+            assert int(row["n"].iloc[0]) == 4
+    report = (reported / "report" / "report.md").read_text(encoding="utf-8")
+    assert "Change from the first sweep point" not in report  # the caption is the figure's
+    assert "mean over replicates r of x(point, r) − x(first point, r)" in report
 
 
 def test_two_reports_are_byte_identical(tmp_path: Path, reported: Path) -> None:

@@ -22,7 +22,7 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 
-from spo_des.core.messages import Chunk, Request
+from spo_des.core.messages import Chunk, Pull, Request
 from spo_des.core.results import EPISODE_SCHEMA, TICK_SCHEMA
 from spo_des.live import protocol
 from spo_des.live.edge import RemoteCloud, run_live_episode
@@ -85,16 +85,21 @@ def test_a_request_and_a_reply_cross_the_wire_in_the_sizes_the_des_charges() -> 
     queued = rng.normal(size=(3, 8))
     obs = rng.normal(size=31)
     request = Request(7, 120_000, rng.normal(size=31), 6, True, queued_actions=queued,
-                      start_tick=42, replaceable=True, label=9, from_rest=True)  # fmt: skip
+                      start_tick=42, awaits_pull=True, must_go=True, label=9,
+                      from_rest=True)  # fmt: skip
     frame = protocol.encode_request(request, 8)
     assert len(frame) == request.size_bytes()
     back = protocol.decode_request(frame)
     assert (back.request_id, back.obs_time_us, back.horizon, back.start_tick, back.label) == (
         7, 120_000, 6, 42, 9,
     )  # fmt: skip
-    assert back.from_hold and back.rollout and back.replaceable and back.from_rest
-    plain = protocol.encode_request(Request(0, 0, obs, 1, True), 8)
-    assert not protocol.decode_request(plain).from_rest
+    assert back.from_hold and back.rollout and back.awaits_pull and back.must_go
+    assert back.from_rest
+    plain = protocol.decode_request(protocol.encode_request(Request(0, 0, obs, 1, True), 8))
+    assert not (plain.from_rest or plain.awaits_pull or plain.must_go)
+    pull = protocol.encode_pull(Pull(0, 123_456))
+    assert len(pull) == Pull(0, 0).size_bytes()
+    assert protocol.decode_pull(pull) == Pull(0, 123_456)
     np.testing.assert_array_equal(back.observation, request.observation.astype(np.float32))
     assert back.queued_actions is not None
     np.testing.assert_array_equal(back.queued_actions, request.queued_actions.astype(np.float32))

@@ -28,12 +28,13 @@ START_S = 300  # the longest `spo-des serve` may take to load its models, never 
 D_S, D_A = 46, 8  # stack_blocks (docs/tasks.md); d_a is 8 for every task
 
 # the doc's message types, flags and header layouts
-HELLO, READY, REQUEST, REPLY, BYE, ERROR = 1, 2, 3, 4, 5, 6
-FROM_HOLD, ROLLOUT = 1, 2
+HELLO, READY, REQUEST, REPLY, BYE, ERROR, PULL = 1, 2, 3, 4, 5, 6, 7
+FROM_HOLD, ROLLOUT, AWAITS_PULL, MUST_GO = 1, 2, 4, 16
 POST_STATE = 1
 CONTROL = struct.Struct("<cBBB")
 REQUEST_HEADER = struct.Struct("<cBBBIHHHHqii")
 REPLY_HEADER = struct.Struct("<cBBBIHHHHIIH6x")
+PULL_HEADER = struct.Struct("<cBBBq20x")
 
 SCENARIO = """\
 name: conformance
@@ -46,6 +47,7 @@ strategies:
   spo: {k_min: 2, k_max: 10, beta: 1}
   spo_pipelined: {k_min: 2, k_max: 6, beta: 1}
   blocking: {}
+  async_threshold: {actions_per_chunk: 4}
 seed: 0
 replicates: 1
 """
@@ -91,15 +93,20 @@ class Edge:
 
     def request(
         self, request_id: int, horizon: int, observation: np.ndarray, *, flags: int = ROLLOUT,
-        queued: np.ndarray | None = None,
+        queued: np.ndarray | None = None, label: int = 0,
     ) -> bytes:  # fmt: skip
         rows = np.zeros((0, D_A)) if queued is None else queued
         header = REQUEST_HEADER.pack(b"S", 1, REQUEST, flags, request_id, horizon, len(rows),
-                                     D_S, D_A, 123_456, -1, 0)  # fmt: skip
+                                     D_S, D_A, 123_456, -1, label)  # fmt: skip
         frame = header + observation.astype("<f4").tobytes() + rows.astype("<f4").tobytes()
         assert len(frame) == 32 + 4 * (D_S + len(rows) * D_A)
         self.socket.send(frame)
         return frame
+
+    def pull(self) -> None:
+        frame = PULL_HEADER.pack(b"S", 1, PULL, 0, 654_321)
+        assert len(frame) == 32
+        self.socket.send(frame)
 
     def answer(self) -> bytes:
         assert self.socket.poll(WAIT_MS), "the server did not answer within 30 s"
@@ -212,6 +219,54 @@ def test_a_blocking_request_gets_one_action_for_the_observation_itself(address: 
             assert (reply["id"], reply["k"], reply["states"].shape) == (request_id, 1, (1, D_S))
             np.testing.assert_array_equal(reply["states"][0], observation.astype("<f4"))
         edge.control(BYE, {})
+    finally:
+        edge.close()
+
+
+def test_observations_that_await_a_pull_are_served_one_per_pull(address: str) -> None:
+    """The documented one-place queue: a newer observation replaces the waiting one, a pull
+    serves what waits (or the next one that comes), an observation of a timestep already
+    served is dropped unless it must go. One socket keeps the order, so every reply is the
+    next frame."""
+    rng = np.random.default_rng(3)
+    edge = Edge(address)
+    pulled = ROLLOUT | AWAITS_PULL
+    try:
+        edge.control(HELLO, _hello("spo"))
+        assert edge.document(READY) == {"servers": 1}
+        edge.pull()  # spo does not pull: the session ends
+        assert edge.document(ERROR) == {"error": "pull: spo does not pull"}
+        edge.control(HELLO, _hello("spo"))
+        assert edge.document(READY) == {"servers": 1}
+        edge.request(1, 4, _observation(rng), flags=pulled)
+        assert edge.document(ERROR) == {
+            "error": "request: flags 0x06 mark a pulled observation; spo does not pull"
+        }
+        edge.control(HELLO, _hello("async_threshold"))
+        assert edge.document(READY) == {"servers": 1}
+        edge.request(1, 4, _observation(rng), flags=pulled | MUST_GO, label=0)
+        latest = _observation(rng)
+        edge.request(2, 4, latest, flags=pulled, label=0)  # takes 1's place
+        edge.pull()
+        reply = edge.reply()
+        assert (reply["id"], reply["k"]) == (2, 4)
+        np.testing.assert_array_equal(reply["states"][0], latest.astype("<f4"))
+        edge.pull()  # waits at the server for the next observation
+        edge.request(3, 4, _observation(rng), flags=pulled, label=0)  # timestep 0 served: dropped
+        edge.request(4, 4, _observation(rng), flags=pulled | MUST_GO, label=0)  # must go
+        assert edge.reply()["id"] == 4
+        edge.pull()
+        edge.pull()  # a second pull while one waits asks for nothing more: one is served
+        edge.request(5, 4, _observation(rng), flags=pulled, label=1)
+        edge.request(6, 4, _observation(rng), flags=pulled, label=2)  # waits for a pull
+        edge.request(7, 4, _observation(rng), flags=pulled, label=3)  # takes 6's place
+        assert edge.reply()["id"] == 5  # (two pulls would have served 6 as well)
+        edge.pull()  # after the reply, as an edge pulls: nothing else waits for a slot
+        assert edge.reply()["id"] == 7
+        frame = bytearray(PULL_HEADER.pack(b"S", 1, PULL, 0, 0))
+        frame[3] = 1
+        edge.socket.send(bytes(frame))
+        assert edge.document(ERROR) == {"error": "pull: a pull with flags 0x01; a pull sets none"}
     finally:
         edge.close()
 

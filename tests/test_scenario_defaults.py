@@ -56,7 +56,7 @@ def test_an_empty_scenario_is_every_section_s_dataclass_defaults(tmp_path: Path)
     for name, cls in sections.items():
         assert getattr(scenario, name) == cls(), name
     assert scenario.events == ()
-    for name in ("description", "seed", "replicates"):
+    for name in ("description", "seed", "seeding", "replicates"):
         assert getattr(scenario, name) == default_of(TopLevel, name), name
     assert scenario.name == "empty"  # TopLevel.name's default: the file's stem
     assert [(s.label, s.params) for s in scenario.strategies] == [

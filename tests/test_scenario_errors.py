@@ -20,7 +20,7 @@ EXPECTED: dict[str, tuple[str, int | None, str]] = {
         "stratgies",
         3,
         "unknown field (known fields: name, description, task, control, network, outages,"
-        " events, cloud, model, edge, drift, strategies, seed, replicates, report, sweep)",
+        " events, cloud, model, edge, drift, strategies, seed, seeding, replicates, report, sweep)",
     ),
     "unknown_key_nested.yaml": (
         "edge.calibration.sede",

@@ -8,6 +8,8 @@ import pytest
 
 from spo_des.scenario import ScenarioError, load_scenario
 
+FIRST = "k_min_plus_beta"  # spo's default first_horizon
+
 BASE = """\
 task: stack_blocks
 replicates: 10
@@ -40,7 +42,12 @@ def test_overrides_change_the_fields(scenario_file: Path) -> None:
     )
     assert scenario.network.uplink.delay.mean_ms == 50.0
     assert scenario.network.downlink.delay.mean_ms == 50.0
-    assert scenario.strategy("spo").values() == {"k_min": 2, "k_max": 20, "beta": 1}
+    assert scenario.strategy("spo").values() == {
+        "k_min": 2,
+        "k_max": 20,
+        "beta": 1,
+        "first_horizon": FIRST,
+    }
     assert scenario.replicates == 3
     assert scenario.events[0].duration_ms == 250.0
     assert scenario.control.rate_hz == 100.0
@@ -54,7 +61,7 @@ def test_override_values_are_yaml(scenario_file: Path) -> None:
     )
     assert [(s.label, s.kind, s.values()) for s in scenario.strategies] == [
         ("nftc", "nftc", {"k": 4}),
-        ("spo_k5", "spo", {"k_min": 2, "k_max": 5, "beta": 1}),
+        ("spo_k5", "spo", {"k_min": 2, "k_max": 5, "beta": 1, "first_horizon": FIRST}),
     ]
     assert scenario.name == "renamed"
 

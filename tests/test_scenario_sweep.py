@@ -113,7 +113,7 @@ def test_a_sweep_error_deeper_than_the_entry_names_the_inner_field(tmp_path: Pat
         load_scenario(path)
     assert str(caught.value) == (
         f"{path}:3: sweep.strategies.spo: strategies.spo.k: unknown field (known fields:"
-        " beta, k_max, k_min, strategy) (sweep point 0: strategies.spo={k: 3})"
+        " beta, first_horizon, k_max, k_min, strategy) (sweep point 0: strategies.spo={k: 3})"
     )
 
 

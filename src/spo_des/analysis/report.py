@@ -14,7 +14,7 @@ from typing import Any
 
 import pandas as pd
 
-from spo_des.analysis import detection, tables
+from spo_des.analysis import accuracy, crossings, detection, tables
 from spo_des.analysis import document as doc
 from spo_des.analysis.describe import describe_scenario
 from spo_des.analysis.format import (
@@ -94,6 +94,9 @@ class _Tables:
             if detection.has_pushes(eps)
             else None
         )
+        self.crossings = (
+            accuracy.crossings(results, seed) if accuracy.noise_sizes(results) else None
+        )
 
 
 def _summary_blocks(results: Results, t: _Tables) -> list[doc.Block]:
@@ -136,6 +139,12 @@ def _report_blocks(results: Results, t: _Tables, figures: list[Any]) -> list[doc
             doc.Paragraph(detection.PARAGRAPH),
             doc.Table(detection.detection_display(results, t.detection)),
         ]
+    if t.crossings is not None and not t.crossings.empty:
+        blocks += [
+            doc.Heading("Crossing points along the model error", 3),
+            doc.Table(crossings.crossing_display(t.crossings)),
+            doc.Paragraph(crossings.PARAGRAPH),
+        ]
     blocks += [doc.Heading("Paired comparisons against the baselines")]
     if t.paired.empty:
         blocks.append(doc.Paragraph("No baseline ran in this scenario; no paired comparison."))
@@ -174,9 +183,14 @@ def _replay_blocks(folder: Path) -> list[doc.Block]:
     return blocks
 
 
+#: The metrics the report says in sentences: both readings of the paper's discards and
+#: hit rate (docs/paper_comparison.md).
+HEADLINE = ("sim_time_s", "idle_s", "pred_discarded", "pred_flushed", "hit_rate", "hit_rate_ticks")
+
+
 def _key_sentences(results: Results, paired: pd.DataFrame) -> list[str]:
     """Plain sentences for the headline metrics (all sentences are in paired.csv)."""
-    keep = paired[paired["metric"].isin(["sim_time_s", "idle_s", "pred_discarded", "hit_rate"])]
+    keep = paired[paired["metric"].isin(HEADLINE)]
     many = len(results.points) > 1
     return [
         (f"{results.point_label(int(r['point']))}: " if many else "") + str(r["sentence"])
@@ -206,6 +220,12 @@ def write_report(run_dir: Path | str, baselines: Sequence[str] | None = None) ->
     _write_csv(t.paired, out / "tables" / "paired.csv")
     if t.detection is not None:
         _write_csv(t.detection, out / "tables" / "detection.csv")
+    if t.crossings is not None:
+        _write_csv(t.crossings, out / "tables" / "crossings.csv")
+    if len(results.points) > 1:
+        from spo_des.analysis.figures import sweep_differences
+
+        _write_csv(sweep_differences(results), out / "tables" / "sweep_paired.csv")
     _write_csv(results.missing, out / "tables" / "missing_episodes.csv")
     _write_text(out / "summary.md", doc.to_markdown(_summary_blocks(results, t), out))
     blocks = _report_blocks(results, t, figures)

@@ -26,7 +26,8 @@ import numpy as np
 import pyarrow as pa
 import simpy
 
-from spo_des.core.messages import Request, reply_to
+from spo_des.core.messages import Pull, Request, reply_to
+from spo_des.core.seeding import stream_point
 from spo_des.live import protocol
 from spo_des.live.auth import EdgeKeys
 from spo_des.live.clock import RealTime
@@ -93,8 +94,11 @@ class RemoteCloud:
     def set_speed(self, at_us: int, factor: float) -> None:
         raise ValueError("a cloud_speed event cannot be applied to a live server")
 
-    def put(self, request: Request) -> None:
-        """A request reached the cloud's side of the link: send it now."""
+    def put(self, request: Request | Pull) -> None:
+        """A request (or a pull) reached the cloud's side of the link: send it now."""
+        if isinstance(request, Pull):
+            self.connection.send(protocol.encode_pull(request))
+            return
         queued = 0 if request.queued_actions is None else len(request.queued_actions)
         if request.horizon > self.bounds.horizon or queued > self.bounds.queued:
             if not self.unsent:
@@ -208,7 +212,9 @@ def run_live_episode(
     if scenario.cloud.robots != 1:
         raise ValueError("live mode runs one robot per edge process (cloud.robots: 1)")
     task = resources.task(scenario.task)
-    streams = robot_streams(scenario.seed, key.point, key.replicate, 0)
+    streams = robot_streams(
+        scenario.seed, stream_point(scenario.seeding, key.point), key.replicate, 0
+    )
     world = resources.edge_world(scenario)
     world.make_fresh()
     world.reset(streams["task_init"])

@@ -3,8 +3,9 @@
 A data message is one ZeroMQ frame: a fixed little-endian header packed with
 ``struct``, then the float32 arrays, row-major. A request is ``32 + 4·(d_s + q·d_a)``
 bytes and a reply ``32 + 4·(n_s·d_s + K·d_a)`` bytes (n_s = K, or K + 1 with the state
-after the last action), the sizes the DES charges its links (design.md §2.7). Control
-messages (hello, ready, bye, error) are rare and carry a JSON object of at most
+after the last action), the sizes the DES charges its links (design.md §2.7); a pull
+(async inference's ``GetActions``) is its 32-byte header alone. Control messages
+(hello, ready, bye, error) are rare and carry a JSON object of at most
 ``MAX_CONTROL_BYTES`` after a 4-byte header.
 """
 
@@ -17,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from spo_des.core.messages import MESSAGE_HEADER_BYTES, Request
+from spo_des.core.messages import MESSAGE_HEADER_BYTES, Pull, Request
 from spo_des.models.protocols import FloatArray
 
 VERSION = 1
@@ -30,10 +31,13 @@ REQUEST = 3  # edge → cloud: an observation and a horizon
 REPLY = 4  # cloud → edge: the predicted chunk
 BYE = 5  # edge → cloud: the episode ended
 ERROR = 6  # cloud → edge: the cloud cannot serve (JSON: message)
+PULL = 7  # edge → cloud: LeRobot's GetActions, serve the waiting observation (header only)
 
-_FROM_HOLD, _ROLLOUT, _REPLACEABLE, _FROM_REST = 1, 2, 4, 8
+_FROM_HOLD, _ROLLOUT, _AWAITS_PULL, _FROM_REST, _MUST_GO = 1, 2, 4, 8, 16
 #: every flag bit a request may set; any other bit is refused
-REQUEST_FLAGS = _FROM_HOLD | _ROLLOUT | _REPLACEABLE | _FROM_REST
+REQUEST_FLAGS = _FROM_HOLD | _ROLLOUT | _AWAITS_PULL | _FROM_REST | _MUST_GO
+#: the bits only a strategy that pulls (LeRobot's async inference) may set
+PULL_FLAGS = _AWAITS_PULL | _MUST_GO
 _POST_STATE = 1
 
 #: The largest JSON document a control message may carry (bytes, after its header).
@@ -49,7 +53,10 @@ _REQUEST = struct.Struct("<cBBBIHHHHqii")
 _REPLY = struct.Struct("<cBBBIHHHHIIH6x")
 _CONTROL = struct.Struct("<cBBB")
 CONTROL_HEADER_BYTES = _CONTROL.size
-assert _REQUEST.size == _REPLY.size == MESSAGE_HEADER_BYTES
+#: magic, version, type, flags, sent time (µs), 20 bytes of padding
+_PULL = struct.Struct("<cBBBq20x")
+PULL_BYTES = _PULL.size
+assert _REQUEST.size == _REPLY.size == _PULL.size == MESSAGE_HEADER_BYTES
 
 
 class ProtocolError(ValueError):
@@ -108,8 +115,9 @@ def encode_request(request: Request, d_a: int) -> bytes:
     flags = (
         (_FROM_HOLD if request.from_hold else 0)
         | (_ROLLOUT if request.rollout else 0)
-        | (_REPLACEABLE if request.replaceable else 0)
+        | (_AWAITS_PULL if request.awaits_pull else 0)
         | (_FROM_REST if request.from_rest else 0)
+        | (_MUST_GO if request.must_go else 0)
     )
     header = _REQUEST.pack(
         MAGIC, VERSION, REQUEST, flags, request.request_id, request.horizon,
@@ -163,11 +171,29 @@ def decode_request(frame: bytes, robot: int = 0) -> Request:
         bool(flags & _ROLLOUT),
         queued_actions=body[d_s:].reshape(n_queued, d_a).astype(np.float64) if n_queued else None,
         start_tick=head.start_tick,
-        replaceable=bool(flags & _REPLACEABLE),
+        awaits_pull=bool(flags & _AWAITS_PULL),
+        must_go=bool(flags & _MUST_GO),
         robot=robot,
         label=head.label,
         from_rest=bool(flags & _FROM_REST),
     )
+
+
+def encode_pull(pull: Pull) -> bytes:
+    """A pull is its header alone, the size the DES charges it (design.md §2.7)."""
+    return _PULL.pack(MAGIC, VERSION, PULL, 0, pull.sent_us)
+
+
+def decode_pull(frame: bytes, robot: int = 0) -> Pull:
+    """The pull a frame carries: its header alone, with no flag set and zero padding."""
+    fields = _unpack(_PULL, frame, PULL)
+    if len(frame) != _PULL.size:
+        raise ProtocolError(f"a {len(frame)}-byte pull, expected {_PULL.size}")
+    if fields[3] != 0:
+        raise ProtocolError(f"a pull with flags 0x{fields[3]:02x}; a pull sets none")
+    if any(frame[_PULL.size - 20 :]):
+        raise ProtocolError("a pull whose padding is not zero")
+    return Pull(robot, fields[4])
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,9 @@ slot (docs/live.md, "Security"): a hello must name the scenario, one of its swee
 and one of that point's strategies, with a tube of the task's ``d_s`` weights; a request
 must carry the task's ``d_s`` and ``d_a``, a horizon from 1 to its strategy's largest
 (``Strategy.max_horizon``), at most ``Strategy.max_queued`` queued actions, known flag
-bits only and finite numbers; under a jerk-limited SafeStop a request from a hold must
+bits only (the pull bits only from a strategy that pulls, ``Strategy.pulls``) and finite
+numbers; a pull must be its 32-byte header alone, from a session whose strategy pulls;
+under a jerk-limited SafeStop a request from a hold must
 also move no joint faster than ``MAX_JOINT_SPEED_RAD_S`` (its hold's length depends on
 it). A message that breaks a rule is refused with the first field it breaks, named in
 one line. The slot then holds each rollout to the world-model steps it may take.
@@ -25,6 +27,7 @@ from spo_des.core.constants import N_ARM_JOINTS
 from spo_des.core.messages import Request
 from spo_des.live import protocol
 from spo_des.models.protocols import FloatArray
+from spo_des.sim.safe_stop import MAX_SETTLE_TICKS
 
 if TYPE_CHECKING:
     from spo_des.scenario.scenario import Scenario
@@ -51,6 +54,7 @@ class Refused(ValueError):
 class StrategyBounds:
     horizon: int  # the largest horizon its requests ask for
     queued: int  # the most queued actions they carry
+    pulls: bool = False  # it sends pulls and observations that await one (design.md §3.8)
 
 
 @dataclass(frozen=True)
@@ -65,9 +69,12 @@ class PointBounds:
     joint_vel: slice | None  # checked against MAX_JOINT_SPEED_RAD_S (a jerk-limited hold)
 
     def most_steps(self, request: Request) -> int:
-        """The world-model steps a rollout of ``request`` may take at most."""
+        """The world-model steps a rollout of ``request`` may take at most: its queued
+        actions, the hold to rest and the settling after it (``hold_until_rest``, at most
+        ``MAX_SETTLE_TICKS``; none for a request not from a hold, or from rest), K."""
         queued = 0 if request.queued_actions is None else len(request.queued_actions)
-        return queued + self.hold_ticks + request.horizon
+        hold = self.hold_ticks + MAX_SETTLE_TICKS if request.from_hold else 0
+        return queued + (0 if request.from_rest else hold) + request.horizon
 
     def largest_request(self) -> int:
         """The largest legal request frame at this point (bytes)."""
@@ -80,7 +87,9 @@ def strategy_bounds(spec: StrategySpec) -> StrategyBounds:
     """What a strategy's requests ask for at most (``Strategy.max_horizon``, ``max_queued``),
     from the entry's class and ``Params``, resolved once when the scenario was read."""
     cls, params = spec.strategy, spec.params
-    return StrategyBounds(int(cls.max_horizon(params)), int(cls.max_queued(params)))
+    return StrategyBounds(
+        int(cls.max_horizon(params)), int(cls.max_queued(params)), bool(cls.pulls)
+    )
 
 
 def scenario_bounds(scenario: Scenario) -> dict[int, PointBounds]:
@@ -183,6 +192,10 @@ def check_request(frame: bytes, point: PointBounds, strategy: str) -> Request:
     bound = point.strategies[strategy]
     if head.flags & ~protocol.REQUEST_FLAGS:
         raise Refused(f"request: flags 0x{head.flags:02x} set a bit this protocol does not define")
+    if head.flags & protocol.PULL_FLAGS and not bound.pulls:
+        raise Refused(
+            f"request: flags 0x{head.flags:02x} mark a pulled observation; {strategy} does not pull"
+        )
     if not 1 <= head.horizon <= bound.horizon:
         raise Refused(
             f"request: horizon {head.horizon}; {strategy} asks for 1 to {bound.horizon} here"
@@ -209,6 +222,17 @@ def check_request(frame: bytes, point: PointBounds, strategy: str) -> Request:
                 f"{MAX_JOINT_SPEED_RAD_S:g}"
             )
     return request
+
+
+def check_pull(frame: bytes, point: PointBounds, strategy: str) -> None:
+    """A pull from a session of ``strategy`` at ``point``, or Refused: only a strategy that
+    pulls sends one, and it is its header alone (``protocol.decode_pull``)."""
+    if not point.strategies[strategy].pulls:
+        raise Refused(f"pull: {strategy} does not pull")
+    try:
+        protocol.decode_pull(frame)
+    except protocol.ProtocolError as error:
+        raise Refused(f"pull: {error}") from None
 
 
 class Refusals:

@@ -21,12 +21,14 @@ from typing import Any
 import zmq
 
 from spo_des.core.messages import Request
+from spo_des.core.seeding import stream_point
 from spo_des.live import protocol
 from spo_des.live.session import Hello
 from spo_des.models.protocols import Episodic, FloatArray
 from spo_des.models.runtime.prediction_noise import PredictionNoise
 from spo_des.sim.assembly import robot_streams
 from spo_des.sim.cloud import rollout
+from spo_des.sim.policy_server import PolicyServerSession
 from spo_des.sim.safe_stop import make_safe_stop
 from spo_des.study.resources import EpisodeResources
 
@@ -45,6 +47,8 @@ class Session:
     hello: Hello
     noise: PredictionNoise | None
     waiting: list[Request | None] | None = None  # its request still queued (None: cancelled)
+    #: LeRobot's policy server for the requests that await a pull (design.md §3.8)
+    policy: PolicyServerSession = field(default_factory=PolicyServerSession)
     fresh_on: set[int] = field(default_factory=set)  # slots that made their replica fresh for it
 
 
@@ -79,7 +83,8 @@ def first_states(points: dict[int, Any]) -> dict[str, FloatArray]:
         for index, point in points.items():
             if point.task not in states:
                 world = resources.edge_world(point)
-                world.reset(robot_streams(point.seed, index, 0, 0)["task_init"])
+                keyed = stream_point(point.seeding, index)  # design.md §6.3
+                world.reset(robot_streams(point.seed, keyed, 0, 0)["task_init"])
                 states[point.task] = world.state()
     return states
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from spo_des.core.seeding import SEEDINGS
 from spo_des.network.config import NetworkConfig, OutagesConfig, parse_network, parse_outages
 from spo_des.scenario import resolve
 from spo_des.scenario.document import TOP, read_document
@@ -43,7 +44,7 @@ from spo_des.schema.settings import read_field, setting
 
 TOP_LEVEL_FIELDS = (
     "name", "description", "task", "control", "network", "outages", "events", "cloud",
-    "model", "edge", "drift", "strategies", "seed", "replicates", "report", "sweep",
+    "model", "edge", "drift", "strategies", "seed", "seeding", "replicates", "report", "sweep",
 )  # fmt: skip
 #: Most replicates of each strategy and point (each is a whole simulated episode).
 MAX_REPLICATES = 100_000
@@ -63,6 +64,12 @@ class TopLevel:
     description: str = setting("", "free text for reports")
     task: str = setting(doc="a key of `spo_des.robot.TASKS` (`stack_blocks`, …)")
     seed: int = setting(0, "root of every random stream (`SeedSequence(seed)`), integer ≥ 0", min=0)
+    seeding: str = setting(
+        "shared",
+        "`shared`: every sweep point replays replicate r's streams (the same scenes, link "
+        "delays, outages and drift; design.md §6.3); `per_point`: each point draws its own",
+        choices=SEEDINGS,
+    )
     replicates: int = setting(
         10, "episodes per strategy and sweep point, ≥ 1", min=1, max=MAX_REPLICATES
     )
@@ -91,6 +98,8 @@ class Scenario:
     drift: DriftConfig
     strategies: tuple[StrategySpec, ...]
     seed: int
+    #: Whether the sweep's points share their streams (design.md §6.3).
+    seeding: str
     replicates: int
     report: ReportConfig
     sweep: Sweep
@@ -231,12 +240,13 @@ def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origi
     drift = parse_drift(top.mapping("drift"), push_targets)
     strategies = parse_strategies(top)
     seed = read_field(TopLevel, top, "seed")
+    seeding = read_field(TopLevel, top, "seeding")
     replicates = read_field(TopLevel, top, "replicates")
     report = parse_report(top.mapping("report"), tuple(spec.label for spec in strategies))
     sweep = parse_sweep(top.mapping("sweep"), origins)
     top.finish()
     scenario = Scenario(
         name, description, source, base_dir, task, control, network, outages, events, cloud,
-        model, edge, drift, strategies, seed, replicates, report, sweep, {}, document,
+        model, edge, drift, strategies, seed, seeding, replicates, report, sweep, {}, document,
     )  # fmt: skip
     return dataclasses.replace(scenario, resolved=resolve.resolved_document(scenario))

@@ -16,7 +16,7 @@ import simpy
 
 from spo_des.core.constants import N_ARM_JOINTS
 from spo_des.core.kernel import call_at, tick_time_us
-from spo_des.core.messages import Chunk
+from spo_des.core.messages import Chunk, Pull
 from spo_des.core.trace import TickTrace
 from spo_des.models.protocols import FloatArray, RestThresholds, SimSnapshot, World
 from spo_des.network.path import Element, Unwired
@@ -115,11 +115,14 @@ class EdgeNode:
         self.snapshot = snapshot
         self._rest_holds = 0  # consecutive held ticks that commanded the arm to rest
         self.done = simpy.Event(env)
+        self._pulled_us = 0  # when the last pull left (strategies that pull, §3.8)
         self._joint_vel = world.task.components()["joint_vel"]
         self._bodies = BodyPositions.of(world.task.components())
 
     def start(self) -> None:
         self.state.joint_vel.append(self.world.state()[self._joint_vel])
+        if self.strategy.pulls:
+            self._pull()
         call_at(self.env, 0, self._tick)
 
     def put(self, chunk: Chunk) -> None:
@@ -127,12 +130,23 @@ class EdgeNode:
         chunk.delivered = True
         chunk.delivered_us = int(self.env.now)
         self.state.inbox.append(chunk)
+        if self.strategy.pulls:
+            self._pull()  # LeRobot's receive loop calls GetActions again at once
+
+    def _pull(self) -> None:
+        """Send a pull (LeRobot's ``GetActions``, design.md §3.8) up the uplink."""
+        pull = Pull(self.robot, int(self.env.now))
+        self._pulled_us = pull.sent_us
+        self.desk.bytes_up += pull.size_bytes()
+        self.out.put(pull)
 
     def _tick(self) -> None:
         """Control tick ``n`` at ``n·Δt`` (µs); schedules the next one unless the episode ended."""
         now = int(self.env.now)
         started_us = self.clock() if self.clock is not None else 0
         delivered = self._drain()
+        if self.strategy.pulls and now - self._pulled_us >= self.strategy.view.request_timeout_us:
+            self._pull()  # no reply within the timeout: the call is made again (§3.8)
         observation = self.drift.observe(self.world.state())
         if self.watch is not None:
             self._watch(self.watch, observation)

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from spo_des.models.protocols import FloatArray
-from spo_des.strategies.ahs import horizon_scaler
+from spo_des.strategies.ahs import FIRST_HORIZONS, horizon_scaler
 from spo_des.strategies.base import Decision, EdgeView, RequestSpec, Strategy
 from spo_des.strategies.params import MAX_K, ParamError, param
 
@@ -93,11 +93,16 @@ class OpenLoopChunk(FixedChunk):
 
 @dataclass(frozen=True)
 class SPOParams:
-    """SPO's Adaptive Horizon Scaling bounds: K starts at k_min and grows by beta per hit."""
+    """SPO's Adaptive Horizon Scaling: K from k_min, grown by beta per request, cut on a miss."""
 
-    k_min: int = param(2, "smallest horizon; the first request's", min=1, max=MAX_K)
+    k_min: int = param(2, "smallest horizon", min=1, max=MAX_K)
     k_max: int = param(10, "largest horizon", min=1, max=MAX_K)
     beta: int = param(1, "horizon growth per request after a hit", min=1, max=MAX_K)
+    first_horizon: str = param(
+        "k_min_plus_beta",
+        "the first request's horizon: K_min + β (Algorithm 1 as printed) or K_min",
+        choices=FIRST_HORIZONS,
+    )
 
     def __post_init__(self) -> None:
         if self.k_max < self.k_min:
@@ -114,7 +119,9 @@ class SpeculativePolicyOrchestration(CachedStrategy):
 
     def __init__(self, params: SPOParams, view: EdgeView) -> None:
         super().__init__(params, view)
-        self.ahs = horizon_scaler(params, params.k_max, view.verifier.epsilon_base)
+        self.ahs = horizon_scaler(
+            params, params.k_max, view.verifier.epsilon_base, first_horizon=params.first_horizon
+        )
         self._miss_error: float | None = None
 
     def horizon(self) -> int:

@@ -5,7 +5,8 @@
 runs until S seconds pass, N frames are sent or SIGTERM.
 
 The frames are ``spo_des.tools.fuzz_frames``'s: random bytes, requests with extreme
-header fields (each after a valid hello, so that the bounds are what refuses them),
+header fields and pulls the session may not send (each after a valid hello, so that the
+bounds are what refuses them),
 requests before a hello, hellos for other scenarios, points and strategies, messages
 of several frames, types an edge never sends, frames above the socket's largest
 message and, with ``--unlisted-keys``, connections with a key the server does not list.
