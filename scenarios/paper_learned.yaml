@@ -16,6 +16,11 @@ task: insert_onto_square_peg
 control:
   rate_hz: 50          # Δt = 20 ms, the paper's control rate; the models are trained at it
   max_steps: 600       # the paper's step cap per episode
+  # Every held tick is stepped. Sleeping rests (the default) are neutral for the oracle, but
+  # a learned policy's closed loop amplifies the 1e-11 rad a stepped rest still moves:
+  # paper_learned slept against stepped, paired, moved 4 of 25 metrics beyond 0
+  # (blocking +0.25 s, t1sc +5.3 s) and flipped two nftc episodes (docs/learned_models.md).
+  quiescence: {skip_holds: false}
 
 network:
   # As paper_oracle: `tc netem delay 75ms 15ms` on each direction, netem's uniform
