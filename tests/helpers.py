@@ -64,3 +64,25 @@ def table_rows(table: pa.Table) -> list[dict[str, Any]]:
         {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in row.items()}
         for row in table.to_pylist()
     ]
+
+
+#: The paper's spo, as the live tests' scenarios run it unless they say otherwise.
+LIVE_SPO = {"spo": {"k_min": 2, "k_max": 10, "beta": 1}}
+
+
+def live_scenario(
+    name: str, *, time_limit_s: float = 2, strategies: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The small stack_blocks scenario the live tests serve and run: 50 Hz, a 20 ms ± 5 ms
+    link each way, the oracle, ε 20, seed 0, one replicate."""
+    return {
+        "name": name,
+        "task": "stack_blocks",
+        "control": {"rate_hz": 50, "max_steps": 600, "time_limit_s": time_limit_s},
+        "network": {"uplink": "delay 20ms 5ms", "downlink": "delay 20ms 5ms"},
+        "model": {"kind": "oracle"},
+        "edge": {"epsilon_base": 20},
+        "strategies": copy.deepcopy(LIVE_SPO if strategies is None else strategies),
+        "seed": 0,
+        "replicates": 1,
+    }

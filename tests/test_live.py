@@ -21,6 +21,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import yaml
+from helpers import live_scenario
 
 from spo_des.core.messages import Chunk, Pull, Request
 from spo_des.core.results import EPISODE_SCHEMA, TICK_SCHEMA
@@ -44,17 +45,7 @@ UNTIL_SERVED = (f"control.max_steps={SERVED_STEPS}", f"control.time_limit_s={CAP
 #: hung server); their time limit only has to be out of reach.
 LOSS_TIME_LIMIT = (f"control.time_limit_s={CAP_S}",)
 
-SCENARIO = {
-    "name": "live_test",
-    "task": "stack_blocks",
-    "control": {"rate_hz": 50, "max_steps": 600, "time_limit_s": SECONDS},
-    "network": {"uplink": "delay 20ms 5ms", "downlink": "delay 20ms 5ms"},
-    "model": {"kind": "oracle"},
-    "edge": {"epsilon_base": 20},
-    "strategies": {"spo": {"k_min": 2, "k_max": 10, "beta": 1}},
-    "seed": 0,
-    "replicates": 1,
-}
+SCENARIO = live_scenario("live_test", time_limit_s=SECONDS)
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,7 @@ from typing import Any
 
 import pytest
 import yaml
+from helpers import live_scenario
 
 from spo_des.cli import main
 from spo_des.live import protocol
@@ -28,17 +29,7 @@ WAIT_S = 30.0  # the longest an answer may take on a loaded machine, never a mea
 #: The live episode runs until it has executed this many of the server's actions; its
 #: time limit is a cap no healthy run comes near, so it ends served on any load.
 SERVED = ("control.max_steps=10", "control.time_limit_s=300")
-SCENARIO = {
-    "name": "auth_test",
-    "task": "stack_blocks",
-    "control": {"rate_hz": 50, "max_steps": 600, "time_limit_s": 2},
-    "network": {"uplink": "delay 20ms 5ms", "downlink": "delay 20ms 5ms"},
-    "model": {"kind": "oracle"},
-    "edge": {"epsilon_base": 20},
-    "strategies": {"spo": {"k_min": 2, "k_max": 10, "beta": 1}},
-    "seed": 0,
-    "replicates": 1,
-}
+SCENARIO = live_scenario("auth_test")
 HELLO = {
     "scenario": "auth_test",
     "point": 0,

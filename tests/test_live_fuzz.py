@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import yaml
+from helpers import live_scenario
 
 from spo_des.live.auth import load_edge_keys, make_keys
 from spo_des.live.edge import run_live_episode
@@ -30,18 +31,8 @@ from spo_des.study.resources import EpisodeResources
 
 FRAMES = 1500  # the fuzzer's, of the kinds its weights draw
 WAIT_S = 600.0  # a cap on the fuzzer's run on a loaded machine, never a measure
-SCENARIO = {
-    "name": "fuzz_test",
-    "task": "stack_blocks",
-    # run to success (about 11 s beside the fuzzer); the time limit is only a cap
-    "control": {"rate_hz": 50, "max_steps": 600, "time_limit_s": 600},
-    "network": {"uplink": "delay 20ms 5ms", "downlink": "delay 20ms 5ms"},
-    "model": {"kind": "oracle"},
-    "edge": {"epsilon_base": 20},
-    "strategies": {"spo": {"k_min": 2, "k_max": 10, "beta": 1}},
-    "seed": 0,
-    "replicates": 1,
-}
+# run to success (about 11 s beside the fuzzer); the time limit is only a cap
+SCENARIO = live_scenario("fuzz_test", time_limit_s=600)
 ANSWERED = ("random_bytes", "extreme_request", "request_before_hello", "foreign_hello",
             "multipart", "wrong_type")  # fmt: skip
 

@@ -20,6 +20,7 @@ import pytest
 import yaml
 import zmq
 import zmq.utils.monitor
+from helpers import live_scenario
 
 from spo_des.core.messages import Pull, Request
 from spo_des.live import protocol
@@ -36,21 +37,14 @@ from spo_des.live.session import (
 from spo_des.scenario import load_scenario
 
 WAIT_MS = 30_000  # the longest any answer may take (a loaded machine), never a measure
-SCENARIO = {
-    "name": "security_test",
-    "task": "stack_blocks",
-    "control": {"rate_hz": 50, "max_steps": 600, "time_limit_s": 2},
-    "network": {"uplink": "delay 20ms 5ms", "downlink": "delay 20ms 5ms"},
-    "model": {"kind": "oracle"},
-    "edge": {"epsilon_base": 20},
-    "strategies": {
+SCENARIO = live_scenario(
+    "security_test",
+    strategies={
         "spo": {"k_min": 2, "k_max": 10, "beta": 1},
         "spo_pipelined": {"k_min": 2, "k_max": 6, "beta": 1},
         "blocking": {},
     },
-    "seed": 0,
-    "replicates": 1,
-}
+)
 D_S, D_A = 46, 8
 
 

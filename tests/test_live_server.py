@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from helpers import live_scenario
 
 from spo_des.core.messages import Pull, Request
 from spo_des.live import protocol
@@ -23,20 +24,13 @@ from spo_des.study.episode import EpisodeKey
 from spo_des.study.resources import EpisodeResources
 
 CAP_S = 300  # the longest a child process may take to answer here, never a measure
-SCENARIO = {
-    "name": "live_server_test",
-    "task": "stack_blocks",
-    "control": {"rate_hz": 50, "max_steps": 600, "time_limit_s": 2},
-    "network": {"uplink": "delay 20ms 5ms", "downlink": "delay 20ms 5ms"},
-    "model": {"kind": "oracle"},
-    "edge": {"epsilon_base": 20},
-    "strategies": {
+SCENARIO = live_scenario(
+    "live_server_test",
+    strategies={
         "spo": {"k_min": 2, "k_max": 10, "beta": 1},
         "async_threshold": {"actions_per_chunk": 4},
     },
-    "seed": 0,
-    "replicates": 1,
-}
+)
 
 
 @pytest.fixture(scope="module")
