@@ -102,7 +102,8 @@ def _episode(ticks: dict, point: int, label: str, replicate: int) -> dict:
 def _scenario() -> dict:
     return {
         "name": "synthetic", "description": "schema fixture", "task": "stack_blocks",
-        "control": {"rate_hz": 20, "physics_substeps": 12, "max_steps": 400, "time_limit_s": 30},
+        "control": {"rate_hz": 20, "max_steps": 400, "time_limit_s": 30},
+        "physics": {"substeps": 12},
         "network": {"uplink": {"delay": {"distribution": "normal", "mean_ms": 25, "jitter_ms": 5},
                                "loss": {"model": "random", "p": 0.005}, "bandwidth_mbps": 100}},
         "cloud": {"servers": 1, "base_ms": 8, "per_step_ms": 0.5},

@@ -32,7 +32,7 @@ BASE: dict[str, Any] = {
 }
 #: Paths that mutations target: every section, some of their fields, and near misses.
 PATHS = [
-    "name", "description", "task", "control", "control.rate_hz", "control.physics_substeps",
+    "name", "description", "task", "control", "control.rate_hz", "physics.substeps",
     "control.max_steps", "control.time_limit_s", "network", "network.rtt_ms",
     "network.jitter_ms", "network.netem", "network.uplink", "network.downlink",
     "network.uplink.loss", "network.uplink.bandwidth_mbps", "network.uplink.ordering",

@@ -19,8 +19,8 @@ EXPECTED: dict[str, tuple[str, int | None, str]] = {
     "unknown_key_top.yaml": (
         "stratgies",
         3,
-        "unknown field (known fields: name, description, task, control, network, outages,"
-        " events, cloud, model, edge, drift, strategies, seed, seeding, replicates, report, sweep)",
+        "unknown field (known fields: name, description, task, control, physics, network,"
+        " outages, events, cloud, model, edge, drift, strategies, seed, seeding, replicates, report, sweep)",
     ),
     "unknown_key_nested.yaml": (
         "edge.calibration.sede",
@@ -199,6 +199,16 @@ def test_unsafe_yaml_tag_is_refused(tmp_path: Path) -> None:
             {"task": "stack_blocks", "edge": {"safe_stop": "emergency_brake"}},
             "edge.safe_stop",
             "expected one of zero_velocity, jerk_limited; got 'emergency_brake'",
+        ),
+        (
+            {"task": "stack_blocks", "control": {"physics_substeps": 5}},
+            "control.physics_substeps",
+            "moved to `physics.substeps` (the `physics:` section holds Bullet's settings)",
+        ),
+        (
+            {"task": "stack_blocks", "physics": {"contact_erp": 0}},
+            "physics.contact_erp",
+            "expected a number > 0, got 0",
         ),
         (
             {"task": "stack_blocks", "name": "a/b"},

@@ -40,13 +40,13 @@ def test_resolved_is_plain_yaml(tmp_path: Path) -> None:
     scenario = load_scenario(SCENARIOS / "handover.yaml")
     assert yaml.safe_load(yaml.safe_dump(scenario.resolved)) == scenario.resolved
     assert list(scenario.resolved) == [
-        "name", "description", "task", "control", "network", "outages", "events", "cloud",
-        "model", "edge", "drift", "strategies", "seed", "seeding", "replicates", "report", "sweep",
+        "name", "description", "task", "control", "physics", "network", "outages", "events",
+        "cloud", "model", "edge", "drift", "strategies", "seed", "seeding", "replicates",
+        "report", "sweep",
     ]  # fmt: skip
     assert scenario.resolved["seeding"] == "shared"  # the default (design.md §6.3)
     assert scenario.resolved["control"] == {
         "rate_hz": 50.0,
-        "physics_substeps": 5,
         "max_steps": 600,
         "time_limit_s": 120.0,
         "quiescence": {

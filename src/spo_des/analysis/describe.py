@@ -181,7 +181,7 @@ def describe_scenario(
         f"Scenario: {show(scenario.get('name') or manifest.get('scenario'))} — "
         f"{show(scenario.get('description'))}",
         f"Task: {show(scenario.get('task'))}",
-        f"Control: {show(rate, 'Hz')}, {show(pick(scenario, 'control.physics_substeps'))} "
+        f"Control: {show(rate, 'Hz')}, {show(pick(scenario, 'physics.substeps'))} "
         f"physics substeps per tick, at most {show(pick(scenario, 'control.max_steps'))} "
         f"executed steps or {show(pick(scenario, 'control.time_limit_s'), 's')} simulated",
         "Network " + describe_link("uplink", pick(scenario, "network.uplink")),

@@ -11,8 +11,13 @@ N_ARM_JOINTS = 7
 
 #: The control loop's default rate (``control.rate_hz``): a tick every 20 ms.
 CONTROL_RATE_HZ = 50.0
-#: PyBullet steps per control tick by default (``control.physics_substeps``).
+#: PyBullet steps per control tick by default (``physics.substeps``).
 PHYSICS_SUBSTEPS = 5
+#: Bullet's constraint-solver iterations per step by default (``physics.solver_iterations``).
+SOLVER_ITERATIONS = 50
+#: Bullet's contact error reduction by default (``physics.contact_erp``): PyBullet's own
+#: value, measured as the one that leaves every trajectory unchanged.
+CONTACT_ERP = 0.08
 #: Δt at the default rate (s).
 CONTROL_DT_S = 1.0 / CONTROL_RATE_HZ
 

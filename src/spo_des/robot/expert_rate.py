@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from spo_des.core.constants import CONTROL_DT_S, PHYSICS_SUBSTEPS
+from spo_des.core.constants import CONTACT_ERP, CONTROL_DT_S, PHYSICS_SUBSTEPS, SOLVER_ITERATIONS
 from spo_des.robot import TASKS, World, make_task
 
 #: The paper's caps: 600 steps for stack and insert, 3000 for groceries.
@@ -35,10 +35,28 @@ class Outcome:
     step_s: float
 
 
-def run_seed(task_name: str, seed: int) -> Outcome:
+@dataclass(frozen=True)
+class Physics:
+    """The ``physics:`` section's settings, as ``World`` takes them."""
+
+    substeps: int = PHYSICS_SUBSTEPS
+    solver_iterations: int = SOLVER_ITERATIONS
+    contact_erp: float = CONTACT_ERP
+
+    def label(self) -> str:
+        return f"{self.substeps}/{self.solver_iterations}/{self.contact_erp:g}"
+
+
+def run_seed(task_name: str, seed: int, physics: Physics = Physics()) -> Outcome:
     """Expert in the loop from ``reset(default_rng(seed))`` until success or the cap."""
     task = make_task(task_name)
-    world = World(task, control_dt_s=CONTROL_DT_S, physics_substeps=PHYSICS_SUBSTEPS)
+    world = World(
+        task,
+        control_dt_s=CONTROL_DT_S,
+        physics_substeps=physics.substeps,
+        solver_iterations=physics.solver_iterations,
+        contact_erp=physics.contact_erp,
+    )
     world.reset(np.random.default_rng(seed))
     expert_s = step_s = 0.0
     success, done, ticks = False, 0, 0
@@ -59,7 +77,7 @@ def run_seed(task_name: str, seed: int) -> Outcome:
     return Outcome(seed, success, ticks, done, expert_s / ticks, step_s / ticks)
 
 
-def _run(args: tuple[str, int]) -> Outcome:
+def _run(args: tuple[str, int, Physics]) -> Outcome:
     return run_seed(*args)
 
 
@@ -68,16 +86,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("tasks", nargs="*", default=sorted(TASKS), help="default: every task")
     parser.add_argument("--seeds", type=int, default=50, help="seeds 0 … N−1")
     parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--substeps", type=int, default=PHYSICS_SUBSTEPS, help="physics.substeps")
+    parser.add_argument(
+        "--solver-iterations", type=int, default=SOLVER_ITERATIONS, help="physics.solver_iterations"
+    )
+    parser.add_argument(
+        "--contact-erp", type=float, default=CONTACT_ERP, help="physics.contact_erp"
+    )
     args = parser.parse_args(argv)
+    physics = Physics(args.substeps, args.solver_iterations, args.contact_erp)
     for name in args.tasks:
-        jobs = [(name, seed) for seed in range(args.seeds)]
+        jobs = [(name, seed, physics) for seed in range(args.seeds)]
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
             outcomes = list(pool.map(_run, jobs))
         ok = [o for o in outcomes if o.success]
         failed = [o.seed for o in outcomes if not o.success]
         ticks = np.mean([o.ticks for o in ok]) if ok else float("nan")
         print(
-            f"{name}: {len(ok)}/{len(outcomes)} succeeded ({100 * len(ok) / len(outcomes):.0f}%), "
+            f"{name} [physics {physics.label()}]: {len(ok)}/{len(outcomes)} succeeded "
+            f"({100 * len(ok) / len(outcomes):.0f}%), "
             f"mean ticks on success {ticks:.1f}, failed seeds {failed}; per tick "
             f"expert {1e3 * np.mean([o.expert_s for o in outcomes]):.2f} ms, "
             f"step {1e3 * np.mean([o.step_s for o in outcomes]):.2f} ms"

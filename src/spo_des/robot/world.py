@@ -18,7 +18,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from spo_des.core.constants import N_ARM_JOINTS
+from spo_des.core.constants import CONTACT_ERP, N_ARM_JOINTS, SOLVER_ITERATIONS
 from spo_des.models.protocols import FloatArray
 from spo_des.robot import panda
 from spo_des.robot.bullet import data_path, pb
@@ -123,6 +123,8 @@ class World:
         *,
         control_dt_s: float,
         physics_substeps: int,
+        solver_iterations: int = SOLVER_ITERATIONS,
+        contact_erp: float = CONTACT_ERP,
         dynamics: Dynamics = NO_MISMATCH,
         visual: bool = False,
     ) -> None:
@@ -131,6 +133,8 @@ class World:
         self.d_s = task.d_s
         self.d_a = task.d_a
         self.physics_substeps = physics_substeps
+        self.solver_iterations = solver_iterations
+        self.contact_erp = contact_erp
         self.physics_steps = 0
         self.physics_skipped = 0  # substeps of quiescent holds not stepped (hold_at_rest)
         self.rebuilds = 0  # scenes built again by make_fresh
@@ -148,7 +152,11 @@ class World:
         # File caching off: a snapshot's file is read afresh each time, never by name
         # from a cache that would return the first snapshot ever read under it.
         pb.setPhysicsEngineParameter(
-            deterministicOverlappingPairs=1, enableFileCaching=0, physicsClientId=cid
+            deterministicOverlappingPairs=1,
+            enableFileCaching=0,
+            numSolverIterations=self.solver_iterations,
+            contactERP=self.contact_erp,
+            physicsClientId=cid,
         )
         # A world that is never drawn skips the URDFs' visual meshes: the Panda then
         # loads in about a fifth of the time, and physics never reads them.

@@ -17,6 +17,7 @@ from spo_des.scenario.sections import (
     DriftConfig,
     EdgeConfig,
     ModelConfig,
+    PhysicsConfig,
     ReportConfig,
 )
 from spo_des.schema.settings import field_listing, field_table
@@ -25,6 +26,7 @@ from spo_des.schema.settings import field_listing, field_table
 FIELD_TABLES: tuple[tuple[str, type], ...] = (
     ("top", TopLevel),
     ("control", ControlConfig),
+    ("physics", PhysicsConfig),
     ("cloud", CloudConfig),
     ("model", ModelConfig),
     ("edge", EdgeConfig),

@@ -174,6 +174,7 @@ def resolved_document(scenario: Scenario) -> dict[str, Any]:
         "description": scenario.description,
         "task": scenario.task,
         "control": plain(scenario.control),
+        "physics": plain(scenario.physics),
         "network": network_document(scenario.network),
         "outages": outages_document(scenario.outages),
         "events": events_document(scenario.events),

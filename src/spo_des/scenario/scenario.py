@@ -29,12 +29,14 @@ from spo_des.scenario.sections import (
     DriftConfig,
     EdgeConfig,
     ModelConfig,
+    PhysicsConfig,
     ReportConfig,
     parse_cloud,
     parse_control,
     parse_drift,
     parse_edge,
     parse_model,
+    parse_physics,
     parse_report,
 )
 from spo_des.scenario.strategies import StrategySpec, parse_strategies
@@ -43,7 +45,7 @@ from spo_des.schema.fields import FieldError, Fields, describe
 from spo_des.schema.settings import read_field, setting
 
 TOP_LEVEL_FIELDS = (
-    "name", "description", "task", "control", "network", "outages", "events", "cloud",
+    "name", "description", "task", "control", "physics", "network", "outages", "events", "cloud",
     "model", "edge", "drift", "strategies", "seed", "seeding", "replicates", "report", "sweep",
 )  # fmt: skip
 #: Most replicates of each strategy and point (each is a whole simulated episode).
@@ -89,6 +91,7 @@ class Scenario:
     base_dir: Path = field(compare=False)
     task: str
     control: ControlConfig
+    physics: PhysicsConfig
     network: NetworkConfig
     outages: OutagesConfig
     events: tuple[Event, ...]
@@ -228,6 +231,7 @@ def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origi
     name, description = _header(top, source)
     task, push_targets = _parse_task(top)
     control = parse_control(top.mapping("control"))
+    physics = parse_physics(top.mapping("physics"))
     network = parse_network(top.mapping("network"), base_dir=base_dir)
     outages = parse_outages(top.mapping("outages"), base_dir=base_dir)
     events = parse_events(top, push_targets)
@@ -246,7 +250,8 @@ def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origi
     sweep = parse_sweep(top.mapping("sweep"), origins)
     top.finish()
     scenario = Scenario(
-        name, description, source, base_dir, task, control, network, outages, events, cloud,
-        model, edge, drift, strategies, seed, seeding, replicates, report, sweep, {}, document,
+        name, description, source, base_dir, task, control, physics, network, outages, events,
+        cloud, model, edge, drift, strategies, seed, seeding, replicates, report, sweep, {},
+        document,
     )  # fmt: skip
     return dataclasses.replace(scenario, resolved=resolve.resolved_document(scenario))

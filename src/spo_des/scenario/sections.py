@@ -15,14 +15,17 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from spo_des.core.constants import (
+    CONTACT_ERP,
     CONTROL_RATE_HZ,
     PHYSICS_SUBSTEPS,
     REST_ANGULAR_RAD_S,
     REST_FINGER_VEL_M_S,
     REST_JOINT_VEL_RAD_S,
     REST_LINEAR_M_S,
+    SOLVER_ITERATIONS,
 )
 from spo_des.core.service_profile import read_profile
 from spo_des.core.units import s_to_us
@@ -51,12 +54,36 @@ from spo_des.schema.files import resolve_file
 from spo_des.schema.settings import default_of, read_section, setting
 
 __all__ = [  # with the edge and model sections' names, which lived here first
-    "CALIBRATION_KINDS", "EPSILON_RULES", "MODEL_KINDS", "PANDA_ACCEL_RAD_S2",
-    "PANDA_JERK_RAD_S3", "SAFE_STOPS", "VERIFY_ALIGNMENTS", "BatchCostConfig",
-    "CalibrationConfig", "CloudConfig", "CloudServiceConfig", "ControlConfig", "DriftConfig",
-    "EdgeConfig", "ModelConfig", "PredictionNoiseConfig", "PushesConfig", "QuiescenceConfig",
-    "ReportConfig", "SafeStopLimits", "SensorNoiseConfig", "TrainSpec", "parse_cloud",
-    "parse_control", "parse_drift", "parse_edge", "parse_model", "parse_report",
+    "CALIBRATION_KINDS",
+    "EPSILON_RULES",
+    "MODEL_KINDS",
+    "PANDA_ACCEL_RAD_S2",
+    "PANDA_JERK_RAD_S3",
+    "SAFE_STOPS",
+    "VERIFY_ALIGNMENTS",
+    "BatchCostConfig",
+    "CalibrationConfig",
+    "CloudConfig",
+    "CloudServiceConfig",
+    "ControlConfig",
+    "DriftConfig",
+    "EdgeConfig",
+    "ModelConfig",
+    "PhysicsConfig",
+    "PredictionNoiseConfig",
+    "PushesConfig",
+    "QuiescenceConfig",
+    "ReportConfig",
+    "SafeStopLimits",
+    "SensorNoiseConfig",
+    "TrainSpec",
+    "parse_cloud",
+    "parse_control",
+    "parse_drift",
+    "parse_edge",
+    "parse_model",
+    "parse_physics",
+    "parse_report",
     "rest_anchor_default",
 ]  # fmt: skip
 
@@ -101,9 +128,6 @@ class ControlConfig:
         min_exclusive=True,
         max=10_000,
     )
-    physics_substeps: int = setting(
-        PHYSICS_SUBSTEPS, "`stepSimulation` calls per tick", min=1, max=1_000
-    )
     max_steps: int = setting(
         600,
         "the episode ends when this many policy actions have executed",
@@ -119,6 +143,41 @@ class ControlConfig:
     def tick_us(self) -> int:
         """Δt in simulated microseconds."""
         return s_to_us(1.0 / self.rate_hz)
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """How Bullet steps every world of the scenario: the edge's, the replica's, the replays'.
+
+    The defaults are the fastest settings whose paired metrics stay inside their
+    intervals against a converged reference (docs/performance.md, "Physics settings").
+    """
+
+    substeps: int = setting(
+        PHYSICS_SUBSTEPS,
+        "`stepSimulation` calls per control tick (the physics step is Δt/`substeps`)",
+        min=1,
+        max=1_000,
+    )
+    solver_iterations: int = setting(
+        SOLVER_ITERATIONS, "Bullet's constraint-solver iterations per step", min=1, max=10_000
+    )
+    contact_erp: float = setting(
+        CONTACT_ERP,
+        "Bullet's contact error reduction: the share of a penetration corrected per step, "
+        "in (0, 1]",
+        min=0,
+        min_exclusive=True,
+        max=1.0,
+    )
+
+    def world_kwargs(self) -> dict[str, Any]:
+        """What ``robot.World`` takes of these settings, as keywords."""
+        return {
+            "physics_substeps": self.substeps,
+            "solver_iterations": self.solver_iterations,
+            "contact_erp": self.contact_erp,
+        }
 
 
 @dataclass(frozen=True)
@@ -225,7 +284,16 @@ class ReportConfig:
 
 
 def parse_control(fields: Fields) -> ControlConfig:
+    if fields.has("physics_substeps"):
+        raise FieldError(
+            fields.child("physics_substeps"),
+            "moved to `physics.substeps` (the `physics:` section holds Bullet's settings)",
+        )
     return read_section(ControlConfig, fields)
+
+
+def parse_physics(fields: Fields) -> PhysicsConfig:
+    return read_section(PhysicsConfig, fields)
 
 
 def parse_cloud(fields: Fields, base_dir: Path) -> CloudConfig:

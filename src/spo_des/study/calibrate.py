@@ -88,7 +88,7 @@ def _calibration_key(scenario: Scenario) -> tuple[Any, ...]:
     return (
         scenario.task,
         control.rate_hz,
-        control.physics_substeps,
+        scenario.physics,
         cal.episodes,
         cal.seed,
         cal.variance_floor,
@@ -105,7 +105,7 @@ def _state_tube(scenario: Scenario) -> np.ndarray:
     return calibrate(
         scenario.task,
         control_dt_s=1.0 / control.rate_hz,
-        physics_substeps=control.physics_substeps,
+        **scenario.physics.world_kwargs(),
         episodes=cal.episodes,
         seed=cal.seed,
         variance_floor=cal.variance_floor,
@@ -134,7 +134,7 @@ def _residual_tube(scenario: Scenario) -> tuple[Weights, AutoEpsilon]:
     tube = calibrate_residual(
         scenario.task,
         control_dt_s=1.0 / control.rate_hz,
-        physics_substeps=control.physics_substeps,
+        **scenario.physics.world_kwargs(),
         drift=nominal_drift(scenario),
         episodes=cal.episodes,
         seed=cal.seed,

@@ -110,7 +110,7 @@ def _own_world(scenario: Scenario, task: Any) -> Any:
     return World(
         task,
         control_dt_s=1.0 / scenario.control.rate_hz,
-        physics_substeps=scenario.control.physics_substeps,
+        **scenario.physics.world_kwargs(),
         dynamics=Dynamics(friction_scale=drift.friction_scale, mass_scale=drift.mass_scale),
     )
 

@@ -47,12 +47,12 @@ class EpisodeResources:
 
         control, drift = scenario.control, scenario.drift
         dynamics = Dynamics(friction_scale=drift.friction_scale, mass_scale=drift.mass_scale)
-        key = (role, scenario.task, control.rate_hz, control.physics_substeps, dynamics)
+        key = (role, scenario.task, control.rate_hz, scenario.physics, dynamics)
         if key not in self._worlds:
             self._worlds[key] = (world_type or World)(
                 self.task(scenario.task),
                 control_dt_s=1.0 / control.rate_hz,
-                physics_substeps=control.physics_substeps,
+                **scenario.physics.world_kwargs(),
                 dynamics=dynamics,
             )
         return self._worlds[key]
@@ -64,7 +64,7 @@ class EpisodeResources:
         control = scenario.control
         # The degraded oracle's noise is the cloud's (design.md §4.8): same models without it.
         model = dataclasses.replace(scenario.model, prediction_noise=None)
-        key = (scenario.task, control.rate_hz, control.physics_substeps, model)
+        key = (scenario.task, control.rate_hz, scenario.physics, model)
         if key not in self._models:
             self._models[key] = make_models(scenario, self.task(scenario.task))
         return self._models[key]

@@ -70,7 +70,7 @@ SCENARIO = shipped_scenario("paper_oracle.yaml")
 def _print_strategies(scenario: Scenario, tube: Tube) -> list[float]:
     print(
         f"(a, b) scenario {scenario.name}: task {scenario.task}, {scenario.control.rate_hz:g} Hz,"
-        f" {scenario.control.physics_substeps} substeps/tick, one episode per strategy, one core"
+        f" {scenario.physics.substeps} substeps/tick, one episode per strategy, one core"
     )
     print(
         f"{'strategy':<12}{'sim s':>7}{'wall s':>8}{'RTF':>8}{'steps':>8}{'physics s':>11}"

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
+from spo_des.core.constants import CONTACT_ERP, SOLVER_ITERATIONS
 from spo_des.core.messages import Request
 from spo_des.models.calibration.hold_starts import (
     HoldStarts,
@@ -234,6 +235,8 @@ def calibrate_residual(
     max_ticks: int = 600,
     checkpoint: str | None = None,
     holds: HoldStarts | None = None,
+    solver_iterations: int = SOLVER_ITERATIONS,
+    contact_erp: float = CONTACT_ERP,
 ) -> ResidualCalibration:
     """The residual tube of the oracle, or of a learned ``checkpoint``'s two models;
     ``variance_floor`` (one number) replaces the floor. With ``holds`` a share of the
@@ -243,12 +246,15 @@ def calibrate_residual(
 
     task = make_task(task_name)
     world = World(task, control_dt_s=control_dt_s, physics_substeps=physics_substeps,
+                  solver_iterations=solver_iterations, contact_erp=contact_erp,
                   dynamics=drift.dynamics)  # fmt: skip
     policy: Policy | None = None
     model: WorldModel
     if checkpoint is None:
         model = OracleWorldModel(task, control_dt_s=control_dt_s,
-                                 physics_substeps=physics_substeps)  # fmt: skip
+                                 physics_substeps=physics_substeps,
+                                 solver_iterations=solver_iterations,
+                                 contact_erp=contact_erp)  # fmt: skip
     else:
         policy, model = load_learned(checkpoint, task, control_dt_s)
     try:

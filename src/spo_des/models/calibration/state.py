@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spo_des.core.constants import CONTACT_ERP, SOLVER_ITERATIONS
 from spo_des.models.protocols import FloatArray
 from spo_des.robot import World, make_task
 
@@ -63,6 +64,8 @@ def calibrate(
     seed: int,
     variance_floor: float | None,
     max_ticks: int = 600,
+    solver_iterations: int = SOLVER_ITERATIONS,
+    contact_erp: float = CONTACT_ERP,
 ) -> Calibration:
     """Tube weights from the expert at zero delay; deterministic for a seed.
 
@@ -70,7 +73,8 @@ def calibrate(
     with one floor for every component.
     """
     task = make_task(task_name)
-    world = World(task, control_dt_s=control_dt_s, physics_substeps=physics_substeps)
+    world = World(task, control_dt_s=control_dt_s, physics_substeps=physics_substeps,
+                  solver_iterations=solver_iterations, contact_erp=contact_erp)  # fmt: skip
     try:
         states = collect_expert_states(world, episodes=episodes, seed=seed, max_ticks=max_ticks)
     finally:

@@ -65,7 +65,7 @@ def make_models(scenario: Scenario, task: Any) -> tuple[Policy, WorldModel]:
         return ExpertPolicy(task), OracleWorldModel(
             task,
             control_dt_s=1.0 / control.rate_hz,
-            physics_substeps=control.physics_substeps,
+            **scenario.physics.world_kwargs(),
         )
     if kind == "learned":
         from spo_des.models.runtime.learned import load_learned

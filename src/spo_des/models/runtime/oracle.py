@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from spo_des.core.constants import CONTACT_ERP, SOLVER_ITERATIONS
 from spo_des.models.protocols import FloatArray, SimSnapshot
 from spo_des.robot import NO_MISMATCH, Dynamics, Task, World
 from spo_des.robot.world import WorldSnapshot
@@ -42,12 +43,16 @@ class OracleWorldModel:
         *,
         control_dt_s: float,
         physics_substeps: int,
+        solver_iterations: int = SOLVER_ITERATIONS,
+        contact_erp: float = CONTACT_ERP,
         dynamics: Dynamics = NO_MISMATCH,
     ) -> None:
         self.world = World(
             task,
             control_dt_s=control_dt_s,
             physics_substeps=physics_substeps,
+            solver_iterations=solver_iterations,
+            contact_erp=contact_erp,
             dynamics=dynamics,
         )
 

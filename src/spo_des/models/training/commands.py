@@ -191,7 +191,9 @@ def _request(scenario: Scenario) -> TrainRequest:
         episodes=spec.episodes,
         seed=spec.seed,
         control_dt_s=1.0 / control.rate_hz,
-        physics_substeps=control.physics_substeps,
+        physics_substeps=scenario.physics.substeps,
+        solver_iterations=scenario.physics.solver_iterations,
+        contact_erp=scenario.physics.contact_erp,
         jobs=_jobs(None, spec.episodes),
         # The scenario's train: section has no tick cap: the task's own (TASK_SIZES).
         max_ticks=task_sizes(scenario.task).max_ticks,

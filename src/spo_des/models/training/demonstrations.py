@@ -34,7 +34,13 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
-from spo_des.core.constants import CONTROL_DT_S, N_ARM_JOINTS, PHYSICS_SUBSTEPS
+from spo_des.core.constants import (
+    CONTACT_ERP,
+    CONTROL_DT_S,
+    N_ARM_JOINTS,
+    PHYSICS_SUBSTEPS,
+    SOLVER_ITERATIONS,
+)
 from spo_des.core.storage import atomic_write_table, read_table
 from spo_des.models.protocols import BoolArray, FloatArray
 from spo_des.models.training.recording import VECTOR_COLUMNS, record
@@ -68,6 +74,8 @@ class CollectConfig:
     seed: int = 0
     control_dt_s: float = CONTROL_DT_S
     physics_substeps: int = PHYSICS_SUBSTEPS
+    solver_iterations: int = SOLVER_ITERATIONS
+    contact_erp: float = CONTACT_ERP
     max_ticks: int = 400
     noise_rad_s: float = 0.05
     noise_correlation: float = 0.5
@@ -137,7 +145,13 @@ def record_episode(
 def _collect_batch(config: CollectConfig, indices: list[int]) -> list[dict[str, Any]]:
     """Episodes ``indices`` in one process, sharing one World (building it costs ~0.3 s)."""
     task = make_task(config.task)
-    world = World(task, control_dt_s=config.control_dt_s, physics_substeps=config.physics_substeps)
+    world = World(
+        task,
+        control_dt_s=config.control_dt_s,
+        physics_substeps=config.physics_substeps,
+        solver_iterations=config.solver_iterations,
+        contact_erp=config.contact_erp,
+    )
     streams = _episode_streams(config.seed, config.episodes)
     try:
         return [record_episode(world, streams[i], config) for i in indices]

@@ -17,7 +17,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from spo_des.core.constants import CONTROL_DT_S, PHYSICS_SUBSTEPS
+from spo_des.core.constants import CONTACT_ERP, CONTROL_DT_S, PHYSICS_SUBSTEPS, SOLVER_ITERATIONS
 from spo_des.core.storage import atomic_write_json, read_table
 from spo_des.models.runtime import learned
 from spo_des.models.runtime.mlp import save_mlp
@@ -75,6 +75,8 @@ class TrainRequest:
     seed: int = 0
     control_dt_s: float = CONTROL_DT_S
     physics_substeps: int = PHYSICS_SUBSTEPS
+    solver_iterations: int = SOLVER_ITERATIONS
+    contact_erp: float = CONTACT_ERP
     jobs: int = 1
     max_ticks: int = CollectConfig.max_ticks
     #: The closed-loop evaluation's step cap: the scenario's ``max_steps`` (the paper's 600).
@@ -175,7 +177,11 @@ def _build_into(tmp: Path, request: TrainRequest, make_bar: BarFactory | None) -
     config = replace(request.config, seed=request.seed)
     task = make_task(request.task)
     world = World(
-        task, control_dt_s=request.control_dt_s, physics_substeps=request.physics_substeps
+        task,
+        control_dt_s=request.control_dt_s,
+        physics_substeps=request.physics_substeps,
+        solver_iterations=request.solver_iterations,
+        contact_erp=request.contact_erp,
     )
     try:
         calibration = learned.calibration_from_states(
@@ -298,6 +304,8 @@ def _collect_config(request: TrainRequest) -> CollectConfig:
         seed=request.seed,
         control_dt_s=request.control_dt_s,
         physics_substeps=request.physics_substeps,
+        solver_iterations=request.solver_iterations,
+        contact_erp=request.contact_erp,
         max_ticks=request.max_ticks,
     )
 
