@@ -20,7 +20,8 @@ EXPECTED: dict[str, tuple[str, int | None, str]] = {
         "stratgies",
         3,
         "unknown field (known fields: name, description, task, control, physics, network,"
-        " outages, events, cloud, model, edge, drift, strategies, seed, seeding, replicates, report, sweep)",
+        " outages, events, cloud, model, edge, drift, strategies, seed, seeding, replicates,"
+        " report, sweep)",
     ),
     "unknown_key_nested.yaml": (
         "edge.calibration.sede",

@@ -18,6 +18,7 @@ from spo_des.scenario import (
     LinkDelayEvent,
     ModelConfig,
     OutageEvent,
+    PhysicsConfig,
     PushesConfig,
     PushEvent,
     ScenarioError,
@@ -34,7 +35,8 @@ def test_defaults_of_a_minimal_file(tmp_path: Path) -> None:
     scenario = parse_scenario({"task": "stack_blocks"}, source="x/minimal.yaml", base_dir=tmp_path)
     assert scenario.name == "minimal"
     assert scenario.description == ""
-    assert scenario.control == ControlConfig(50.0, 5, 600, 120.0)
+    assert scenario.control == ControlConfig(50.0, 600, 120.0)
+    assert scenario.physics == PhysicsConfig(substeps=5, solver_iterations=50, contact_erp=0.08)
     assert scenario.control.tick_us == 20_000
     assert scenario.cloud == CloudConfig(servers=1, base_ms=10.0, per_step_ms=2.0, spread=0.0)
     assert scenario.model == ModelConfig("oracle", None)
@@ -71,7 +73,7 @@ def test_defaults_of_a_minimal_file(tmp_path: Path) -> None:
 
 def test_strategy_kinds_are_listed_once() -> None:
     assert list(STRATEGY_PARAMS) == [
-        "blocking", "t1sc", "nftc", "spo", "open_loop_chunk",
+        "blocking", "t1sc", "nftc", "spo", "spo_uncertain", "open_loop_chunk",
         "spo_pipelined", "async_threshold", "temporal_ensemble", "frozen_prefix_blend",
     ]  # fmt: skip
 

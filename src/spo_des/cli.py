@@ -329,6 +329,15 @@ def _check_live(scenario: Scenario) -> None:
             raise ScenarioError(
                 scenario.source, "events", None, "a cloud_speed event cannot slow a live server"
             )
+    for spec in scenario.strategies:
+        if spec.strategy.wants_spread:
+            raise ScenarioError(
+                scenario.source,
+                f"strategies.{spec.label}",
+                None,
+                f"{spec.kind} needs the model's predicted spread in every reply, which the "
+                "live wire does not carry yet (docs/live.md); run it in the simulator",
+            )
     _check_sync(scenario)
 
 

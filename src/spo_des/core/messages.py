@@ -47,6 +47,9 @@ class Request:
     #: the observation, which the replica starts from (design.md §4.10). The simulator's
     #: privileged channel: not on the wire, so not in ``size_bytes``.
     sync: SimSnapshot | None = None
+    #: How many predicted spreads the reply is to carry (``spo_uncertain``, design.md
+    #: §3.12): the model's predicted error of the chunk's first ``spread_steps`` states.
+    spread_steps: int = 0
 
     def size_bytes(self) -> int:
         queued = 0 if self.queued_actions is None else int(self.queued_actions.size)
@@ -74,6 +77,10 @@ class Chunk:
     delivered_us: int = -1  # when the reply reached the edge (the RTT sample's end)
     label: int = 0  # the request's timestep label (async inference), or 0
     robot: int = 0  # the robot whose request it answers (routes a shared cloud's reply)
+    #: The model's predicted RMS error of state j (in the tube's units, design.md §3.12),
+    #: for the ``spread_steps`` the request asked; ``None``: not asked, or the model
+    #: does not know its error. One float32 each on the wire.
+    spread: FloatArray | None = None
 
     @property
     def horizon(self) -> int:
@@ -81,7 +88,8 @@ class Chunk:
 
     def size_bytes(self) -> int:
         d_s, d_a = self.states.shape[1], self.actions.shape[1]
-        return MESSAGE_HEADER_BYTES + FLOAT32_BYTES * self.horizon * (d_s + d_a)
+        spread = 0 if self.spread is None else int(self.spread.shape[0])
+        return MESSAGE_HEADER_BYTES + FLOAT32_BYTES * (self.horizon * (d_s + d_a) + spread)
 
     def unused(self) -> int:
         return self.horizon - self.executed - self.discarded
@@ -101,10 +109,17 @@ class Pull:
         return MESSAGE_HEADER_BYTES
 
 
-def reply_to(request: Request, states: FloatArray, actions: FloatArray, done_us: int) -> Chunk:
+def reply_to(
+    request: Request,
+    states: FloatArray,
+    actions: FloatArray,
+    done_us: int,
+    spread: FloatArray | None = None,
+) -> Chunk:
     """The chunk answering ``request``, done at ``done_us``."""
     chunk = Chunk(request.request_id, request.obs_time_us, states, actions)
     chunk.done_us = done_us
+    chunk.spread = spread
     return carry_back(request, chunk)
 
 

@@ -164,6 +164,16 @@ class Snapshotting(Protocol):
 
 
 @runtime_checkable
+class SpreadModel(Protocol):
+    """A world model that knows the size of its own error (design.md §3.12)."""
+
+    def spread(self, model_steps: Sequence[int]) -> FloatArray:
+        """The predicted RMS error, in the tube's units, of a state ``model_steps[j]``
+        world-model steps from the observation it was predicted from."""
+        ...
+
+
+@runtime_checkable
 class SyncedWorldModel(WorldModel, Protocol):
     """A world model that can start a rollout from the edge's own simulator state."""
 

@@ -12,7 +12,13 @@ import simpy
 from spo_des.core.messages import Pull, Request, as_rows, reply_to
 from spo_des.core.service_profile import ServiceProfile
 from spo_des.core.units import ms_to_us
-from spo_des.models.protocols import FloatArray, Policy, SyncedWorldModel, WorldModel
+from spo_des.models.protocols import (
+    FloatArray,
+    Policy,
+    SpreadModel,
+    SyncedWorldModel,
+    WorldModel,
+)
 from spo_des.models.runtime.prediction_noise import PredictionNoise
 from spo_des.network.path import Element, Unwired
 from spo_des.sim.policy_server import PolicyServerSession
@@ -54,9 +60,27 @@ def rollout(
     ``noise`` (the degraded oracle, design.md §4.8) is added to the states the chunk
     reports, after the rollout: the policy acts on the clean states.
     """
+    states, actions, _ = rollout_steps(
+        policy, world_model, hold_action, request, predict_last=predict_last, noise=noise
+    )
+    return states, actions
+
+
+def rollout_steps(
+    policy: Policy,
+    world_model: WorldModel,
+    hold_action: HoldAction,
+    request: Request,
+    *,
+    predict_last: bool,
+    noise: PredictionNoise | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+    """``rollout``'s states and actions, and the spread the request asked for: the
+    model's predicted error of the chunk's first ``request.spread_steps`` states
+    (design.md §3.12), ``None`` if it asked none or the model does not know its error."""
     state = request.observation
     if not request.rollout:
-        return as_rows(state), policy.act(as_rows(state))
+        return as_rows(state), policy.act(as_rows(state)), None
     if request.sync is not None:  # exact sync (design.md §4.10): the edge's own world
         if not isinstance(world_model, SyncedWorldModel):
             raise TypeError("model.sync: exact needs a world model that can sync (the oracle)")
@@ -81,7 +105,22 @@ def rollout(
             states.append(state)
             steps.append(model_steps)
     reported = np.asarray(states) if noise is None else noise.perturb(np.asarray(states), steps)
-    return reported, np.asarray(actions)
+    return reported, np.asarray(actions), _spread(world_model, noise, request, steps[0])
+
+
+def _spread(
+    world_model: WorldModel, noise: PredictionNoise | None, request: Request, first: int
+) -> FloatArray | None:
+    """State j of the chunk is ``first + j`` world-model steps from the observation; the
+    degraded oracle's error is its noise's, a model that knows its own says it."""
+    if request.spread_steps <= 0:
+        return None
+    steps = [first + j for j in range(request.spread_steps)]
+    if noise is not None:
+        return noise.spread(steps)
+    if isinstance(world_model, SpreadModel):
+        return np.asarray(world_model.spread(steps), dtype=np.float64)
+    return None
 
 
 @dataclass(frozen=True)
@@ -229,7 +268,7 @@ class CloudServer:
             self.batch_sizes.append(len(requests))
             service_us = self._service_us(requests)
             rollouts = [
-                rollout(
+                rollout_steps(
                     self.policy,
                     self.world_model,
                     self.hold_action,
@@ -241,7 +280,7 @@ class CloudServer:
             ]
             yield self.env.timeout(service_us)
             self.busy_us += service_us
-        for request, (states, actions) in zip(requests, rollouts, strict=True):
-            chunk = reply_to(request, states, actions, int(self.env.now))
+        for request, (states, actions, spread) in zip(requests, rollouts, strict=True):
+            chunk = reply_to(request, states, actions, int(self.env.now), spread)
             self.generated += chunk.horizon
             self.out.put(chunk)

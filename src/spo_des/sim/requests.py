@@ -169,5 +169,6 @@ def make_request(
         must_go=spec.must_go,
         robot=robot,
         label=spec.label,
+        spread_steps=spec.spread_steps,
         from_rest=at_rest and spec.from_hold and spec.queued_actions is None,
     )

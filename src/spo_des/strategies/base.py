@@ -31,6 +31,8 @@ class RequestSpec:
     awaits_pull: bool = False  # the cloud serves it when a pull asks (LeRobot's server)
     must_go: bool = False  # LeRobot's must-go: past the server's timestep filter
     label: int = 0  # a timestep label the reply carries back (async inference)
+    #: How many predicted spreads the reply carries (``spo_uncertain``); 0: none.
+    spread_steps: int = 0
 
 
 @dataclass
@@ -95,6 +97,9 @@ class Strategy(ABC):
     #: The edge sends a :class:`~spo_des.core.messages.Pull` at the start and whenever a
     #: reply reaches it (LeRobot's blocking ``GetActions`` loop, design.md §3.8).
     pulls: ClassVar[bool] = False
+    #: Its replies carry the model's predicted spread (``spo_uncertain``, design.md
+    #: §3.12): the simulator's chunks do; the live wire (§7) does not yet.
+    wants_spread: ClassVar[bool] = False
 
     def __init_subclass__(cls, base: bool = False, **kwargs: Any) -> None:
         """Refuse, where it is defined, a strategy class without a ``kind`` or whose

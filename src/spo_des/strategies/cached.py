@@ -27,12 +27,16 @@ class CachedStrategy(Strategy):
             return Decision(entry, error, outside, culprit)
         if view.is_outstanding():
             if self.resend_due(now_us):
-                return Decision(request=RequestSpec(self.horizon(), from_hold=True), resend=True)
+                return Decision(request=self.request_spec(self.horizon()), resend=True)
             return Decision()
         return Decision(request=self._new_request(), empty=True)
 
     def _new_request(self) -> RequestSpec:
-        return RequestSpec(self.next_horizon(), from_hold=True)
+        return self.request_spec(self.next_horizon())
+
+    def request_spec(self, horizon: int) -> RequestSpec:
+        """The request for ``horizon`` actions, sent as the robot holds."""
+        return RequestSpec(horizon, from_hold=True)
 
     def on_miss(self, error: float) -> None:
         """Called after a verification failure with its error."""

@@ -25,6 +25,7 @@ from spo_des.strategies.ensemble import TemporalEnsemble
 from spo_des.strategies.frozen_prefix import FrozenPrefixBlend
 from spo_des.strategies.params import ParamSpec, param_specs
 from spo_des.strategies.pipelined import PipelinedSPO
+from spo_des.strategies.uncertain import UncertainSPO
 
 STRATEGY_GROUP = "spo_des.strategies"
 
@@ -36,6 +37,7 @@ STRATEGIES: dict[str, type[Strategy]] = {
         TopOneSpeculativeCache,
         FixedTenStepCache,
         SpeculativePolicyOrchestration,
+        UncertainSPO,
         OpenLoopChunk,
         PipelinedSPO,
         AsyncThreshold,

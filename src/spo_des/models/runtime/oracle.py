@@ -11,6 +11,8 @@ edge drift reaches the tube.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from spo_des.core.constants import CONTACT_ERP, SOLVER_ITERATIONS
@@ -55,6 +57,10 @@ class OracleWorldModel:
             contact_erp=contact_erp,
             dynamics=dynamics,
         )
+
+    def spread(self, model_steps: Sequence[int]) -> FloatArray:
+        """The perfect predictor's error: none (the paper's oracle, design.md §3.12)."""
+        return np.zeros(len(model_steps))
 
     def step(self, states: FloatArray, actions: FloatArray) -> FloatArray:
         """``states[N, d_s]``, ``actions[N, d_a]`` → ``next_states[N, d_s]``.

@@ -35,8 +35,17 @@ class PredictionNoise:
         weights = np.asarray(weights, dtype=np.float64)
         self.rng = rng
         self.growth = growth
+        self.size = float(size)
         #: Per-component standard deviation of one draw: ``size/√(W·d)``.
         self.scale = size / np.sqrt(weights * weights.shape[0])
+
+    def spread(self, model_steps: Sequence[int]) -> FloatArray:
+        """The RMS error ``perturb`` gives a state ``model_steps[j]`` steps from its
+        observation: ``size·√k`` for a random walk, ``size`` for constant, 0 at k = 0."""
+        steps = np.asarray(model_steps, dtype=np.float64)
+        if self.growth == "constant":
+            return np.where(steps > 0, self.size, 0.0)
+        return self.size * np.sqrt(steps)
 
     def perturb(self, states: FloatArray, model_steps: Sequence[int]) -> FloatArray:
         """``states[j]`` plus the error after ``model_steps[j]`` world-model steps."""
