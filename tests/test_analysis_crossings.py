@@ -6,7 +6,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from spo_des.analysis.crossings import Question, crossing_point, crossing_table, first_crossing
+from spo_des.analysis.crossings import (
+    Question,
+    Shift,
+    crossing_point,
+    crossing_shift,
+    crossing_table,
+    first_crossing,
+)
 
 XS = {0: 0.0, 1: 1.0, 2: 2.0, 3: 3.0}
 
@@ -67,3 +74,31 @@ def test_a_curve_that_never_reaches_its_level_and_a_missing_strategy() -> None:
     )
     assert list(table["question"]) == ["halves", "overtakes"]  # nftc did not run
     assert table["value"].isna().all() and (table["crossed"] == 0).all()
+
+
+def _with(episodes: pd.DataFrame, label: str, advantages: list[list[float]]) -> pd.DataFrame:
+    """``episodes`` and a strategy ``label`` whose replicate r idles 50 − advantages[r][p]."""
+    other = _episodes(advantages)
+    other = other[other["strategy"] == "spo"].assign(strategy=label)
+    return pd.concat([episodes, other], ignore_index=True)
+
+
+def test_a_shift_is_the_paired_difference_of_two_crossings() -> None:
+    """Read on the same resamples: a strategy that copies spo replicate by replicate is
+    shifted by exactly 0, though each crossing alone spreads with the scenes; one whose
+    every replicate halves at 7/3 against spo's 1.5 is shifted by 5/6."""
+    early, late = [40.0, 20.0, 0.0, -10.0], [40.0, 30.0, 10.0, -10.0]
+    episodes = _with(_episodes([early, late] * 4), "copy", [early, late] * 4)
+    copy = Question("c", "blocking", "copy", "idle_s", 0.5, True)
+    found = crossing_shift(episodes, XS, Shift("copy − spo", copy, HALVES), seed=3)
+    own = crossing_point(episodes, XS, copy, seed=3)
+    assert own.high - own.low > 0.1
+    assert (found.value, found.low, found.high, found.n, found.crossed) == (0, 0, 0, 8, 1.0)
+
+    same = _with(_episodes([late] * 5), "later", [[40.0, 30.0, 25.0, 10.0]] * 5)
+    later = Question("l", "blocking", "later", "idle_s", 0.5, True)
+    shift = Shift("later − spo", later, HALVES)
+    table = crossing_table(same, XS, [shift, HALVES], seed=0)
+    assert list(table["question"]) == ["later − spo", "halves"]
+    assert table["value"].iloc[0] == pytest.approx(7 / 3 - 1.5)
+    assert table["low"].iloc[0] == pytest.approx(7 / 3 - 1.5)

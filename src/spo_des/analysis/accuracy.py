@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from spo_des.analysis import stats
-from spo_des.analysis.crossings import Question, crossing_table
+from spo_des.analysis.crossings import Question, Shift, crossing_table
 from spo_des.analysis.load import Results, with_derived
 
 #: The swept field that makes a run a model-accuracy sweep.
@@ -28,12 +28,13 @@ PANELS = (
 )
 
 
-def _questions() -> tuple[Question, ...]:
+def _questions() -> tuple[Question | Shift, ...]:
     """Where each verified strategy's idle advantage over blocking halves and where it
-    idles more than blocking; where NFTC's discards per executed step pass SPO's."""
+    idles more than blocking; where NFTC's discards per executed step pass SPO's; how
+    much further spo_uncertain's two crossings lie than spo's (paired, design.md §3.12)."""
     verified = [
         q
-        for s in ("spo", "spo_pipelined", "nftc")
+        for s in ("spo", "spo_uncertain", "spo_pipelined", "nftc")
         for q in (
             Question(
                 f"{s}'s idle advantage over blocking halves", "blocking", s, "idle_s", 0.5, True
@@ -44,7 +45,19 @@ def _questions() -> tuple[Question, ...]:
     waste = Question(
         "nftc's discards per step pass spo's", "nftc", "spo", "discarded_per_step", 0, False
     )
-    return (*verified, waste)
+    by_name = {q.name: q for q in verified}
+    shifts = tuple(
+        Shift(
+            f"spo_uncertain's point minus spo's: {what}",
+            by_name[f"spo_uncertain{suffix}"],
+            by_name[f"spo{suffix}"],
+        )
+        for what, suffix in (
+            ("the advantage halves", "'s idle advantage over blocking halves"),
+            ("it idles more than blocking", " idles more than blocking"),
+        )
+    )
+    return (*verified, waste, *shifts)
 
 
 #: The crossing points docs/strategies.md reads off a model-accuracy sweep.

@@ -108,14 +108,59 @@ def crossing_point(
     return Crossing(value, float(low), float(high), n, float(finite.size / resampled.size))
 
 
+class Shift(NamedTuple):
+    """How far one crossing lies beyond another: ``first``'s point minus ``second``'s,
+    both read on the same resamples of whole replicates (a paired difference)."""
+
+    name: str
+    first: Question
+    second: Question
+
+
+def crossing_shift(
+    episodes: pd.DataFrame, xs: Mapping[int, float], shift: Shift, seed: int
+) -> Crossing:
+    """``shift``'s difference of crossing points, with its 95% interval over the
+    resamples in which both curves reach their level (``crossed`` is their share)."""
+    points = sorted(xs, key=lambda p: xs[p])
+    x = np.array([xs[p] for p in points], dtype=np.float64)
+    first = difference_matrix(episodes, points, shift.first)
+    second = difference_matrix(episodes, points, shift.second)
+    n = int(min(first.shape[0], second.shape[0]))
+    if n == 0 or first.shape[0] != second.shape[0]:
+        return Crossing(float("nan"), float("nan"), float("nan"), n, float("nan"))
+    value = _crossing_of(x, first, shift.first) - _crossing_of(x, second, shift.second)
+    rng = stats.stream_seed(seed, "crossing", shift.name)
+    picks = rng.integers(0, n, size=(stats.N_RESAMPLES, n))
+    resampled = np.array(
+        [
+            _crossing_of(x, first[pick], shift.first) - _crossing_of(x, second[pick], shift.second)
+            for pick in picks
+        ]
+    )
+    finite = resampled[np.isfinite(resampled)]
+    if finite.size == 0:
+        return Crossing(value, float("nan"), float("nan"), n, 0.0)
+    low, high = np.quantile(finite, [0.025, 0.975])
+    return Crossing(value, float(low), float(high), n, float(finite.size / resampled.size))
+
+
 def crossing_table(
-    episodes: pd.DataFrame, xs: Mapping[int, float], questions: Sequence[Question], seed: int
+    episodes: pd.DataFrame,
+    xs: Mapping[int, float],
+    questions: Sequence[Question | Shift],
+    seed: int,
 ) -> pd.DataFrame:
-    """One row per question whose two strategies ran."""
+    """One row per question (or shift) whose strategies ran."""
     ran = set(episodes["strategy"])
     rows = []
     for question in questions:
-        if {question.a, question.b} <= ran:
+        if isinstance(question, Shift):
+            needed = {question.first.a, question.first.b, question.second.a, question.second.b}
+            if needed <= ran:
+                found = crossing_shift(episodes, xs, question, seed)
+                rows.append({"question": question.name, **found._asdict()})
+        elif {question.a, question.b} <= ran:
             found = crossing_point(episodes, xs, question, seed)
             rows.append({"question": question.name, **found._asdict()})
     return pd.DataFrame(rows, columns=["question", *Crossing._fields])
