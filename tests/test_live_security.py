@@ -118,14 +118,14 @@ def test_every_built_in_strategy_asks_within_the_bounds_it_declares(
     from spo_des.live.session import strategy_bounds
 
     asked: list[tuple[int, int]] = []
-    rollout = cloud.rollout
+    rollout_steps = cloud.rollout_steps
 
     def recording(policy: Any, world_model: Any, hold: Any, request: Request, **kw: Any) -> Any:
         queued = 0 if request.queued_actions is None else len(request.queued_actions)
         asked.append((request.horizon, queued))
-        return rollout(policy, world_model, hold, request, **kw)
+        return rollout_steps(policy, world_model, hold, request, **kw)
 
-    monkeypatch.setattr(cloud, "rollout", recording)
+    monkeypatch.setattr(cloud, "rollout_steps", recording)
     document = {
         "task": "stack_blocks",
         "control": {"rate_hz": 50, "max_steps": 150, "time_limit_s": 4},
@@ -136,7 +136,8 @@ def test_every_built_in_strategy_asks_within_the_bounds_it_declares(
         "edge": {"epsilon_base": 1e9},
         "strategies": {
             "blocking": {}, "t1sc": {}, "nftc": {"k": 6}, "open_loop_chunk": {"k": 5},
-            "spo": {"k_min": 2, "k_max": 8}, "spo_pipelined": {"k_min": 2, "k_max": 4},
+            "spo": {"k_min": 2, "k_max": 8}, "spo_uncertain": {"k_min": 2, "k_max": 7},
+            "spo_pipelined": {"k_min": 2, "k_max": 4},
             "async_threshold": {"actions_per_chunk": 8}, "temporal_ensemble": {"k": 6},
             "frozen_prefix_blend": {"k": 8, "s": 4},
         },
@@ -152,6 +153,7 @@ def test_every_built_in_strategy_asks_within_the_bounds_it_declares(
         assert most[spec.label][0] <= bound.horizon and most[spec.label][1] <= bound.queued
     assert most["spo_pipelined"][1] > 0  # the prefetch queued actions, within its bound
     assert most["spo"][0] == 8 and most["blocking"] == (1, 0)
+    assert most["spo_uncertain"][0] == 7  # the oracle's spread is 0: K_max once it has one
 
 
 @pytest.mark.parametrize(
