@@ -61,3 +61,14 @@ def test_a_scenarios_replica_is_built_with_its_physics():
     finally:
         model.close()
         policy.close()  # closes the task it acts in
+
+
+def test_a_file_written_before_the_physics_section_still_loads():
+    """`control.physics_substeps` (older files, older results folders) reads as
+    `physics.substeps`, and resolves to the new layout."""
+    old = scenario({"task": "stack_blocks", "control": {"physics_substeps": 3, "max_steps": 7}})
+    assert old.physics.substeps == 3 and old.control.max_steps == 7
+    assert "physics_substeps" not in old.resolved["control"]
+    assert old.resolved["physics"]["substeps"] == 3
+    assert old == scenario({"task": "stack_blocks", "control": {"max_steps": 7},
+                            "physics": {"substeps": 3}})  # fmt: skip

@@ -202,9 +202,13 @@ def test_unsafe_yaml_tag_is_refused(tmp_path: Path) -> None:
             "expected one of zero_velocity, jerk_limited; got 'emergency_brake'",
         ),
         (
-            {"task": "stack_blocks", "control": {"physics_substeps": 5}},
+            {
+                "task": "stack_blocks",
+                "control": {"physics_substeps": 5},
+                "physics": {"substeps": 4},
+            },
             "control.physics_substeps",
-            "moved to `physics.substeps` (the `physics:` section holds Bullet's settings)",
+            "moved to `physics.substeps`, which this file also gives: keep only that one",
         ),
         (
             {"task": "stack_blocks", "physics": {"contact_erp": 0}},

@@ -31,6 +31,7 @@ from spo_des.scenario.sections import (
     ModelConfig,
     PhysicsConfig,
     ReportConfig,
+    moved_substeps,
     parse_cloud,
     parse_control,
     parse_drift,
@@ -226,6 +227,7 @@ def _header(fields: Fields, source: str) -> tuple[str, str]:
 
 
 def _build(document: dict[str, Any], source: str, base_dir: Path, origins: Origins) -> Scenario:
+    document = moved_substeps(document)
     top = Fields(document, "")
     _check_top_level(top)
     name, description = _header(top, source)

@@ -284,12 +284,29 @@ class ReportConfig:
 
 
 def parse_control(fields: Fields) -> ControlConfig:
-    if fields.has("physics_substeps"):
-        raise FieldError(
-            fields.child("physics_substeps"),
-            "moved to `physics.substeps` (the `physics:` section holds Bullet's settings)",
-        )
     return read_section(ControlConfig, fields)
+
+
+def moved_substeps(document: dict[str, Any]) -> dict[str, Any]:
+    """A file written before the `physics:` section gave the substeps as
+    ``control.physics_substeps``: read it as ``physics.substeps`` (so old scenario files
+    and results folders still load); a file that gives both is refused."""
+    control = document.get("control")
+    if not isinstance(control, dict) or "physics_substeps" not in control:
+        return document
+    physics = document.get("physics")
+    if physics is None:
+        physics = {}
+    if not isinstance(physics, dict):
+        return document  # the physics section's own reader says what is wrong
+    if "substeps" in physics:
+        raise FieldError(
+            "control.physics_substeps",
+            "moved to `physics.substeps`, which this file also gives: keep only that one",
+        )
+    moved = {key: value for key, value in control.items() if key != "physics_substeps"}
+    return {**document, "control": moved,
+            "physics": {**physics, "substeps": control["physics_substeps"]}}  # fmt: skip
 
 
 def parse_physics(fields: Fields) -> PhysicsConfig:
