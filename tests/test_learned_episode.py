@@ -149,3 +149,27 @@ def test_a_learned_checkpoint_gets_a_residual_tube_of_its_own(trained: Any) -> N
     assert isinstance(again, TubeWeights) and again.after_hold is not None
     assert np.array_equal(again.nominal, weights)
     assert np.array_equal(again.after_hold, tube.after_hold)
+
+
+def test_a_checkpoint_refuses_a_world_of_other_physics(trained: Any) -> None:
+    """The model card records the physics it was trained under; a scenario that steps its
+    worlds otherwise is told which setting differs, before any episode runs."""
+    from spo_des.models.runtime.factory import make_models
+    from spo_des.robot import make_task
+    from spo_des.scenario import PhysicsConfig
+
+    card = json.loads((Path(trained.model.checkpoint) / CARD_FILE).read_text())
+    assert card["data"]["collect"]["solver_iterations"] == 50
+    assert card["data"]["collect"]["contact_erp"] == 0.08
+    task = make_task(trained.task)
+    try:
+        cases = ((PhysicsConfig(substeps=4), "substeps"),
+                 (PhysicsConfig(solver_iterations=20), "solver_iterations"))  # fmt: skip
+        for physics, field in cases:
+            other = dataclasses.replace(trained, physics=physics)
+            with pytest.raises(ValueError, match=rf"trained at physics\.{field} = "):
+                make_models(other, task)
+        policy, world_model = make_models(trained, task)  # its own physics: accepted
+        assert isinstance(policy, LearnedPolicy) and isinstance(world_model, LearnedWorldModel)
+    finally:
+        task.close()

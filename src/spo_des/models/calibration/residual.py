@@ -256,7 +256,9 @@ def calibrate_residual(
                                  solver_iterations=solver_iterations,
                                  contact_erp=contact_erp)  # fmt: skip
     else:
-        policy, model = load_learned(checkpoint, task, control_dt_s)
+        physics = {"substeps": physics_substeps, "solver_iterations": solver_iterations,
+                   "contact_erp": contact_erp}  # fmt: skip
+        policy, model = load_learned(checkpoint, task, control_dt_s, physics)
     try:
         residuals, held = collect_residuals(world, model, drift, episodes=episodes,
                                               seed=seed, horizon=horizon, max_ticks=max_ticks,

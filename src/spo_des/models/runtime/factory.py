@@ -9,6 +9,7 @@ world_model)`` satisfying :class:`~spo_des.models.protocols.Policy` and
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -71,7 +72,12 @@ def make_models(scenario: Scenario, task: Any) -> tuple[Policy, WorldModel]:
         from spo_des.models.runtime.learned import load_learned
 
         assert scenario.model.checkpoint is not None  # the scenario reader requires it
-        return load_learned(scenario.model.checkpoint, task, 1.0 / scenario.control.rate_hz)
+        return load_learned(
+            scenario.model.checkpoint,
+            task,
+            1.0 / scenario.control.rate_hz,
+            dataclasses.asdict(scenario.physics),
+        )
     if kind == "python":
         return call_factory(scenario, task)
     raise ValueError(f"unknown model kind {kind!r}")
