@@ -91,7 +91,8 @@ def _print_strategies(scenario: Scenario, tube: Tube) -> list[float]:
     print(
         "  overhead = (wall − physics)/physics, target ≤ "
         f"{TARGETS['overhead']:.0%}; robot = World calls other than stepSimulation (state"
-        " reads and resets, motor commands, contact queries, task evaluation); kernel ="
+        " reads and resets, motor commands, contact queries, task evaluation, exact sync's"
+        " snapshots and restores); kernel ="
         " (wall − physics − expert − robot)/wall: the event loop, network, cloud, edge,"
         f" strategies and trace, target ≤ {TARGETS['kernel']:.0%}; RTF target ≥ 50× for"
         " blocking and t1sc, ≥ 30× for spo"

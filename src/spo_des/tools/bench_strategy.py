@@ -92,8 +92,10 @@ def _timed(worlds: list[Any], names: Sequence[str]) -> Iterator[Stopwatch]:
 
 
 #: The World methods that are robot-side work but not physics: PyBullet queries and
-#: resets, motor commands, the task's geometry.
+#: resets, motor commands, the task's geometry, exact sync's snapshots and restores.
 ROBOT_METHODS = (
+    "snapshot",
+    "restore",
     "state",
     "evaluate",
     "set_state",
