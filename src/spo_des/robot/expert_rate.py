@@ -18,6 +18,7 @@ import numpy as np
 
 from spo_des.core.constants import CONTACT_ERP, CONTROL_DT_S, PHYSICS_SUBSTEPS, SOLVER_ITERATIONS
 from spo_des.robot import TASKS, World, make_task
+from spo_des.robot.physics import PhysicsConfig
 
 #: The paper's caps: 600 steps for stack and insert, 3000 for groceries.
 CAP_TICKS = {"stack_blocks": 600, "insert_onto_square_peg": 600, "put_groceries_in_cupboard": 3000}
@@ -35,28 +36,12 @@ class Outcome:
     step_s: float
 
 
-@dataclass(frozen=True)
-class Physics:
-    """The ``physics:`` section's settings, as ``World`` takes them."""
-
-    substeps: int = PHYSICS_SUBSTEPS
-    solver_iterations: int = SOLVER_ITERATIONS
-    contact_erp: float = CONTACT_ERP
-
-    def label(self) -> str:
-        return f"{self.substeps}/{self.solver_iterations}/{self.contact_erp:g}"
-
-
-def run_seed(task_name: str, seed: int, physics: Physics = Physics()) -> Outcome:
-    """Expert in the loop from ``reset(default_rng(seed))`` until success or the cap."""
+def run_seed(task_name: str, seed: int, physics: PhysicsConfig | None = None) -> Outcome:
+    """Expert in the loop from ``reset(default_rng(seed))`` until success or the cap,
+    in a world stepped as ``physics`` says (the defaults without it)."""
+    physics = physics or PhysicsConfig()
     task = make_task(task_name)
-    world = World(
-        task,
-        control_dt_s=CONTROL_DT_S,
-        physics_substeps=physics.substeps,
-        solver_iterations=physics.solver_iterations,
-        contact_erp=physics.contact_erp,
-    )
+    world = World(task, control_dt_s=CONTROL_DT_S, **physics.world_kwargs())
     world.reset(np.random.default_rng(seed))
     expert_s = step_s = 0.0
     success, done, ticks = False, 0, 0
@@ -77,7 +62,7 @@ def run_seed(task_name: str, seed: int, physics: Physics = Physics()) -> Outcome
     return Outcome(seed, success, ticks, done, expert_s / ticks, step_s / ticks)
 
 
-def _run(args: tuple[str, int, Physics]) -> Outcome:
+def _run(args: tuple[str, int, PhysicsConfig]) -> Outcome:
     return run_seed(*args)
 
 
@@ -94,7 +79,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--contact-erp", type=float, default=CONTACT_ERP, help="physics.contact_erp"
     )
     args = parser.parse_args(argv)
-    physics = Physics(args.substeps, args.solver_iterations, args.contact_erp)
+    physics = PhysicsConfig(args.substeps, args.solver_iterations, args.contact_erp)
     for name in args.tasks:
         jobs = [(name, seed, physics) for seed in range(args.seeds)]
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:

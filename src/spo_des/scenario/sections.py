@@ -18,17 +18,15 @@ from pathlib import Path
 from typing import Any
 
 from spo_des.core.constants import (
-    CONTACT_ERP,
     CONTROL_RATE_HZ,
-    PHYSICS_SUBSTEPS,
     REST_ANGULAR_RAD_S,
     REST_FINGER_VEL_M_S,
     REST_JOINT_VEL_RAD_S,
     REST_LINEAR_M_S,
-    SOLVER_ITERATIONS,
 )
 from spo_des.core.service_profile import read_profile
 from spo_des.core.units import s_to_us
+from spo_des.robot.physics import PhysicsConfig
 from spo_des.scenario.edge_section import (
     CALIBRATION_KINDS,
     EPSILON_RULES,
@@ -143,41 +141,6 @@ class ControlConfig:
     def tick_us(self) -> int:
         """Δt in simulated microseconds."""
         return s_to_us(1.0 / self.rate_hz)
-
-
-@dataclass(frozen=True)
-class PhysicsConfig:
-    """How Bullet steps every world of the scenario: the edge's, the replica's, the replays'.
-
-    The defaults are the fastest settings whose paired metrics stay inside their
-    intervals against a converged reference (docs/performance.md, "Physics settings").
-    """
-
-    substeps: int = setting(
-        PHYSICS_SUBSTEPS,
-        "`stepSimulation` calls per control tick (the physics step is Δt/`substeps`)",
-        min=1,
-        max=1_000,
-    )
-    solver_iterations: int = setting(
-        SOLVER_ITERATIONS, "Bullet's constraint-solver iterations per step", min=1, max=10_000
-    )
-    contact_erp: float = setting(
-        CONTACT_ERP,
-        "Bullet's contact error reduction: the share of a penetration corrected per step, "
-        "in (0, 1]",
-        min=0,
-        min_exclusive=True,
-        max=1.0,
-    )
-
-    def world_kwargs(self) -> dict[str, Any]:
-        """What ``robot.World`` takes of these settings, as keywords."""
-        return {
-            "physics_substeps": self.substeps,
-            "solver_iterations": self.solver_iterations,
-            "contact_erp": self.contact_erp,
-        }
 
 
 @dataclass(frozen=True)
