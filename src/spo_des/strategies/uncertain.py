@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from scipy.stats import chi2
@@ -85,7 +84,3 @@ class UncertainSPO(SpeculativePolicyOrchestration):
 
     def request_spec(self, horizon: int) -> RequestSpec:
         return RequestSpec(horizon, from_hold=True, spread_steps=self.params.k_max)
-
-    @classmethod
-    def max_horizon(cls, params: Any) -> int:
-        return int(params.k_max)

@@ -45,6 +45,7 @@ from spo_des.models.protocols import (
 )
 from spo_des.models.runtime.oracle import ExpertPolicy, OracleWorldModel
 from spo_des.robot import Dynamics, World
+from spo_des.robot.physics import PhysicsConfig
 from spo_des.sim.cloud import rollout
 from spo_des.sim.drift import Drift
 
@@ -245,19 +246,14 @@ def calibrate_residual(
     from spo_des.robot import make_task
 
     task = make_task(task_name)
-    world = World(task, control_dt_s=control_dt_s, physics_substeps=physics_substeps,
-                  solver_iterations=solver_iterations, contact_erp=contact_erp,
-                  dynamics=drift.dynamics)  # fmt: skip
+    physics = PhysicsConfig(physics_substeps, solver_iterations, contact_erp)
+    world = World(task, control_dt_s=control_dt_s, dynamics=drift.dynamics,
+                  **physics.world_kwargs())  # fmt: skip
     policy: Policy | None = None
     model: WorldModel
     if checkpoint is None:
-        model = OracleWorldModel(task, control_dt_s=control_dt_s,
-                                 physics_substeps=physics_substeps,
-                                 solver_iterations=solver_iterations,
-                                 contact_erp=contact_erp)  # fmt: skip
+        model = OracleWorldModel(task, control_dt_s=control_dt_s, **physics.world_kwargs())
     else:
-        physics = {"substeps": physics_substeps, "solver_iterations": solver_iterations,
-                   "contact_erp": contact_erp}  # fmt: skip
         policy, model = load_learned(checkpoint, task, control_dt_s, physics)
     try:
         residuals, held = collect_residuals(world, model, drift, episodes=episodes,

@@ -9,7 +9,6 @@ world_model)`` satisfying :class:`~spo_des.models.protocols.Policy` and
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -73,10 +72,7 @@ def make_models(scenario: Scenario, task: Any) -> tuple[Policy, WorldModel]:
 
         assert scenario.model.checkpoint is not None  # the scenario reader requires it
         return load_learned(
-            scenario.model.checkpoint,
-            task,
-            1.0 / scenario.control.rate_hz,
-            dataclasses.asdict(scenario.physics),
+            scenario.model.checkpoint, task, 1.0 / scenario.control.rate_hz, scenario.physics
         )
     if kind == "python":
         return call_factory(scenario, task)

@@ -15,6 +15,7 @@ renamed), so a folder with a card is complete.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -27,6 +28,7 @@ from spo_des.core.constants import CONTACT_ERP, SOLVER_ITERATIONS
 from spo_des.models.protocols import FloatArray
 from spo_des.models.runtime.mlp import NormalisedMLP, load_mlp
 from spo_des.robot.control import COMMAND_SIZE
+from spo_des.robot.physics import PhysicsConfig
 
 POLICY_FILE = "policy.pt"
 WORLD_MODEL_FILE = "world_model.pt"
@@ -260,24 +262,24 @@ def _view_for(net: NormalisedMLP, task: Any, card: dict[str, Any], folder: Path)
     return view
 
 
-def trained_physics(card: Mapping[str, Any]) -> dict[str, Any]:
+def trained_physics(card: Mapping[str, Any]) -> PhysicsConfig:
     """The ``physics:`` settings a checkpoint was trained under, as its model card says.
 
     A card written before the solver settings were recorded names only the substeps; its
     iterations and ERP were Bullet's defaults then (50 and 0.08), never changed."""
     collect = card["data"].get("collect", {})
-    return {
-        "substeps": int(card["data"]["physics_substeps"]),
-        "solver_iterations": int(collect.get("solver_iterations", SOLVER_ITERATIONS)),
-        "contact_erp": float(collect.get("contact_erp", CONTACT_ERP)),
-    }
+    return PhysicsConfig(
+        substeps=int(card["data"]["physics_substeps"]),
+        solver_iterations=int(collect.get("solver_iterations", SOLVER_ITERATIONS)),
+        contact_erp=float(collect.get("contact_erp", CONTACT_ERP)),
+    )
 
 
 def load_learned(
     checkpoint: str | Path,
     task: Any,
     control_dt_s: float | None = None,
-    physics: Mapping[str, Any] | None = None,
+    physics: PhysicsConfig | None = None,
 ) -> tuple[LearnedPolicy, LearnedWorldModel]:
     """The two models of ``checkpoint``, checked against the task they will drive (and,
     given, the ``physics:`` settings of the world they will act in)."""
@@ -293,13 +295,13 @@ def load_learned(
             f"{folder} was trained at Δt = {trained_dt} s; the scenario runs at {control_dt_s} s"
         )
     if physics is not None:
-        trained = trained_physics(card)
-        for name, value in trained.items():
-            if not np.isclose(value, physics[name]):
+        trained = dataclasses.asdict(trained_physics(card))
+        for name, value in dataclasses.asdict(physics).items():
+            if not np.isclose(trained[name], value):
                 raise ValueError(
-                    f"{folder} was trained at physics.{name} = {value}; the scenario runs "
-                    f"at {physics[name]} (train a checkpoint at these settings, or set "
-                    f"physics.{name}: {value})"
+                    f"{folder} was trained at physics.{name} = {trained[name]}; the scenario "
+                    f"runs at {value} (train a checkpoint at these settings, or set "
+                    f"physics.{name}: {trained[name]})"
                 )
     policy_net = load_mlp(folder / POLICY_FILE)
     head = card["policy"].get("head", "joint")
