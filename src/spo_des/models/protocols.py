@@ -13,6 +13,7 @@ imports PyBullet (design.md §1.2).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -170,6 +171,32 @@ class SpreadModel(Protocol):
     def spread(self, model_steps: Sequence[int]) -> FloatArray:
         """The predicted RMS error, in the tube's units, of a state ``model_steps[j]``
         world-model steps from the observation it was predicted from."""
+        ...
+
+
+@dataclass(frozen=True)
+class SpreadQuery:
+    """One rollout, as a model that reads its error off the rollout itself is asked it.
+
+    The rollout began at ``origin`` (the observation, or the state exact sync gave) and
+    the world model then stepped ``actions[i]`` in order; state j of the chunk is
+    ``model_steps[j]`` of those steps from ``origin``. ``weights`` is the tube's ``W``.
+    """
+
+    origin: FloatArray
+    actions: FloatArray
+    model_steps: Sequence[int]
+    weights: FloatArray
+
+
+@runtime_checkable
+class RolloutSpreadModel(Protocol):
+    """A world model whose error depends on where the rollout went: an ensemble, whose
+    members' disagreement along the same actions is its spread (design.md §3.12)."""
+
+    def rollout_spread(self, query: SpreadQuery) -> FloatArray:
+        """The predicted RMS of the tube's weighted distance ``e`` between the chunk's
+        state j and the truth, one value per ``query.model_steps[j]``."""
         ...
 
 

@@ -543,6 +543,15 @@ class World:
             self._peak_n = self._read_peak_contact_force_n()
         return self._peak_n
 
+    def touches_object(self) -> bool:
+        """Whether any part of the robot touches a movable object after the last step
+        (PyBullet getContactPoints): a grasp, a push, a finger brushing an item."""
+        cid = self.client
+        return any(
+            point[2] in self._movable_bodies
+            for point in pb.getContactPoints(bodyA=self.robot, physicsClientId=cid)
+        )
+
     def _read_peak_contact_force_n(self) -> float:
         cid = self.client
         held = {

@@ -99,6 +99,14 @@ class TrainSpec:
         choices=("state", "egocentric"),
     )
     evaluation_episodes: int = _count(20, "closed-loop scenes of the model card's evaluation")
+    ensemble: int = setting(
+        1,
+        "world models trained: 1 the recipe's own; M > 1 adds M − 1 members (own seed, own "
+        "draw of the scenes) whose mean predicts and whose disagreement is the spread "
+        "`spo_uncertain` reads (design.md §3.12); 1 – 16",
+        min=1,
+        max=16,
+    )
 
 
 @dataclass(frozen=True)

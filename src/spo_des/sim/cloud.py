@@ -15,7 +15,9 @@ from spo_des.core.units import ms_to_us
 from spo_des.models.protocols import (
     FloatArray,
     Policy,
+    RolloutSpreadModel,
     SpreadModel,
+    SpreadQuery,
     SyncedWorldModel,
     WorldModel,
 )
@@ -74,10 +76,12 @@ def rollout_steps(
     *,
     predict_last: bool,
     noise: PredictionNoise | None = None,
+    weights: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
     """``rollout``'s states and actions, and the spread the request asked for: the
     model's predicted error of the chunk's first ``request.spread_steps`` states
-    (design.md §3.12), ``None`` if it asked none or the model does not know its error."""
+    (design.md §3.12), in the units of the tube whose ``W`` is ``weights``; ``None`` if
+    it asked none or the model does not know its error."""
     state = request.observation
     if not request.rollout:
         return as_rows(state), policy.act(as_rows(state)), None
@@ -85,11 +89,14 @@ def rollout_steps(
         if not isinstance(world_model, SyncedWorldModel):
             raise TypeError("model.sync: exact needs a world model that can sync (the oracle)")
         state = world_model.sync(request.sync)
+    origin = state
+    applied: list[FloatArray] = []  # every action the world model stepped, in order
     model_steps = 0  # world-model steps behind ``state``
 
     def predict(s: FloatArray, a: FloatArray) -> FloatArray:
         nonlocal model_steps
         model_steps += 1
+        applied.append(a)
         return world_model.step(as_rows(s), as_rows(a))[0]
 
     for queued in () if request.queued_actions is None else request.queued_actions:
@@ -105,7 +112,23 @@ def rollout_steps(
             states.append(state)
             steps.append(model_steps)
     reported = np.asarray(states) if noise is None else noise.perturb(np.asarray(states), steps)
-    return reported, np.asarray(actions), _spread(world_model, noise, request, steps[0])
+    if request.spread_steps <= 0:
+        return reported, np.asarray(actions), None
+    if noise is not None or not isinstance(world_model, RolloutSpreadModel):
+        return reported, np.asarray(actions), _spread(world_model, noise, request, steps[0])
+    # An ensemble's spread reads its members along the rollout, which runs past the
+    # chunk (the spread sizes the next one): the policy extends it to ``spread_steps``.
+    while len(steps) < request.spread_steps:
+        action = policy.act(as_rows(state))[0]
+        state = predict(state, action)
+        steps.append(model_steps)
+    query = SpreadQuery(
+        origin=np.asarray(origin, dtype=np.float64),
+        actions=np.asarray(applied, dtype=np.float64).reshape(len(applied), -1),
+        model_steps=steps[: request.spread_steps],
+        weights=np.ones(reported.shape[1]) if weights is None else weights,
+    )
+    return reported, np.asarray(actions), np.asarray(world_model.rollout_spread(query))
 
 
 def _spread(
@@ -113,8 +136,6 @@ def _spread(
 ) -> FloatArray | None:
     """State j of the chunk is ``first + j`` world-model steps from the observation; the
     degraded oracle's error is its noise's, a model that knows its own says it."""
-    if request.spread_steps <= 0:
-        return None
     steps = [first + j for j in range(request.spread_steps)]
     if noise is not None:
         return noise.spread(steps)
@@ -176,6 +197,7 @@ class CloudServer:
         predict_last: bool,
         batching: BatchCost | None = None,
         prediction_noise: PredictionNoise | None = None,
+        spread_weights: FloatArray | None = None,
     ) -> None:
         self.env = env
         self.slots = simpy.Resource(env, capacity=servers)
@@ -194,6 +216,8 @@ class CloudServer:
         self.batch_sizes: list[int] = []  # requests per service (all 1 without batching)
         self.batching = batching
         self.prediction_noise = prediction_noise
+        #: The tube's ``W``, the units an ensemble's spread is given in (design.md §3.12).
+        self.spread_weights = spread_weights
         self._open: list[Entry] | None = None  # the batch collecting requests, if any
         self._speed_changes: list[tuple[int, float]] = []
 
@@ -275,6 +299,7 @@ class CloudServer:
                     request,
                     predict_last=self.predict_last,
                     noise=self.prediction_noise,
+                    weights=self.spread_weights,
                 )
                 for request in requests
             ]

@@ -193,6 +193,14 @@ def _add_train(sub: Any) -> None:
         metavar="N",
         help="rounds of the policy on the world model's predicted chunk states (0 = none)",
     )
+    train.add_argument(
+        "--ensemble",
+        type=int,
+        default=1,
+        metavar="M",
+        help="world models to train: 1 (default) the recipe's own; M > 1 adds M - 1 members "
+        "whose mean predicts and whose disagreement is the spread spo_uncertain reads",
+    )
 
 
 def _add_live(sub: Any) -> None:

@@ -26,6 +26,7 @@ import numpy as np
 
 from spo_des.core.constants import CONTACT_ERP, SOLVER_ITERATIONS
 from spo_des.models.protocols import FloatArray
+from spo_des.models.runtime.ensemble import EnsembleWorldModel, load_ensemble
 from spo_des.models.runtime.mlp import NormalisedMLP, load_mlp
 from spo_des.robot.control import COMMAND_SIZE
 from spo_des.robot.physics import PhysicsConfig
@@ -280,9 +281,10 @@ def load_learned(
     task: Any,
     control_dt_s: float | None = None,
     physics: PhysicsConfig | None = None,
-) -> tuple[LearnedPolicy, LearnedWorldModel]:
+) -> tuple[LearnedPolicy, LearnedWorldModel | EnsembleWorldModel]:
     """The two models of ``checkpoint``, checked against the task they will drive (and,
-    given, the ``physics:`` settings of the world they will act in)."""
+    given, the ``physics:`` settings of the world they will act in). A checkpoint trained
+    with an ensemble (``ensemble.json``) gives the ensemble as its world model."""
     folder = Path(checkpoint)
     if not is_complete(folder):
         raise FileNotFoundError(f"{folder} is not a trained checkpoint (no {CARD_FILE})")
@@ -313,5 +315,7 @@ def load_learned(
         )
     view = _view_for(policy_net, task, card, folder)
     policy = LearnedPolicy(policy_net, view, command_layer(task, head))
-    world_model = LearnedWorldModel(load_mlp(folder / WORLD_MODEL_FILE))
-    return policy, world_model
+    ensemble = load_ensemble(folder)
+    if ensemble is not None:
+        return policy, ensemble
+    return policy, LearnedWorldModel(load_mlp(folder / WORLD_MODEL_FILE))

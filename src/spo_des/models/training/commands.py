@@ -20,6 +20,7 @@ from spo_des.models.training.chunk_dagger import ChunkDaggerConfig
 from spo_des.models.training.dagger import DaggerConfig
 from spo_des.models.training.demonstrations import CollectConfig, write_demonstrations
 from spo_des.models.training.demonstrations import collect as collect_table
+from spo_des.models.training.ensemble import EnsembleConfig
 from spo_des.models.training.fit import TrainConfig
 from spo_des.models.training.pipeline import (
     Bar,
@@ -76,10 +77,11 @@ def train(args: argparse.Namespace) -> int:
     epochs = args.epochs if args.epochs is not None else sizes.max_epochs
     config = replace(TrainConfig(), max_epochs=epochs)
     episodes = args.episodes if args.episodes is not None else sizes.episodes
-    if args.chunk_rounds < 0:
-        message = f"error: --chunk-rounds: expected 0 or more, got {args.chunk_rounds}"
-        print(message, file=sys.stderr)
-        raise SystemExit(2)
+    for flag, value, least in (("--chunk-rounds", args.chunk_rounds, 0),
+                               ("--ensemble", args.ensemble, 1)):  # fmt: skip
+        if value < least:
+            print(f"error: {flag}: expected {least} or more, got {value}", file=sys.stderr)
+            raise SystemExit(2)
     request = TrainRequest(
         task=args.task,
         out=args.out if args.out is not None else CHECKPOINT_ROOT / args.task,
@@ -94,6 +96,7 @@ def train(args: argparse.Namespace) -> int:
         policy_head=args.policy_head,
         policy_view=args.policy_view,
         chunk=replace(ChunkDaggerConfig(), rounds=args.chunk_rounds, starts=sizes.chunk_starts),
+        ensemble=EnsembleConfig(members=args.ensemble),
     )
     if args.one_step:
         request = replace(request, multistep=None)
@@ -208,5 +211,6 @@ def _request(scenario: Scenario) -> TrainRequest:
             rounds=spec.chunk_rounds,
             starts=task_sizes(scenario.task).chunk_starts,
         ),
+        ensemble=EnsembleConfig(members=spec.ensemble),
     )
     return request if spec.unrolled else replace(request, multistep=None)

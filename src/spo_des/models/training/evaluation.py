@@ -10,11 +10,16 @@ policy (round 0) on the same fresh scenes at zero delay: the policy ablation.
 
 from __future__ import annotations
 
+from dataclasses import asdict
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from spo_des.models.protocols import Policy
 from spo_des.models.runtime import learned
+from spo_des.models.runtime.ensemble import EnsembleWorldModel, write_ensemble
+from spo_des.models.training import ensemble as ens
 from spo_des.models.training.demonstrations import Demonstrations
 from spo_des.models.training.model_card import closed_loop_success, open_loop_error
 from spo_des.models.training.recipe import PolicyRun, policy_of
@@ -38,14 +43,21 @@ def evaluate(
     worlds: WorldModelRun,
     weights: np.ndarray,
     make_bar: BarFactory | None,
+    members: list[ens.Member] | None = None,
+    folder: Path | None = None,
 ) -> dict[str, Any]:
-    """Open-loop error (final and one-step world model); closed-loop success (final, BC)."""
+    """Open-loop error (final and one-step world model); closed-loop success (final, BC).
+
+    With ``members`` (an ensemble), its spread is calibrated on held-out starts of its
+    own, written into ``folder`` and measured on the open-loop starts (``_ensemble``).
+    """
     task, head, view = world.task, request.policy_head, request.policy_view
     policy = policy_of(policy_run.fit.model, task, head, view)
     candidates = np.flatnonzero(policy_run.validation & ~data.hold)
     rng = np.random.Generator(np.random.PCG64(request.seed))
     count = min(OPEN_LOOP_STARTS_PER_SCENE * request.evaluation_episodes, candidates.size)
-    starts = data.state[np.sort(rng.choice(candidates, count, replace=False))]
+    chosen = np.sort(rng.choice(candidates, count, replace=False))
+    starts = data.state[chosen]
     epsilon = world.task.epsilon_default
     out: dict[str, Any] = {
         "open_loop": open_loop_error(
@@ -56,6 +68,12 @@ def evaluate(
         one_step = learned.LearnedWorldModel(worlds.one_step.model)
         out["open_loop_one_step"] = open_loop_error(
             policy, one_step, world, starts, weights, epsilon
+        )
+    if members:
+        assert folder is not None
+        rest = np.setdiff1d(candidates, chosen)
+        out["ensemble"] = _ensemble(
+            request, world, data, policy, worlds, members, starts, rest, weights, folder
         )
     episodes = request.evaluation_episodes
     bar = make_bar("evaluate", 2 * episodes, "episode") if make_bar else None
@@ -72,3 +90,42 @@ def evaluate(
     if bar:
         bar.close()
     return out
+
+
+def _ensemble(
+    request: TrainRequest,
+    world: World,
+    data: Demonstrations,
+    policy: Policy,
+    worlds: WorldModelRun,
+    members: list[ens.Member],
+    starts: np.ndarray,
+    rest: np.ndarray,
+    weights: np.ndarray,
+    folder: Path,
+) -> dict[str, Any]:
+    """Calibrate the spread's scale on starts the measurement does not use; measure."""
+    from spo_des.strategies.uncertain import bound_factor
+
+    models = [worlds.final.model, *(m.model for m in members)]
+    ensemble = EnsembleWorldModel(models)
+    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([request.seed, 1])))
+    count = min(starts.shape[0], rest.size)
+    calibration_starts = data.state[np.sort(rng.choice(rest, count, replace=False))]
+    ensemble.scale = ens.calibrate(ens.windows(policy, ensemble, world, calibration_starts))
+    factor = bound_factor(ens.COVERAGE_QUANTILE, int(weights.shape[0]))
+    meta = {"spread_scale": ensemble.scale.tolist(), "calibration_starts": count,
+            "config": asdict(request.ensemble)}  # fmt: skip
+    write_ensemble(folder, models, meta)
+    epsilon = world.task.epsilon_default
+    return {
+        **asdict(request.ensemble),
+        "member_seeds": [request.seed, *(m.seed for m in members)],
+        "member_train_scenes": [m.train_scenes for m in members],
+        "member_one_step_epochs": [m.one_step_epochs for m in members],
+        "member_unrolled_best_epoch": [m.unrolled_best_epoch for m in members],
+        "calibration_starts": count,
+        "spread": ens.measure(ens.windows(policy, ensemble, world, starts), ensemble, weights,
+                              factor),
+        "open_loop": open_loop_error(policy, ensemble, world, starts, weights, epsilon),
+    }  # fmt: skip

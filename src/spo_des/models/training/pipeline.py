@@ -32,6 +32,7 @@ from spo_des.models.training.demonstrations import (
     from_table,
     write_demonstrations,
 )
+from spo_des.models.training.ensemble import EnsembleConfig, Member, train_members
 from spo_des.models.training.evaluation import evaluate
 from spo_des.models.training.fit import FitResult, TrainConfig, fit
 from spo_des.models.training.model_card import plot_open_loop
@@ -92,6 +93,8 @@ class TrainRequest:
     multistep: MultiStepConfig | None = field(default_factory=MultiStepConfig)
     #: The policy's rounds on the world model's predicted states (``rounds = 0``: none).
     chunk: ChunkDaggerConfig = field(default_factory=ChunkDaggerConfig)
+    #: World models beside the recipe's own (``members = 1``: none), design.md §3.12.
+    ensemble: EnsembleConfig = field(default_factory=EnsembleConfig)
 
 
 @dataclass(frozen=True)
@@ -192,11 +195,20 @@ def _build_into(tmp: Path, request: TrainRequest, make_bar: BarFactory | None) -
         write_demonstrations(tmp, policy_run.table)
         worlds = _train_world_model(request, data, policy_run.validation, calibration, make_bar)
         policy_run = _train_on_chunks(request, policy_run, data, worlds, world, make_bar)
+        members = _train_members(request, data, policy_run.validation, calibration, make_bar)
         save_mlp(policy_run.fit.model, tmp / learned.POLICY_FILE)
         save_mlp(worlds.final.model, tmp / learned.WORLD_MODEL_FILE)
         atomic_write_json(tmp / learned.CALIBRATION_FILE, calibration.to_json())
         evaluation = evaluate(
-            request, world, data, policy_run, worlds, calibration.weights, make_bar
+            request,
+            world,
+            data,
+            policy_run,
+            worlds,
+            calibration.weights,
+            make_bar,
+            members,
+            tmp,
         )
     finally:
         world.close()
@@ -294,6 +306,27 @@ def _train_on_chunks(
     if bar:
         bar.close()
     return replace(policy_run, fit=run.fit, chunk_rounds=run.rounds)
+
+
+def _train_members(
+    request: TrainRequest,
+    data: Demonstrations,
+    validation: np.ndarray,
+    calibration: learned.StoredCalibration,
+    make_bar: BarFactory | None,
+) -> list[Member]:
+    """The ensemble's members beside the recipe's world model (none for one member)."""
+    count = request.ensemble.members - 1
+    if count <= 0:
+        return []
+    bar = make_bar("world model ensemble", count, "member") if make_bar else None
+    members = train_members(
+        data, validation, calibration.weights, replace(request.config, seed=request.seed),
+        request.multistep, request.ensemble, bar.update if bar else None,
+    )  # fmt: skip
+    if bar:
+        bar.close()
+    return members
 
 
 def _collect_config(request: TrainRequest) -> CollectConfig:
