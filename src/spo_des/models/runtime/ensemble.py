@@ -72,8 +72,10 @@ class EnsembleWorldModel:
         return np.asarray(out)
 
     def variance(self, origin: FloatArray, actions: FloatArray) -> FloatArray:
-        """The members' variance (unbiased) along the actions: ``[n + 1, N, d_s]``."""
-        return self.member_rollouts(origin, actions).var(axis=1, ddof=1)
+        """The members' variance (unbiased) along the actions: ``[n + 1, N, d_s]``, taken
+        about member 0 (the variance does not change, and it is exactly 0 where they agree)."""
+        states = self.member_rollouts(origin, actions)
+        return (states - states[:, :1]).var(axis=1, ddof=1)
 
     def spread_of(self, variance: FloatArray, weights: FloatArray) -> FloatArray:
         """``σ = √(Σ_i W_i a_i² v_i)`` over the last axis of ``variance``."""
