@@ -230,3 +230,30 @@ def test_an_ensemble_of_fewer_than_one_is_refused(tmp_path: Path) -> None:
     )  # fmt: skip
     assert done.returncode == 2 and "--ensemble: expected 1 or more, got 0" in done.stderr
     assert not (tmp_path / "never").exists()
+
+
+def test_members_fit_over_worker_processes_are_the_members_fit_in_one(trained: Any) -> None:
+    """Each member's fit is seeded and single-threaded: two worker processes give the
+    very weights one process gives."""
+    import torch
+
+    from spo_des.core.storage import read_table
+    from spo_des.models.training.demonstrations import demonstrations_path, from_table
+    from spo_des.models.training.ensemble import EnsembleConfig, train_members
+    from spo_des.models.training.fit import TrainConfig, split_by_episode
+    from spo_des.models.training.multistep import MultiStepConfig
+
+    data = from_table(read_table(demonstrations_path(_folder(trained[1]))))
+    _, validation = split_by_episode(data.episode, 0.4, 0)
+    small = TrainConfig(seed=3, hidden_units=16, max_epochs=2, batch_size=64)
+    unrolled = MultiStepConfig(max_epochs=1, windows_per_epoch=64, validation_windows=32)
+    weights = np.ones(data.state.shape[1])
+    found = [
+        train_members(data, validation, weights, small, unrolled, EnsembleConfig(members=3),
+                      jobs=jobs)  # fmt: skip
+        for jobs in (1, 2)
+    ]
+    for one, two in zip(*found, strict=True):
+        assert (one.seed, one.train_scenes) == (two.seed, two.train_scenes)
+        for key, tensor in one.model.net.state_dict().items():
+            assert torch.equal(tensor, two.model.net.state_dict()[key]), key

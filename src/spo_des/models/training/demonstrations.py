@@ -160,13 +160,13 @@ def _collect_batch(config: CollectConfig, indices: list[int]) -> list[dict[str, 
         task.close()
 
 
-def _ignore_ctrl_c() -> None:
+def ignore_ctrl_c() -> None:
     """In a collection worker: Ctrl-C reaches the whole process group, and the parent
     alone acts on it (it stops the workers), so no worker prints a traceback."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _stop_workers(pool: ProcessPoolExecutor) -> None:
+def stop_workers(pool: ProcessPoolExecutor) -> None:
     """End the workers now: shutting the pool down would wait for the batches they are
     running (10 s and more), so an interrupted collection would not stop at once."""
     # The executor keeps its worker processes in ``_processes`` (Python 3.11-3.13; 3.14
@@ -197,7 +197,7 @@ def collect(
                 progress(len(indices))
     else:
         context = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=_ignore_ctrl_c)
+        pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=ignore_ctrl_c)
         try:
             futures = {pool.submit(_collect_batch, config, ix): b for b, ix in enumerate(batches)}
             for future, b in futures.items():
@@ -205,7 +205,7 @@ def collect(
                 if progress:
                     progress(len(batches[b]))
         except BaseException:
-            _stop_workers(pool)
+            stop_workers(pool)
             raise
         pool.shutdown()
     episodes = [ep for b in range(len(batches)) for ep in results[b]]

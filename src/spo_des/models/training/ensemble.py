@@ -17,8 +17,11 @@ insertion: near contact), and the coverage of the bound c·σ the strategy uses.
 
 from __future__ import annotations
 
+import multiprocessing
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -27,7 +30,7 @@ from scipy.stats import spearmanr
 from spo_des.models.protocols import FloatArray, Policy
 from spo_des.models.runtime.ensemble import EnsembleWorldModel
 from spo_des.models.runtime.mlp import NormalisedMLP
-from spo_des.models.training.demonstrations import Demonstrations
+from spo_des.models.training.demonstrations import Demonstrations, ignore_ctrl_c, stop_workers
 from spo_des.models.training.fit import FitResult, TrainConfig, fit
 from spo_des.models.training.model_card import HORIZON, rollout_states
 from spo_des.models.training.multistep import MultiStepConfig, fit_multistep
@@ -85,28 +88,62 @@ def train_members(
     multistep: MultiStepConfig | None,
     ensemble: EnsembleConfig,
     progress: Callable[[int], None] | None = None,
+    jobs: int = 1,
 ) -> list[Member]:
-    """Members 1 … M−1 (member 0 is the recipe's own world model)."""
+    """Members 1 … M−1 (member 0 is the recipe's own world model), over up to ``jobs``
+    worker processes: each member's fit is seeded and single-threaded, so where it ran
+    changes none of its weights."""
+    fit_one = partial(_member, data, validation, weights, config, multistep, ensemble)
+    indices = list(range(1, ensemble.members))
+    if jobs <= 1 or len(indices) <= 1:
+        members = []
+        for index in indices:
+            members.append(fit_one(index))
+            if progress:
+                progress(1)
+        return members
+    context = multiprocessing.get_context("spawn")
+    workers = min(jobs, len(indices))
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=ignore_ctrl_c)
+    try:
+        futures = [pool.submit(fit_one, index) for index in indices]
+        members = []
+        for future in futures:
+            members.append(future.result())
+            if progress:
+                progress(1)
+    except BaseException:
+        stop_workers(pool)
+        raise
+    pool.shutdown()
+    return members
+
+
+def _member(
+    data: Demonstrations,
+    validation: np.ndarray,
+    weights: FloatArray,
+    config: TrainConfig,
+    multistep: MultiStepConfig | None,
+    ensemble: EnsembleConfig,
+    index: int,
+) -> Member:
+    """Member ``index``: the one-step fit on its scenes and seed, then the unrolled loss."""
     inputs = np.concatenate([data.state, data.action], axis=1)
     targets = data.next_state - data.state
-    members = []
-    for index in range(1, ensemble.members):
-        seed = member_seed(config.seed, index)
-        rows = member_rows(data, validation, config.seed, index, ensemble.scene_fraction)
-        epochs = ensemble.max_epochs or config.max_epochs
-        one: FitResult = fit(inputs, targets, rows, validation,
-                             replace(config, seed=seed, max_epochs=epochs))  # fmt: skip
-        model, best = one.model, None
-        if multistep is not None:
-            cap = min(multistep.max_epochs, config.max_epochs)
-            unrolled = fit_multistep(one.model, data, rows, validation, weights,
-                                     replace(multistep, seed=seed, max_epochs=cap))  # fmt: skip
-            model, best = unrolled.model, unrolled.best_epoch
-        scenes = int(np.unique(data.episode[rows]).size)
-        members.append(Member(model, seed, scenes, one.epochs, best))
-        if progress:
-            progress(1)
-    return members
+    seed = member_seed(config.seed, index)
+    rows = member_rows(data, validation, config.seed, index, ensemble.scene_fraction)
+    epochs = ensemble.max_epochs or config.max_epochs
+    one: FitResult = fit(inputs, targets, rows, validation,
+                         replace(config, seed=seed, max_epochs=epochs))  # fmt: skip
+    model, best = one.model, None
+    if multistep is not None:
+        cap = min(multistep.max_epochs, config.max_epochs)
+        unrolled = fit_multistep(one.model, data, rows, validation, weights,
+                                 replace(multistep, seed=seed, max_epochs=cap))  # fmt: skip
+        model, best = unrolled.model, unrolled.best_epoch
+    scenes = int(np.unique(data.episode[rows]).size)
+    return Member(model, seed, scenes, one.epochs, best)
 
 
 @dataclass

@@ -22,6 +22,7 @@ import numpy as np
 from scipy.stats import binomtest
 
 from spo_des.models.protocols import FloatArray, Policy, WorldModel
+from spo_des.models.training.scenes import Workers, run_scenes
 from spo_des.robot import World
 
 HORIZON = 10
@@ -104,28 +105,20 @@ def closed_loop_success(
     seed: int,
     max_ticks: int,
     progress: Callable[[int], Any] | None = None,
+    workers: Workers | None = None,
 ) -> dict[str, Any]:
     """The learned policy alone on ``episodes`` fresh scenes, zero delay, no drift.
 
     ``subgoals_done`` is the task's stage at the end (for put_groceries_in_cupboard,
-    the items inside); its mean comes with a normal-approximation 95% interval.
+    the items inside); its mean comes with a normal-approximation 95% interval. With
+    ``workers`` the scenes run over their processes (the same scenes, the same results).
     """
-    task = world.task
-    successes, subgoals, ticks = [], [], []
-    for child in np.random.SeedSequence(seed).spawn(episodes):
-        world.reset(np.random.Generator(np.random.PCG64(child)))
-        done, stage, tick = False, 0, 0
-        for tick in range(max_ticks):  # noqa: B007 - the tick count is reported
-            done, stage = task.evaluate(world.state())
-            if done:
-                break
-            world.apply(policy.act(world.state()[None, :])[0])
-            world.step()
-        successes.append(bool(done))
-        subgoals.append(int(stage))
-        ticks.append(int(tick))
-        if progress:
-            progress(1)
+    items = [(child, max_ticks) for child in np.random.SeedSequence(seed).spawn(episodes)]
+    found = run_scenes(closed_loop_scene, items, policy, world, workers=workers,
+                       progress=progress)  # fmt: skip
+    successes = [done for done, _, _ in found]
+    subgoals = [stage for _, stage, _ in found]
+    ticks = [tick for _, _, tick in found]
     stages = np.asarray(subgoals, dtype=np.float64)
     half = 1.96 * stages.std(ddof=1) / np.sqrt(episodes) if episodes > 1 else float("nan")
     return {
@@ -140,6 +133,23 @@ def closed_loop_success(
         "subgoals_done": subgoals,
         "ticks": ticks,
     }
+
+
+def closed_loop_scene(
+    world: World, policy: Policy, item: tuple[np.random.SeedSequence, int]
+) -> tuple[bool, int, int]:
+    """One scene: (finished, sub-goals done, ticks run), the policy alone from its reset."""
+    child, max_ticks = item
+    task = world.task
+    world.reset(np.random.Generator(np.random.PCG64(child)))
+    done, stage, tick = False, 0, 0
+    for tick in range(max_ticks):  # noqa: B007 - the tick count is reported
+        done, stage = task.evaluate(world.state())
+        if done:
+            break
+        world.apply(policy.act(world.state()[None, :])[0])
+        world.step()
+    return bool(done), int(stage), int(tick)
 
 
 def plot_open_loop(error: dict[str, Any], path: Path, title: str) -> None:

@@ -96,6 +96,19 @@ class TrainRequest:
     #: World models beside the recipe's own (``members = 1``: none), design.md §3.12.
     ensemble: EnsembleConfig = field(default_factory=EnsembleConfig)
 
+    def collect_config(self) -> CollectConfig:
+        """The demonstrations' settings: the request's task, scenes, seed, control and cap."""
+        return CollectConfig(
+            task=self.task,
+            episodes=self.episodes,
+            seed=self.seed,
+            control_dt_s=self.control_dt_s,
+            physics_substeps=self.physics_substeps,
+            solver_iterations=self.solver_iterations,
+            contact_erp=self.contact_erp,
+            max_ticks=self.max_ticks,
+        )
+
 
 @dataclass(frozen=True)
 class TaskSizes:
@@ -229,10 +242,10 @@ def _train_policy(
 ) -> PolicyRun:
     dagger = request.dagger
     bar = make_bar("train policy (DAgger)", 2 * dagger.rounds + 2, "step") if make_bar else None
-    collect = _collect_config(request)
+    collect = request.collect_config()
     run = train_policy(
         demo_table, world, collect, dagger, config, bar.update if bar else None,
-        request.policy_head, request.policy_view,
+        request.policy_head, request.policy_view, request.jobs,
     )  # fmt: skip
     if bar:
         bar.close()
@@ -322,29 +335,15 @@ def _train_members(
     bar = make_bar("world model ensemble", count, "member") if make_bar else None
     members = train_members(
         data, validation, calibration.weights, replace(request.config, seed=request.seed),
-        request.multistep, request.ensemble, bar.update if bar else None,
+        request.multistep, request.ensemble, bar.update if bar else None, request.jobs,
     )  # fmt: skip
     if bar:
         bar.close()
     return members
 
 
-def _collect_config(request: TrainRequest) -> CollectConfig:
-    """The demonstrations' settings: the request's task, scenes, seed, control and cap."""
-    return CollectConfig(
-        task=request.task,
-        episodes=request.episodes,
-        seed=request.seed,
-        control_dt_s=request.control_dt_s,
-        physics_substeps=request.physics_substeps,
-        solver_iterations=request.solver_iterations,
-        contact_erp=request.contact_erp,
-        max_ticks=request.max_ticks,
-    )
-
-
 def _collect_into(folder: Path, request: TrainRequest, make_bar: BarFactory | None) -> Path:
-    config = _collect_config(request)
+    config = request.collect_config()
     bar = make_bar("collect", request.episodes, "episode") if make_bar else None
     table = collect(config, jobs=request.jobs, progress=bar.update if bar else None)
     if bar:
