@@ -135,8 +135,13 @@ def fit_multistep(
     weights: FloatArray,
     config: MultiStepConfig,
     on_epoch: Callable[[int, float, float], None] | None = None,
+    window_weight: FloatArray | None = None,
 ) -> MultiStepResult:
-    """Fine-tune ``init`` (a one-step fit) on unrolled windows; best validation epoch kept."""
+    """Fine-tune ``init`` (a one-step fit) on unrolled windows; best validation epoch kept.
+
+    ``window_weight[r]`` (optional) makes a training window starting at row r that much
+    likelier to be drawn into an epoch (drawn without replacement); validation is not
+    weighted, so the stopping rule still reads the plain loss."""
     w = torch.from_numpy(np.asarray(weights, dtype=np.float64))
     train_starts = window_starts(demos, train, config.horizon)
     rng = np.random.Generator(np.random.PCG64(config.seed))
@@ -154,7 +159,7 @@ def fit_multistep(
         result.initial_validation_loss = best_loss
         best = {k: v.clone() for k, v in step.net.state_dict().items()}
         for epoch in range(config.max_epochs):
-            chosen = rng.permutation(train_starts)[: config.windows_per_epoch]
+            chosen = _draw(rng, train_starts, config.windows_per_epoch, window_weight)
             train_loss = _epoch(step, optimiser, demos, chosen, w, config)
             with torch.no_grad():
                 val_loss = float(multistep_loss(step, val_states, val_actions, w))
@@ -170,6 +175,16 @@ def fit_multistep(
         step.net.load_state_dict(best)
     result.model = NormalisedMLP(init.spec, step.net, init.normaliser)
     return result
+
+
+def _draw(
+    rng: np.random.Generator, starts: IntArray, count: int, weight: FloatArray | None
+) -> IntArray:
+    """An epoch's windows: a shuffle's first ``count``, or a weighted draw of as many."""
+    if weight is None:
+        return rng.permutation(starts)[:count]
+    p = np.asarray(weight, dtype=np.float64)[starts]
+    return rng.choice(starts, min(count, starts.size), replace=False, p=p / p.sum())
 
 
 def _epoch(
