@@ -340,9 +340,7 @@ def test_only_groceries_departs_from_the_recipes_sizes() -> None:
     assert groceries.max_ticks >= 2000 and groceries.evaluation_max_ticks == 3000
 
 
-def test_scenes_over_worker_processes_are_the_scenes_of_one(
-    world: World, table: pa.Table
-) -> None:
+def test_scenes_over_worker_processes_are_the_scenes_of_one(world: World, table: pa.Table) -> None:
     """A DAgger round's episodes and the card's closed-loop scenes, run over two worker
     processes (each its own world and copy of the policy), are those of one process."""
     from spo_des.models.training.model_card import closed_loop_success
