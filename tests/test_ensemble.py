@@ -279,3 +279,22 @@ def test_members_fit_over_worker_processes_are_the_members_fit_in_one(trained: A
         assert (one.seed, one.train_scenes) == (two.seed, two.train_scenes)
         for key, tensor in one.model.net.state_dict().items():
             assert torch.equal(tensor, two.model.net.state_dict()[key]), key
+
+
+def test_a_chunk_from_a_hold_is_spread_in_the_rows_its_checks_use() -> None:
+    """The verifier checks entry j of a chunk that began with SafeStop with the tube's
+    ``after_hold[j]`` (the last row past its end), any other chunk with the nominal W:
+    the spread of each state is given in the units of its own check."""
+    from spo_des.sim.cloud import _check_weights
+    from spo_des.sim.verifier import TubeWeights, Verifier
+
+    d = 4
+    tube = TubeWeights(np.ones(d), np.array([np.full(d, 2.0), np.full(d, 3.0)]))
+    verifier = Verifier(tube, 1.0, {"all": slice(0, d)})
+    held = Request(1, 0, np.zeros(d), 3, True, spread_steps=4)
+    rows = _check_weights(tube, held, d)
+    for j in range(4):
+        np.testing.assert_array_equal(rows[j], verifier.weights_at(j))
+    moving = Request(2, 0, np.zeros(d), 3, False, spread_steps=4)
+    np.testing.assert_array_equal(_check_weights(tube, moving, d), np.ones((4, d)))
+    np.testing.assert_array_equal(_check_weights(None, moving, d), np.ones((4, d)))

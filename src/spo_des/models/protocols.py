@@ -180,7 +180,8 @@ class SpreadQuery:
 
     The rollout began at ``origin`` (the observation, or the state exact sync gave) and
     the world model then stepped ``actions[i]`` in order; state j of the chunk is
-    ``model_steps[j]`` of those steps from ``origin``. ``weights`` is the tube's ``W``.
+    ``model_steps[j]`` of those steps from ``origin``. ``weights[j]`` is the tube's ``W``
+    for the check of state j.
     """
 
     origin: FloatArray

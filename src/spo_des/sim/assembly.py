@@ -140,7 +140,7 @@ def make_cloud(
         predict_last=predict_last,
         batching=batching,
         prediction_noise=_prediction_noise(scenario, streams["prediction_noise"], tube.weights),
-        spread_weights=nominal_weights(tube.weights),
+        spread_weights=tube.weights,
     )
 
 

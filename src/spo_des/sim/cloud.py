@@ -25,6 +25,7 @@ from spo_des.models.runtime.prediction_noise import PredictionNoise
 from spo_des.network.path import Element, Unwired
 from spo_des.sim.policy_server import PolicyServerSession
 from spo_des.sim.safe_stop import HoldAction, hold_until_rest
+from spo_des.sim.verifier import TubeWeights
 
 
 @dataclass(frozen=True)
@@ -76,12 +77,13 @@ def rollout_steps(
     *,
     predict_last: bool,
     noise: PredictionNoise | None = None,
-    weights: FloatArray | None = None,
+    weights: FloatArray | TubeWeights | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
     """``rollout``'s states and actions, and the spread the request asked for: the
     model's predicted error of the chunk's first ``request.spread_steps`` states
-    (design.md §3.12), in the units of the tube whose ``W`` is ``weights``; ``None`` if
-    it asked none or the model does not know its error."""
+    (design.md §3.12), in the units of the tube ``weights`` (each state weighed as the
+    verifier will weigh its check); ``None`` if it asked none or the model does not
+    know its error."""
     state = request.observation
     if not request.rollout:
         return as_rows(state), policy.act(as_rows(state)), None
@@ -126,9 +128,25 @@ def rollout_steps(
         origin=np.asarray(origin, dtype=np.float64),
         actions=np.asarray(applied, dtype=np.float64).reshape(len(applied), -1),
         model_steps=steps[: request.spread_steps],
-        weights=np.ones(reported.shape[1]) if weights is None else weights,
+        weights=_check_weights(weights, request, reported.shape[1]),
     )
     return reported, np.asarray(actions), np.asarray(world_model.rollout_spread(query))
+
+
+def _check_weights(
+    weights: FloatArray | TubeWeights | None, request: Request, d_s: int
+) -> FloatArray:
+    """``W`` of each of the chunk's first ``spread_steps`` checks, ``[J, d_s]``: a chunk
+    whose rollout began with SafeStop is checked with the tube's ``after_hold`` rows
+    (design.md §3.10), any other with its nominal ``W``; no tube: unit weights."""
+    count = request.spread_steps
+    if weights is None:
+        return np.ones((count, d_s))
+    tube = weights if isinstance(weights, TubeWeights) else TubeWeights(weights)
+    if request.from_hold and tube.after_hold is not None:
+        rows = np.minimum(np.arange(count), len(tube.after_hold) - 1)
+        return np.asarray(tube.after_hold, dtype=np.float64)[rows]
+    return np.broadcast_to(np.asarray(tube.nominal, dtype=np.float64), (count, d_s)).copy()
 
 
 def _spread(
@@ -197,7 +215,7 @@ class CloudServer:
         predict_last: bool,
         batching: BatchCost | None = None,
         prediction_noise: PredictionNoise | None = None,
-        spread_weights: FloatArray | None = None,
+        spread_weights: FloatArray | TubeWeights | None = None,
     ) -> None:
         self.env = env
         self.slots = simpy.Resource(env, capacity=servers)
