@@ -19,7 +19,7 @@ from spo_des.models.runtime.ensemble import ENSEMBLE_FILE, EnsembleWorldModel, m
 from spo_des.models.runtime.factory import prepare_models
 from spo_des.models.runtime.learned import CARD_FILE, LearnedWorldModel, load_learned
 from spo_des.models.runtime.mlp import NetSpec, NormalisedMLP, Normaliser, build_net, load_mlp
-from spo_des.models.training.ensemble import Windows, calibrate, calibrate_steps, measure
+from spo_des.models.training.ensemble import Windows, calibrate, measure
 from spo_des.robot import World, make_task
 from spo_des.scenario import ScenarioError, parse_scenario
 from spo_des.sim.cloud import rollout_steps
@@ -77,8 +77,6 @@ def test_member_zero_is_the_recipes_own_world_model(trained: Any) -> None:
     assert not np.allclose(outputs[0], outputs[1])  # own seed, own scenes
     scale = np.asarray(stored["spread_scale"])
     assert scale.shape == (members[0].spec.outputs,) and np.all(np.isfinite(scale) & (scale > 0))
-    step_scale = np.asarray(stored["step_scale"])
-    assert step_scale.shape == (10,) and np.all(np.isfinite(step_scale) & (step_scale > 0))
 
 
 def test_the_ensemble_steps_as_its_members_mean(trained: Any) -> None:
@@ -133,8 +131,7 @@ def test_a_replys_spread_is_the_members_calibrated_disagreement_along_the_rollou
                 path.append(s)
             trajectories.append(path)
         variance = np.var(np.asarray(trajectories), axis=0, ddof=1)
-        b = model.step_scale[np.clip(np.arange(8) - 1, 0, model.step_scale.size - 1)]
-        expected = b * np.sqrt((weights * model.scale**2 * variance).sum(axis=1))
+        expected = np.sqrt((weights * model.scale**2 * variance).sum(axis=1))
         np.testing.assert_allclose(spread, expected, rtol=1e-9, atol=1e-12)
         query = SpreadQuery(observation, np.asarray(taken), [0, 2], weights)
         np.testing.assert_allclose(
@@ -172,24 +169,6 @@ def test_the_scale_matches_the_realised_error_to_the_members_variance() -> None:
     scale = calibrate(Windows(error, variance, np.zeros(50, dtype=bool)))
     np.testing.assert_allclose(scale[:2], true_scale[:2], rtol=0.1)
     assert scale[2] == 1.0
-
-
-def test_the_step_scale_matches_the_rms_error_per_step() -> None:
-    """After ``a``, each step's RMS of the spread is brought to the realised RMS of e."""
-    rng = np.random.default_rng(4)
-    d = 3
-    model = EnsembleWorldModel([_untrained(d, d)] * 2)
-    variance = rng.uniform(0.5, 1.5, (10, 300, d))
-    growth = np.linspace(3.0, 1.0, 10)[:, None, None]  # the error outgrows the variance early
-    error = rng.standard_normal((10, 300, d)) * np.sqrt(variance) * growth
-    found = Windows(error, variance, np.zeros(300, dtype=bool))
-    model.scale = calibrate(found)
-    weights = np.array([1.0, 2.0, 0.5])
-    model.step_scale = calibrate_steps(found, model, weights)
-    sigma = model.spread_of(variance, weights, np.arange(1, 11))
-    e = np.sqrt((weights * error**2).sum(axis=2))
-    np.testing.assert_allclose(np.sqrt((sigma**2).mean(axis=1)), np.sqrt((e**2).mean(axis=1)))
-    assert model.step_scale[0] > model.step_scale[-1]
 
 
 def test_the_card_reads_a_spread_that_ranks_the_error_as_perfect() -> None:

@@ -11,12 +11,9 @@ rollout's origin through the same actions, and the variance ``v_ji`` of their st
 (component i, j steps in) is how unsure the ensemble is there. Members agree more
 with each other than with the truth, so the variance is scaled per component by
 ``a_i`` (calibrated on held-out rollouts: ``a_i² = Σ err² / Σ v``, the realised squared
-error of the mean against the members' variance), then per step by ``b_k`` (the
-realised RMS of e at k steps against the RMS of the scaled spread there: early in a
-rollout the members agree more, relative to the error, than later). The spread of a
-state k steps out in a tube of weights ``W`` is then ``σ = b_k·√(Σ_i W_i a_i² v_i)``:
-the predicted RMS of the tube's weighted distance ``e``, in any tube, the residual one
-included (``b`` is measured in the checkpoint's own tube).
+error of the mean against the members' variance). The spread of state j in a tube of
+weights ``W`` is then ``σ_j = √(Σ_i W_i a_i² v_ji)``: the predicted RMS of the tube's
+weighted distance ``e``, in any tube, the residual one included.
 """
 
 from __future__ import annotations
@@ -41,19 +38,9 @@ def member_file(index: int) -> str:
 
 
 class EnsembleWorldModel:
-    """``WorldModel`` and ``RolloutSpreadModel``: M one-step MLPs, batched, float64.
+    """``WorldModel`` and ``RolloutSpreadModel``: M one-step MLPs, batched, float64."""
 
-    ``scale[i]`` (a_i) and ``step_scale[k − 1]`` (b_k, k world-model steps from the
-    rollout's origin; past the last, the last) calibrate the members' variance into the
-    predicted error: ``σ = b_k·√(Σ_i W_i a_i² v_i)``.
-    """
-
-    def __init__(
-        self,
-        members: Sequence[NormalisedMLP],
-        scale: FloatArray | None = None,
-        step_scale: FloatArray | None = None,
-    ) -> None:
+    def __init__(self, members: Sequence[NormalisedMLP], scale: FloatArray | None = None) -> None:
         if len(members) < 2:
             raise ValueError(f"an ensemble needs at least 2 members, got {len(members)}")
         self.members = list(members)
@@ -61,9 +48,6 @@ class EnsembleWorldModel:
         self.scale = np.ones(outputs) if scale is None else np.asarray(scale, dtype=np.float64)
         if self.scale.shape != (outputs,):
             raise ValueError(f"the spread's scale has shape {self.scale.shape}, not ({outputs},)")
-        self.step_scale = (
-            np.ones(1) if step_scale is None else np.asarray(step_scale, dtype=np.float64)
-        )
 
     def step(self, states: FloatArray, actions: FloatArray) -> FloatArray:
         """``states[N, d_s]``, ``actions[N, d_a]`` → the members' mean next state."""
@@ -93,22 +77,16 @@ class EnsembleWorldModel:
         states = self.member_rollouts(origin, actions)
         return (states - states[:, :1]).var(axis=1, ddof=1)
 
-    def spread_of(
-        self, variance: FloatArray, weights: FloatArray, steps: Sequence[int] | np.ndarray
-    ) -> FloatArray:
-        """``σ = b_k·√(Σ_i W_i a_i² v_i)`` over the last axis of ``variance``, whose
-        leading axis is ``steps`` (k, the world-model steps from the origin)."""
-        steps = np.asarray(steps, dtype=np.intp)
-        b = self.step_scale[np.clip(steps - 1, 0, self.step_scale.size - 1)]
-        b = b.reshape(b.shape + (1,) * (variance.ndim - 1 - b.ndim))
-        return b * np.sqrt((np.asarray(weights) * self.scale**2 * variance).sum(axis=-1))
+    def spread_of(self, variance: FloatArray, weights: FloatArray) -> FloatArray:
+        """``σ = √(Σ_i W_i a_i² v_i)`` over the last axis of ``variance``."""
+        return np.sqrt((np.asarray(weights) * self.scale**2 * variance).sum(axis=-1))
 
     def rollout_spread(self, query: SpreadQuery) -> FloatArray:
         """σ_j of the chunk's states, from the members' variance along the rollout."""
         actions = np.asarray(query.actions, dtype=np.float64)[:, None, :]
         variance = self.variance(query.origin[None, :], actions)[:, 0]  # [n + 1, d_s]
         steps = np.asarray(query.model_steps, dtype=np.intp)
-        return self.spread_of(variance[steps], query.weights, steps)
+        return self.spread_of(variance[steps], query.weights)
 
 
 def write_ensemble(folder: Path, members: Sequence[NormalisedMLP], meta: dict[str, Any]) -> None:
@@ -131,9 +109,4 @@ def load_ensemble(folder: Path) -> EnsembleWorldModel | None:
         return None
     data = json.loads(path.read_text())
     members = [load_mlp(folder / name) for name in data["members"]]
-    step_scale = data.get("step_scale")
-    return EnsembleWorldModel(
-        members,
-        np.asarray(data["spread_scale"], dtype=np.float64),
-        None if step_scale is None else np.asarray(step_scale, dtype=np.float64),
-    )
+    return EnsembleWorldModel(members, np.asarray(data["spread_scale"], dtype=np.float64))

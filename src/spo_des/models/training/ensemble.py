@@ -184,18 +184,6 @@ def calibrate(found: Windows) -> FloatArray:
     return np.where(variance > 0, np.sqrt(squared / safe), 1.0)
 
 
-def calibrate_steps(
-    found: Windows, ensemble: EnsembleWorldModel, weights: FloatArray
-) -> FloatArray:
-    """``b_k = RMS_n e_k / RMS_n σ_k`` per step k = 1 … H, σ with the scale ``a`` already
-    set and no step scale (1 where the ensemble predicts no error at all)."""
-    plain = EnsembleWorldModel(ensemble.members, ensemble.scale)
-    sigma = plain.spread_of(found.variance, weights, np.arange(1, found.variance.shape[0] + 1))
-    e2 = (weights * found.error**2).sum(axis=2).sum(axis=1)
-    s2 = (sigma**2).sum(axis=1)
-    return np.where(s2 > 0, np.sqrt(e2 / np.where(s2 > 0, s2, 1.0)), 1.0)
-
-
 def _rank(sigma: FloatArray, e: FloatArray) -> float | None:
     if sigma.size < 3 or np.ptp(sigma) == 0 or np.ptp(e) == 0:
         return None
@@ -206,7 +194,7 @@ def measure(
     found: Windows, ensemble: EnsembleWorldModel, weights: FloatArray, factor: float
 ) -> dict[str, Any]:
     """How well σ (in the tube of ``weights``) predicts e, on windows not calibrated on."""
-    sigma = ensemble.spread_of(found.variance, weights, np.arange(1, HORIZON + 1))  # [H, N]
+    sigma = ensemble.spread_of(found.variance, weights)  # [H, N]
     e = np.sqrt((weights * found.error**2).sum(axis=2))  # [H, N]
     near = found.contact
 

@@ -115,12 +115,10 @@ def _ensemble(
     rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([request.seed, 1])))
     count = min(starts.shape[0], rest.size)
     calibration_starts = data.state[np.sort(rng.choice(rest, count, replace=False))]
-    calibration = ens.windows(policy, ensemble, world, calibration_starts)
-    ensemble.scale = ens.calibrate(calibration)
-    ensemble.step_scale = ens.calibrate_steps(calibration, ensemble, weights)
+    ensemble.scale = ens.calibrate(ens.windows(policy, ensemble, world, calibration_starts))
     factor = bound_factor(ens.COVERAGE_QUANTILE, int(weights.shape[0]))
-    meta = {"spread_scale": ensemble.scale.tolist(), "step_scale": ensemble.step_scale.tolist(),
-            "calibration_starts": count, "config": asdict(request.ensemble)}  # fmt: skip
+    meta = {"spread_scale": ensemble.scale.tolist(), "calibration_starts": count,
+            "config": asdict(request.ensemble)}  # fmt: skip
     write_ensemble(folder, models, meta)
     epsilon = world.task.epsilon_default
     return {
