@@ -149,3 +149,24 @@ def test_success_detector(world: World, task: Task) -> None:
 def test_make_task_rejects_unknown_name() -> None:
     with pytest.raises(KeyError, match="unknown task 'nope'"):
         make_task("nope")
+
+
+def test_the_robot_touches_an_object_only_when_its_fingers_close_on_it(world: World) -> None:
+    """``touches_object``: no contact with the block in a fresh scene; set between the open
+    fingers and gripped, it is touched."""
+    state = _seeded(world, 0)
+    assert not world.touches_object()
+    parts = world.task.components()
+    block = state[parts["block.pose"]].copy()
+    block[:3] = state[parts["ee_pose"]][:3]  # the block between the open fingers
+    placed = state.copy()
+    placed[parts["block.pose"]] = block
+    world.set_state(placed)
+    close = np.zeros(8)
+    close[7] = panda.GRIPPER_CLOSED
+    touched = []
+    for _ in range(15):
+        world.apply(close)
+        world.step()
+        touched.append(world.touches_object())
+    assert not touched[0] and touched[-1]
