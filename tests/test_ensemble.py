@@ -277,3 +277,33 @@ def test_a_chunk_from_a_hold_is_spread_in_the_rows_its_checks_use() -> None:
     moving = Request(2, 0, np.zeros(d), 3, False, spread_steps=4)
     np.testing.assert_array_equal(_check_weights(tube, moving, d), np.ones((4, d)))
     np.testing.assert_array_equal(_check_weights(None, moving, d), np.ones((4, d)))
+
+
+def test_the_world_model_ablation_reads_a_checkpoint_and_measures_each_change(
+    trained: Any, tmp_path: Path
+) -> None:
+    """``python -m spo_des.tools.world_model_ablation``: on the card's own starts, a
+    contact-weighted fine-tune and an added ensemble (saved, it loads as one)."""
+    from spo_des.tools.world_model_ablation import main as ablation
+
+    folder = _folder(trained[1])
+    card = json.loads((folder / CARD_FILE).read_text())
+    assert ablation([str(folder), "--variant", "contact", "--out", str(tmp_path / "c.json")]) == 0
+    contact = json.loads((tmp_path / "c.json").read_text())
+    assert len(contact["inside_tube_share"]) == 10 and 0 < contact["contact_window_share"] <= 1
+    assert contact["checkpoint_inside_tube_share"] == card["open_loop"]["inside_tube_share"]
+    saved = tmp_path / "with_ensemble"
+    argv = [str(folder), "--variant", "ensemble", "--members", "3", "--jobs", "1",
+            "--save", str(saved), "--out", str(tmp_path / "e.json")]  # fmt: skip
+    assert ablation(argv) == 0
+    found = json.loads((tmp_path / "e.json").read_text())
+    # The same members and calibration as the card of the 3-member checkpoint trained
+    # by the recipe from the same seed: the same spread, measured on the same starts.
+    trained_card = json.loads((_folder(trained[3]) / CARD_FILE).read_text())
+    assert found["spread"] == trained_card["ensemble"]["spread"]
+    task = make_task("stack_blocks")
+    try:
+        _, model = load_learned(saved, task)
+        assert isinstance(model, EnsembleWorldModel) and len(model.members) == 3
+    finally:
+        task.close()

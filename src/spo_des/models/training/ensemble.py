@@ -184,6 +184,29 @@ def calibrate(found: Windows) -> FloatArray:
     return np.where(variance > 0, np.sqrt(squared / safe), 1.0)
 
 
+def calibrate_and_measure(
+    policy: Policy,
+    ensemble: EnsembleWorldModel,
+    world: World,
+    data: Demonstrations,
+    starts: FloatArray,
+    rest: np.ndarray,
+    weights: FloatArray,
+    seed: int,
+) -> tuple[int, dict[str, Any]]:
+    """Set the ensemble's scale from as many held-out starts as ``starts`` has, drawn from
+    the candidate rows ``rest`` (seeded ``[seed, 1]``), then measure it on ``starts``:
+    (the calibration's start count, ``measure``'s result)."""
+    from spo_des.strategies.uncertain import bound_factor
+
+    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, 1])))
+    count = min(starts.shape[0], rest.size)
+    calibration = data.state[np.sort(rng.choice(rest, count, replace=False))]
+    ensemble.scale = calibrate(windows(policy, ensemble, world, calibration))
+    factor = bound_factor(COVERAGE_QUANTILE, int(weights.shape[0]))
+    return count, measure(windows(policy, ensemble, world, starts), ensemble, weights, factor)
+
+
 def _rank(sigma: FloatArray, e: FloatArray) -> float | None:
     if sigma.size < 3 or np.ptp(sigma) == 0 or np.ptp(e) == 0:
         return None

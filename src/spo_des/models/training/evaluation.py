@@ -36,6 +36,18 @@ OPEN_LOOP_STARTS_PER_SCENE = 10
 CLOSED_LOOP_STREAM = 2000
 
 
+def open_loop_starts(
+    data: Demonstrations, validation: np.ndarray, seed: int, scenes: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The card's open-loop start rows (``OPEN_LOOP_STARTS_PER_SCENE`` per closed-loop
+    scene, of the held-out rows that are not holds, seeded), and the candidates left."""
+    candidates = np.flatnonzero(validation & ~data.hold)
+    rng = np.random.Generator(np.random.PCG64(seed))
+    count = min(OPEN_LOOP_STARTS_PER_SCENE * scenes, candidates.size)
+    chosen = np.sort(rng.choice(candidates, count, replace=False))
+    return chosen, np.setdiff1d(candidates, chosen)
+
+
 def evaluate(
     request: TrainRequest,
     world: World,
@@ -54,10 +66,9 @@ def evaluate(
     """
     task, head, view = world.task, request.policy_head, request.policy_view
     policy = policy_of(policy_run.fit.model, task, head, view)
-    candidates = np.flatnonzero(policy_run.validation & ~data.hold)
-    rng = np.random.Generator(np.random.PCG64(request.seed))
-    count = min(OPEN_LOOP_STARTS_PER_SCENE * request.evaluation_episodes, candidates.size)
-    chosen = np.sort(rng.choice(candidates, count, replace=False))
+    chosen, rest = open_loop_starts(
+        data, policy_run.validation, request.seed, request.evaluation_episodes
+    )
     starts = data.state[chosen]
     epsilon = world.task.epsilon_default
     out: dict[str, Any] = {
@@ -72,7 +83,6 @@ def evaluate(
         )
     if members:
         assert folder is not None
-        rest = np.setdiff1d(candidates, chosen)
         out["ensemble"] = _ensemble(
             request, world, data, policy, worlds, members, starts, rest, weights, folder
         )
@@ -108,15 +118,11 @@ def _ensemble(
     folder: Path,
 ) -> dict[str, Any]:
     """Calibrate the spread's scale on starts the measurement does not use; measure."""
-    from spo_des.strategies.uncertain import bound_factor
-
     models = [worlds.final.model, *(m.model for m in members)]
     ensemble = EnsembleWorldModel(models)
-    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([request.seed, 1])))
-    count = min(starts.shape[0], rest.size)
-    calibration_starts = data.state[np.sort(rng.choice(rest, count, replace=False))]
-    ensemble.scale = ens.calibrate(ens.windows(policy, ensemble, world, calibration_starts))
-    factor = bound_factor(ens.COVERAGE_QUANTILE, int(weights.shape[0]))
+    count, spread = ens.calibrate_and_measure(
+        policy, ensemble, world, data, starts, rest, weights, request.seed
+    )
     meta = {"spread_scale": ensemble.scale.tolist(), "calibration_starts": count,
             "config": asdict(request.ensemble)}  # fmt: skip
     write_ensemble(folder, models, meta)
@@ -128,7 +134,6 @@ def _ensemble(
         "member_one_step_epochs": [m.one_step_epochs for m in members],
         "member_unrolled_best_epoch": [m.unrolled_best_epoch for m in members],
         "calibration_starts": count,
-        "spread": ens.measure(ens.windows(policy, ensemble, world, starts), ensemble, weights,
-                              factor),
+        "spread": spread,
         "open_loop": open_loop_error(policy, ensemble, world, starts, weights, epsilon),
-    }  # fmt: skip
+    }

@@ -135,10 +135,10 @@ def train_policy(
         _tick(progress)
         successes = episode_successes(world, episodes)
         first = int(demos.episode.max()) + 1
-        tables.append(_round_table(collect, episodes, i, first))
+        tables.append(round_table_of(collect, episodes, i, first))
         targets.append(policy_targets(task, head, from_table(tables[-1])))
         demos = from_table(pa.concat_tables(tables))
-        validation = _validation_mask(demos, validation)
+        validation = validation_mask(demos, validation)
         inputs = inputs_of(demos.state)
         current = fit(
             inputs,
@@ -179,7 +179,7 @@ def _tick(progress: Progress | None) -> None:
         progress(1)
 
 
-def _round_table(
+def round_table_of(
     collect: CollectConfig, episodes: list[dict[str, Any]], index: int, first: int
 ) -> pa.Table:
     """A round's rows with episode ids continuing after ``first − 1``."""
@@ -188,7 +188,7 @@ def _round_table(
     return table.set_column(table.schema.get_field_index("episode"), "episode", shifted)
 
 
-def _validation_mask(demos: Demonstrations, previous: np.ndarray) -> np.ndarray:
+def validation_mask(demos: Demonstrations, previous: np.ndarray) -> np.ndarray:
     """The earlier rows keep their split; of a new round every 5th episode is held out."""
     mask = np.zeros(demos.rows, dtype=bool)
     mask[: previous.size] = previous
