@@ -22,11 +22,9 @@ episodes are gathered in id order, so the file's bytes do not depend on ``jobs``
 from __future__ import annotations
 
 import json
-import multiprocessing
-import signal
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +42,7 @@ from spo_des.core.constants import (
 from spo_des.core.storage import atomic_write_table, read_table
 from spo_des.models.protocols import BoolArray, FloatArray
 from spo_des.models.training.recording import VECTOR_COLUMNS, record
+from spo_des.models.training.workers import ordered_map
 from spo_des.robot import World, make_task
 
 FILE_NAME = "demonstrations.parquet"
@@ -160,25 +159,6 @@ def _collect_batch(config: CollectConfig, indices: list[int]) -> list[dict[str, 
         task.close()
 
 
-def ignore_ctrl_c() -> None:
-    """In a collection worker: Ctrl-C reaches the whole process group, and the parent
-    alone acts on it (it stops the workers), so no worker prints a traceback."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def stop_workers(pool: ProcessPoolExecutor) -> None:
-    """End the workers now: shutting the pool down would wait for the batches they are
-    running (10 s and more), so an interrupted collection would not stop at once."""
-    # The executor keeps its worker processes in ``_processes`` (Python 3.11-3.13; 3.14
-    # has ``terminate_workers`` for this); shutting down forgets them, so read them first.
-    workers = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in workers:
-        process.terminate()
-    for process in workers:
-        process.join()
-
-
 def _batches(episodes: int, jobs: int) -> list[list[int]]:
     size = max(1, episodes // (4 * jobs))
     return [list(range(i, min(episodes, i + size))) for i in range(0, episodes, size)]
@@ -196,18 +176,8 @@ def collect(
             if progress:
                 progress(len(indices))
     else:
-        context = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=ignore_ctrl_c)
-        try:
-            futures = {pool.submit(_collect_batch, config, ix): b for b, ix in enumerate(batches)}
-            for future, b in futures.items():
-                results[b] = future.result()
-                if progress:
-                    progress(len(batches[b]))
-        except BaseException:
-            stop_workers(pool)
-            raise
-        pool.shutdown()
+        found = ordered_map(partial(_collect_batch, config), batches, jobs, progress, len)
+        results = dict(enumerate(found))
     episodes = [ep for b in range(len(batches)) for ep in results[b]]
     return to_table(config, episodes)
 

@@ -17,9 +17,7 @@ insertion: near contact), and the coverage of the bound c·σ the strategy uses.
 
 from __future__ import annotations
 
-import multiprocessing
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from functools import partial
 from typing import Any
@@ -30,10 +28,11 @@ from scipy.stats import spearmanr
 from spo_des.models.protocols import FloatArray, Policy
 from spo_des.models.runtime.ensemble import EnsembleWorldModel
 from spo_des.models.runtime.mlp import NormalisedMLP
-from spo_des.models.training.demonstrations import Demonstrations, ignore_ctrl_c, stop_workers
+from spo_des.models.training.demonstrations import Demonstrations
 from spo_des.models.training.fit import FitResult, TrainConfig, fit
 from spo_des.models.training.model_card import HORIZON, rollout_states
 from spo_des.models.training.multistep import MultiStepConfig, fit_multistep
+from spo_des.models.training.workers import ordered_map
 from spo_des.robot import World
 
 #: A member's seeds sit this far apart from the recipe's (member i: seed + i·STRIDE).
@@ -95,27 +94,14 @@ def train_members(
     changes none of its weights."""
     fit_one = partial(_member, data, validation, weights, config, multistep, ensemble)
     indices = list(range(1, ensemble.members))
-    if jobs <= 1 or len(indices) <= 1:
-        members = []
-        for index in indices:
-            members.append(fit_one(index))
-            if progress:
-                progress(1)
-        return members
-    context = multiprocessing.get_context("spawn")
-    workers = min(jobs, len(indices))
-    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=ignore_ctrl_c)
-    try:
-        futures = [pool.submit(fit_one, index) for index in indices]
-        members = []
-        for future in futures:
-            members.append(future.result())
-            if progress:
-                progress(1)
-    except BaseException:
-        stop_workers(pool)
-        raise
-    pool.shutdown()
+    if jobs > 1 and len(indices) > 1:
+        found: list[Member] = ordered_map(fit_one, indices, jobs, progress)
+        return found
+    members = []
+    for index in indices:
+        members.append(fit_one(index))
+        if progress:
+            progress(1)
     return members
 
 

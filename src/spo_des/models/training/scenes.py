@@ -11,16 +11,16 @@ does not survive a pickle.
 
 from __future__ import annotations
 
-import multiprocessing
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 from spo_des.models.protocols import Policy
 from spo_des.models.runtime.learned import LearnedPolicy, PolicyView, command_layer
 from spo_des.models.runtime.mlp import NormalisedMLP
-from spo_des.models.training.demonstrations import CollectConfig, ignore_ctrl_c, stop_workers
+from spo_des.models.training.demonstrations import CollectConfig
+from spo_des.models.training.workers import ordered_map
 from spo_des.robot import World, make_task
 
 #: ``job(world, policy, item)``: one scene; a module-level function (workers import it).
@@ -82,25 +82,12 @@ def run_scenes(
         return out
     size = -(-len(items) // jobs)
     batches = [list(items[i : i + size]) for i in range(0, len(items), size)]
-    context = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(len(batches), mp_context=context, initializer=ignore_ctrl_c)
-    results: list[Any] = []
-    try:
-        futures = [
-            pool.submit(_batch, job, batch, workers.driver, workers.physics) for batch in batches
-        ]
-        for future, batch in zip(futures, batches, strict=True):
-            results += future.result()
-            if progress:
-                progress(len(batch))
-    except BaseException:
-        stop_workers(pool)
-        raise
-    pool.shutdown()
-    return results
+    run = partial(_batch, job, driver=workers.driver, physics=workers.physics)
+    found = ordered_map(run, batches, jobs, progress, len)
+    return [result for batch in found for result in batch]
 
 
-def _batch(job: Job, items: list[Any], driver: Driver, physics: CollectConfig) -> list[Any]:
+def _batch(job: Job, items: list[Any], *, driver: Driver, physics: CollectConfig) -> list[Any]:
     """One worker's scenes, in one world of its own."""
     task = make_task(physics.task)
     world = World(
