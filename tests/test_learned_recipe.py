@@ -338,28 +338,3 @@ def test_only_groceries_departs_from_the_recipes_sizes() -> None:
         assert sizes.chunk_starts == defaults.chunk.starts
     groceries = task_sizes("put_groceries_in_cupboard")
     assert groceries.max_ticks >= 2000 and groceries.evaluation_max_ticks == 3000
-
-
-def test_scenes_over_worker_processes_are_the_scenes_of_one(world: World, table: pa.Table) -> None:
-    """A DAgger round's episodes and the card's closed-loop scenes, run over two worker
-    processes (each its own world and copy of the policy), are those of one process."""
-    from spo_des.models.training.model_card import closed_loop_success
-    from spo_des.models.training.scenes import Driver, Workers
-
-    demos = from_table(table)
-    task = world.task
-    inputs = PolicyView(task, "egocentric")(demos.state)
-    train, validation = split_by_episode(demos.episode, 0.25, 0)
-    model = fit(inputs, policy_targets(task, "cartesian", demos), train, validation, SMALL).model
-    policy = policy_of(model, task, "cartesian", "egocentric")
-    workers = Workers(2, Driver(model, "cartesian", "egocentric"), COLLECT)
-    alone = run_round(world, policy, COLLECT, round_index=1, beta=0.5, episodes=3)
-    parallel = run_round(world, policy, COLLECT, 1, 0.5, 3, workers)
-    assert [sorted(ep) for ep in alone] == [sorted(ep) for ep in parallel]
-    for ours, theirs in zip(alone, parallel, strict=True):
-        for key in ours:
-            assert np.array_equal(np.asarray(ours[key]), np.asarray(theirs[key])), key
-    scenes = {"episodes": 3, "seed": 4, "max_ticks": 40}
-    one = closed_loop_success(policy, world, **scenes)
-    two = closed_loop_success(policy, world, **scenes, workers=workers)
-    assert one == two and one["ticks"] == [39, 39, 39]

@@ -43,7 +43,6 @@ from spo_des.models.training.fit import TrainConfig, split_by_episode
 from spo_des.models.training.model_card import open_loop_error
 from spo_des.models.training.multistep import MultiStepConfig, fit_multistep, window_starts
 from spo_des.models.training.recipe import VALIDATION_EVERY, round_table_of, validation_mask
-from spo_des.models.training.scenes import Driver, Workers
 from spo_des.robot import World, make_task
 
 VARIANTS = ("control", "contact", "closed_loop", "ensemble")
@@ -164,10 +163,7 @@ def _with_closed_loop(ckpt: Checkpoint) -> tuple[Any, np.ndarray, int]:
         **{k: v for k, v in ckpt.card["data"]["collect"].items() if k in fields}
     )
     scenes = int(ckpt.card["dagger"]["episodes_per_round"])
-    policy = ckpt.card["policy"]
-    driver = Driver(load_mlp(ckpt.folder / learned.POLICY_FILE), policy["head"], policy["view"])
-    episodes = run_round(ckpt.world, ckpt.policy, collect, CLOSED_LOOP_ROUND, 0.0, scenes,
-                         Workers(2, driver, collect))  # fmt: skip
+    episodes = run_round(ckpt.world, ckpt.policy, collect, CLOSED_LOOP_ROUND, 0.0, scenes)
     first = int(ckpt.data.episode.max()) + 1
     new = round_table_of(collect, episodes, CLOSED_LOOP_ROUND, first)
     data = from_table(pa.concat_tables([ckpt.table, new]))

@@ -27,7 +27,6 @@ import numpy as np
 from spo_des.models.protocols import FloatArray, Policy
 from spo_des.models.training.demonstrations import CollectConfig
 from spo_des.models.training.recording import record
-from spo_des.models.training.scenes import Workers, run_scenes
 from spo_des.robot import World
 
 #: Seed-stream offset of DAgger round ``i`` (round 0, the demonstrations, uses the seed).
@@ -94,20 +93,15 @@ def run_round(
     round_index: int,
     beta: float,
     episodes: int,
-    workers: Workers | None = None,
 ) -> list[dict[str, Any]]:
-    """All episodes of round ``round_index`` (1-based), in order; with ``workers``, over
-    their processes (the same episodes, byte for byte: each is seeded on its own)."""
+    """All episodes of round ``round_index`` (1-based), in order, in ``world``.
+
+    They run one after another in the one world, not over worker processes: an episode
+    on the contact-rich groceries scene depends on the episodes its world ran before
+    (design.md §4.7), so splitting a round over fresh workers changes its rows (measured:
+    11,103 rows against 11,110 in round 1)."""
     streams = round_streams(config.seed, round_index, episodes)
-    items = [(stream, config, beta) for stream in streams]
-    return run_scenes(_mixed_episode, items, policy, world, workers=workers)
-
-
-def _mixed_episode(
-    world: World, policy: Policy, item: tuple[np.random.SeedSequence, CollectConfig, float]
-) -> dict[str, Any]:
-    stream, config, beta = item
-    return record_mixed_episode(world, policy, stream, config, beta)
+    return [record_mixed_episode(world, policy, s, config, beta) for s in streams]
 
 
 def episode_successes(world: World, episodes: list[dict[str, Any]]) -> list[bool]:

@@ -23,7 +23,6 @@ from spo_des.models.training import ensemble as ens
 from spo_des.models.training.demonstrations import Demonstrations
 from spo_des.models.training.model_card import closed_loop_success, open_loop_error
 from spo_des.models.training.recipe import PolicyRun, policy_of
-from spo_des.models.training.scenes import Driver, Workers, scene_jobs
 from spo_des.robot import World
 
 if TYPE_CHECKING:
@@ -90,15 +89,13 @@ def evaluate(
     bar = make_bar("evaluate", 2 * episodes, "episode") if make_bar else None
     seed = request.seed * CLOSED_LOOP_STREAM + CLOSED_LOOP_STREAM
     max_ticks = request.evaluation_max_ticks
-    jobs = scene_jobs(request.jobs, episodes, max_ticks)
     for key, model in (
         ("closed_loop", policy_run.fit.model),
         ("closed_loop_bc", policy_run.bc_fit.model),
     ):
-        workers = Workers(jobs, Driver(model, head, view), request.collect_config())
         out[key] = closed_loop_success(
             policy_of(model, task, head, view), world, episodes=episodes, seed=seed,
-            max_ticks=max_ticks, progress=bar.update if bar else None, workers=workers,
+            max_ticks=max_ticks, progress=bar.update if bar else None,
         )  # fmt: skip
     if bar:
         bar.close()

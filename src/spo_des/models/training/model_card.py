@@ -22,7 +22,6 @@ import numpy as np
 from scipy.stats import binomtest
 
 from spo_des.models.protocols import FloatArray, Policy, WorldModel
-from spo_des.models.training.scenes import Workers, run_scenes
 from spo_des.robot import World
 
 HORIZON = 10
@@ -105,20 +104,20 @@ def closed_loop_success(
     seed: int,
     max_ticks: int,
     progress: Callable[[int], Any] | None = None,
-    workers: Workers | None = None,
 ) -> dict[str, Any]:
     """The learned policy alone on ``episodes`` fresh scenes, zero delay, no drift.
 
     ``subgoals_done`` is the task's stage at the end (for put_groceries_in_cupboard,
-    the items inside); its mean comes with a normal-approximation 95% interval. With
-    ``workers`` the scenes run over their processes (the same scenes, the same results).
+    the items inside); its mean comes with a normal-approximation 95% interval.
     """
-    items = [(child, max_ticks) for child in np.random.SeedSequence(seed).spawn(episodes)]
-    found = run_scenes(closed_loop_scene, items, policy, world, workers=workers,
-                       progress=progress)  # fmt: skip
-    successes = [done for done, _, _ in found]
-    subgoals = [stage for _, stage, _ in found]
-    ticks = [tick for _, _, tick in found]
+    successes, subgoals, ticks = [], [], []
+    for child in np.random.SeedSequence(seed).spawn(episodes):
+        done, stage, tick = closed_loop_scene(world, policy, child, max_ticks)
+        successes.append(done)
+        subgoals.append(stage)
+        ticks.append(tick)
+        if progress:
+            progress(1)
     stages = np.asarray(subgoals, dtype=np.float64)
     half = 1.96 * stages.std(ddof=1) / np.sqrt(episodes) if episodes > 1 else float("nan")
     return {
@@ -136,10 +135,9 @@ def closed_loop_success(
 
 
 def closed_loop_scene(
-    world: World, policy: Policy, item: tuple[np.random.SeedSequence, int]
+    world: World, policy: Policy, child: np.random.SeedSequence, max_ticks: int
 ) -> tuple[bool, int, int]:
     """One scene: (finished, sub-goals done, ticks run), the policy alone from its reset."""
-    child, max_ticks = item
     task = world.task
     world.reset(np.random.Generator(np.random.PCG64(child)))
     done, stage, tick = False, 0, 0

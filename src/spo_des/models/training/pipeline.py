@@ -245,7 +245,7 @@ def _train_policy(
     collect = request.collect_config()
     run = train_policy(
         demo_table, world, collect, dagger, config, bar.update if bar else None,
-        request.policy_head, request.policy_view, request.jobs,
+        request.policy_head, request.policy_view,
     )  # fmt: skip
     if bar:
         bar.close()

@@ -42,7 +42,6 @@ from spo_des.models.training.demonstrations import (
     to_table,
 )
 from spo_des.models.training.fit import FitResult, TrainConfig, fit, split_by_episode
-from spo_des.models.training.scenes import Driver, Workers, scene_jobs
 from spo_des.robot import Task, World
 
 log = logging.getLogger(__name__)
@@ -105,12 +104,10 @@ def train_policy(
     progress: Progress | None = None,
     head: str = "cartesian",
     view: str = "egocentric",
-    jobs: int = 1,
 ) -> PolicyRun:
     """Round 0 on the demonstrations, then the DAgger rounds, then the last fit.
 
     ``progress`` is called ``2 * rounds + 2`` times: each fit and each round's rollouts.
-    A round's episodes run over up to ``jobs`` worker processes (the same episodes).
     """
     demo_table = _canonical(demo_table)
     demos = from_table(demo_table)
@@ -126,11 +123,13 @@ def train_policy(
     _tick(progress)
     tables, rounds = [demo_table], []
     for i, beta in enumerate(dagger.betas, start=1):
-        count = dagger.episodes_per_round
-        driver = Driver(current.model, head, view)
-        workers = Workers(scene_jobs(jobs, count, collect.max_ticks), driver, collect)
         episodes = run_round(
-            world, policy_of(current.model, task, head, view), collect, i, beta, count, workers
+            world,
+            policy_of(current.model, task, head, view),
+            collect,
+            i,
+            beta,
+            dagger.episodes_per_round,
         )
         _tick(progress)
         successes = episode_successes(world, episodes)

@@ -1,9 +1,11 @@
 """Training's worker processes: one function over items, the results in the items' order.
 
-Collection batches, a DAgger round's scenes, the card's closed-loop scenes and the
-ensemble's members all run this way. Workers are spawned (a fresh interpreter: no
-PyBullet client or torch state crosses a fork), ignore Ctrl-C (the parent alone acts on
-it and stops them), and are ended at once when anything goes wrong.
+The demonstrations' batches and the ensemble's members run this way. A DAgger round's
+episodes and the card's closed-loop scenes do not: on groceries an episode depends on
+the episodes its world ran before (``dagger.run_round``). Workers are spawned (a fresh
+interpreter: no PyBullet client or torch state crosses a fork), ignore Ctrl-C (the
+parent alone acts on it and stops them), and are ended at once when anything goes
+wrong.
 """
 
 from __future__ import annotations
