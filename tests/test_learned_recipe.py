@@ -338,3 +338,19 @@ def test_only_groceries_departs_from_the_recipes_sizes() -> None:
         assert sizes.chunk_starts == defaults.chunk.starts
     groceries = task_sizes("put_groceries_in_cupboard")
     assert groceries.max_ticks >= 2000 and groceries.evaluation_max_ticks == 3000
+
+
+def test_the_demonstrations_batches_do_not_follow_the_worker_count() -> None:
+    """A batch shares one world, and on groceries an episode depends on those before it
+    in its world: the split is the data's, the same for 1, 2 or 16 workers (and the one
+    2 workers always used), and the table is the same bytes with 1 worker as with 2."""
+    from spo_des.models.training import demonstrations
+
+    # groceries' 24 demonstrations: 8 batches of 3, as 2 workers always split them;
+    # insert's and stack's 60: batches of 7 (and the last of 4).
+    assert demonstrations._batches(24) == [[3 * b, 3 * b + 1, 3 * b + 2] for b in range(8)]
+    sixty = demonstrations._batches(60)
+    assert [len(b) for b in sixty] == [7] * 8 + [4] and sum(sixty, []) == list(range(60))
+    assert demonstrations._batches(2) == [[0], [1]]
+    config = replace(COLLECT, episodes=16, max_ticks=30)
+    assert collect(config, jobs=1).equals(collect(config, jobs=2))

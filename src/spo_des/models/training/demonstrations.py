@@ -159,8 +159,18 @@ def _collect_batch(config: CollectConfig, indices: list[int]) -> list[dict[str, 
         task.close()
 
 
-def _batches(episodes: int, jobs: int) -> list[list[int]]:
-    size = max(1, episodes // (4 * jobs))
+#: The demonstrations are collected in batches of ``episodes // BATCHES`` (at least one),
+#: each batch in a fresh world. The split is part of the data: on groceries an episode
+#: depends on the episodes its world ran before (design.md §4.7; measured: 8 episodes
+#: collected in batches of 4 and of 1 differ), so it must not follow the worker count.
+#: 8 is the split 2 workers always used (``episodes // (4·jobs)``), so the checkpoints
+#: built on 2 cores are unchanged.
+BATCHES = 8
+
+
+def _batches(episodes: int) -> list[list[int]]:
+    """The episodes' batches, whatever the number of workers that run them."""
+    size = max(1, episodes // BATCHES)
     return [list(range(i, min(episodes, i + size))) for i in range(0, episodes, size)]
 
 
@@ -168,7 +178,7 @@ def collect(
     config: CollectConfig, *, jobs: int = 1, progress: Callable[[int], None] | None = None
 ) -> pa.Table:
     """All episodes as one table, in episode order; ``progress(n)`` after n more episodes."""
-    batches = _batches(config.episodes, jobs)
+    batches = _batches(config.episodes)
     results: dict[int, list[dict[str, Any]]] = {}
     if jobs <= 1:
         for b, indices in enumerate(batches):
