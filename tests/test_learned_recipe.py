@@ -350,7 +350,8 @@ def test_the_demonstrations_batches_do_not_follow_the_worker_count() -> None:
     # insert's and stack's 60: batches of 7 (and the last of 4).
     assert demonstrations._batches(24) == [[3 * b, 3 * b + 1, 3 * b + 2] for b in range(8)]
     sixty = demonstrations._batches(60)
-    assert [len(b) for b in sixty] == [7] * 8 + [4] and sum(sixty, []) == list(range(60))
+    assert [len(b) for b in sixty] == [7] * 8 + [4]
+    assert [e for batch in sixty for e in batch] == list(range(60))
     assert demonstrations._batches(2) == [[0], [1]]
     config = replace(COLLECT, episodes=16, max_ticks=30)
     assert collect(config, jobs=1).equals(collect(config, jobs=2))
