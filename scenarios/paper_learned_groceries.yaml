@@ -11,7 +11,7 @@ description: >
   paper's epsilon 20 with W calibrated on the training data (state variance);
   blocking, T1SC, NFTC, SPO and pipelined SPO, 10 replicates each, at most 3000
   executed steps. The checkpoint is trained on first use (the task's sizes: 24
-  demonstrations, 6 scenes a DAgger round, 20 epochs; about 12 minutes on 2 cores).
+  demonstrations, 6 scenes a DAgger round, 20 epochs; about 14 minutes on 2 cores).
 task: put_groceries_in_cupboard
 
 control:
