@@ -143,10 +143,8 @@ def _check_weights(
     if weights is None:
         return np.ones((count, d_s))
     tube = weights if isinstance(weights, TubeWeights) else TubeWeights(weights)
-    if request.from_hold and tube.after_hold is not None:
-        rows = np.minimum(np.arange(count), len(tube.after_hold) - 1)
-        return np.asarray(tube.after_hold, dtype=np.float64)[rows]
-    return np.broadcast_to(np.asarray(tube.nominal, dtype=np.float64), (count, d_s)).copy()
+    positions = range(count) if request.from_hold else [None] * count
+    return np.asarray([tube.at(j) for j in positions], dtype=np.float64)
 
 
 def _spread(

@@ -23,6 +23,13 @@ class TubeWeights:
     nominal: FloatArray
     after_hold: FloatArray | None = None
 
+    def at(self, position: int | None) -> FloatArray:
+        """``W`` of entry ``position`` of a chunk that started from a hold; ``None``: any
+        other check (or a tube without ``after_hold``)."""
+        if position is None or self.after_hold is None:
+            return self.nominal
+        return self.after_hold[min(position, len(self.after_hold) - 1)]
+
 
 @dataclass(frozen=True)
 class Tube:
@@ -56,18 +63,15 @@ class Verifier:
     ) -> None:
         tube = weights if isinstance(weights, TubeWeights) else TubeWeights(weights)
         self.weights = np.asarray(tube.nominal, dtype=np.float64)
-        self.after_hold = (
-            None if tube.after_hold is None else np.asarray(tube.after_hold, dtype=np.float64)
-        )
+        after_hold = None if tube.after_hold is None else np.asarray(tube.after_hold, np.float64)
+        self._tube = TubeWeights(self.weights, after_hold)
         self.epsilon_base = float(epsilon_base)
         self.components = dict(components)
 
     def weights_at(self, position: int | None) -> FloatArray:
-        """``W`` of entry ``position`` of a chunk that started from a hold; ``None``: any
-        other check (or a tube without ``after_hold``)."""
-        if position is None or self.after_hold is None:
-            return self.weights
-        return self.after_hold[min(position, len(self.after_hold) - 1)]
+        """``W`` of entry ``position`` of a chunk that started from a hold (``TubeWeights.at``);
+        ``None``: any other check."""
+        return self._tube.at(position)
 
     def error(self, state: FloatArray, predicted: FloatArray, position: int | None = None) -> float:
         diff = state - predicted
