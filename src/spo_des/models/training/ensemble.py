@@ -30,7 +30,7 @@ from spo_des.models.runtime.ensemble import EnsembleWorldModel
 from spo_des.models.runtime.mlp import NormalisedMLP
 from spo_des.models.training.demonstrations import Demonstrations
 from spo_des.models.training.fit import FitResult, TrainConfig, fit
-from spo_des.models.training.model_card import HORIZON, rollout_states
+from spo_des.models.training.model_card import HORIZON, rollout_states, true_states
 from spo_des.models.training.multistep import MultiStepConfig, fit_multistep
 from spo_des.models.training.workers import ordered_map
 from spo_des.robot import World
@@ -147,16 +147,8 @@ def windows(
     """Roll the policy through the ensemble's mean from ``starts``; the true world runs
     the same actions blind (as ``model_card.open_loop_error``), noting any contact."""
     predicted, actions = rollout_states(policy, ensemble, starts, HORIZON)
-    truth = np.empty_like(predicted)
-    truth[0] = starts
     contact = np.zeros(starts.shape[0], dtype=bool)
-    for i, start in enumerate(starts):
-        world.set_state(start)
-        for k in range(HORIZON):
-            world.apply(actions[k, i])
-            world.step()
-            truth[k + 1, i] = world.state()
-            contact[i] |= world.touches_object()
+    truth = true_states(world, starts, actions, contact)
     variance = ensemble.variance(starts, actions)
     return Windows((predicted - truth)[1:], variance[1:], contact)
 

@@ -42,8 +42,12 @@ def rollout_states(
     return np.asarray(states), np.asarray(actions)
 
 
-def true_states(world: World, starts: FloatArray, actions: FloatArray) -> FloatArray:
-    """The real world's states ``[horizon+1, M, d_s]`` when it runs the actions blind."""
+def true_states(
+    world: World, starts: FloatArray, actions: FloatArray, touched: np.ndarray | None = None
+) -> FloatArray:
+    """The real world's states ``[horizon+1, M, d_s]`` when it runs the actions blind;
+    given ``touched`` (``[M]`` booleans), each start's is set where its window touches an
+    object (``World.touches_object`` after any step)."""
     out = np.empty((actions.shape[0] + 1, *starts.shape))
     out[0] = starts
     for i, start in enumerate(starts):
@@ -52,6 +56,8 @@ def true_states(world: World, starts: FloatArray, actions: FloatArray) -> FloatA
             world.apply(actions[k, i])
             world.step()
             out[k + 1, i] = world.state()
+            if touched is not None:
+                touched[i] |= world.touches_object()
     return out
 
 
