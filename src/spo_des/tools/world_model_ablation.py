@@ -39,10 +39,10 @@ from spo_des.models.training import ensemble as ens
 from spo_des.models.training.dagger import run_round
 from spo_des.models.training.demonstrations import CollectConfig, demonstrations_path, from_table
 from spo_des.models.training.evaluation import open_loop_starts
-from spo_des.models.training.fit import TrainConfig, split_by_episode
+from spo_des.models.training.fit import TrainConfig
 from spo_des.models.training.model_card import open_loop_error
 from spo_des.models.training.multistep import MultiStepConfig, fit_multistep, window_starts
-from spo_des.models.training.recipe import VALIDATION_EVERY, round_table_of, validation_mask
+from spo_des.models.training.recipe import held_out_rows, round_table_of, validation_mask
 from spo_des.robot import World, make_task
 
 VARIANTS = ("control", "contact", "closed_loop", "ensemble")
@@ -63,7 +63,7 @@ class Checkpoint:
         training = self.card["training"]
         fields = asdict(TrainConfig())
         self.config = replace(TrainConfig(), **{k: v for k, v in training.items() if k in fields})
-        self.validation = recipe_validation(self.data, self.config)
+        self.validation = held_out_rows(self.data, self.config)
         held = sorted(int(e) for e in np.unique(self.data.episode[self.validation]))
         if held != self.card["data"]["validation_episodes"]:
             raise ValueError(f"{folder}: the rebuilt validation scenes are not the card's")
@@ -84,20 +84,6 @@ class Checkpoint:
     def close(self) -> None:
         self.world.close()
         self.task.close()
-
-
-def recipe_validation(data: Any, config: TrainConfig) -> np.ndarray:
-    """The recipe's held-out rows: its split of the demonstrations, then every
-    ``VALIDATION_EVERY``-th episode of each DAgger round (``recipe.train_policy``)."""
-    mask = np.zeros(data.rows, dtype=bool)
-    first = data.round == 0
-    _, held = split_by_episode(data.episode[first], config.validation_fraction, config.seed)
-    mask[first] = held
-    for index in np.unique(data.round[data.round > 0]):
-        rows = data.round == index
-        episodes = data.episode[rows]
-        mask[rows] = (episodes - episodes[0]) % VALIDATION_EVERY == VALIDATION_EVERY - 1
-    return mask
 
 
 def contact_windows(data: Any, task: Any, horizon: int) -> np.ndarray:

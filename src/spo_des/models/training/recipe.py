@@ -192,8 +192,28 @@ def validation_mask(demos: Demonstrations, previous: np.ndarray) -> np.ndarray:
     mask = np.zeros(demos.rows, dtype=bool)
     mask[: previous.size] = previous
     new = np.arange(demos.rows) >= previous.size
-    first_new = demos.episode[previous.size] if new.any() else 0
-    mask[new] = (demos.episode[new] - first_new) % VALIDATION_EVERY == VALIDATION_EVERY - 1
+    mask[new] = _round_held_out(demos.episode[new])
+    return mask
+
+
+def _round_held_out(episodes: np.ndarray) -> np.ndarray:
+    """Of one DAgger round's rows (their episode ids), those of every
+    ``VALIDATION_EVERY``-th episode, counted from the round's first."""
+    if episodes.size == 0:
+        return np.zeros(0, dtype=bool)
+    return (episodes - episodes[0]) % VALIDATION_EVERY == VALIDATION_EVERY - 1
+
+
+def held_out_rows(demos: Demonstrations, config: TrainConfig) -> np.ndarray:
+    """The held-out rows ``train_policy`` ended with, rebuilt from finished data (its
+    ``round`` column): the demonstrations' split, then each round's."""
+    mask = np.zeros(demos.rows, dtype=bool)
+    first = demos.round == 0
+    _, held = split_by_episode(demos.episode[first], config.validation_fraction, config.seed)
+    mask[first] = held
+    for index in np.unique(demos.round[demos.round > 0]):
+        rows = demos.round == index
+        mask[rows] = _round_held_out(demos.episode[rows])
     return mask
 
 
